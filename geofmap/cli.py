@@ -1,0 +1,165 @@
+"""The ``geofmap`` command line: ``demo``, ``match`` and ``diagnose``.
+
+A thin layer over the Python API: each command calls public functions with the same names
+a script would use (:func:`geofmap.pipeline.match`, :func:`geofmap.diagnostics.diagnose`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["main"]
+
+
+def _write_text(path, text: str):
+    from geofmap.io import atomic_write
+
+    atomic_write(path, lambda fh: fh.write(text.encode()))
+
+
+def _save_array(path, array):
+    from geofmap.io import atomic_write
+
+    path = Path(path)
+    if path.suffix == ".npy":
+        atomic_write(path, lambda fh: np.save(fh, array))
+    else:
+        atomic_write(path, lambda fh: np.savetxt(fh, array, fmt="%d" if array.dtype.kind == "i" else "%.17g"))
+
+
+def _load_array(path, name):
+    path = Path(path)
+    if not path.is_file():
+        raise SystemExit(f"error: {name} file not found: {path}")
+    try:
+        return np.load(path, allow_pickle=False) if path.suffix == ".npy" else np.loadtxt(path, ndmin=2)
+    except ValueError as err:
+        raise SystemExit(f"error: cannot read {name} from {path}: {err}") from None
+
+
+def _cmd_demo(args) -> int:
+    from geofmap import diagnostics, evaluation, pipeline
+    from geofmap.shapes import demo_pair
+
+    t0 = time.perf_counter()
+    mesh1, mesh2, p2p_21_gt = demo_pair(args.subdivisions, bend=args.bend, seed=args.seed)
+    print(f"demo pair: shape 2 is shape 1 bent by {args.bend} rad/unit, moved and shuffled")
+    print(f"  shape 1: {mesh1}\n  shape 2: {mesh2}")
+    res = pipeline.match(mesh1, mesh2, k=args.k, k_final=args.k_final, progress=not args.quiet)
+    b1, b2 = res.basis1.truncate(args.k), res.basis2.truncate(args.k)
+    report = diagnostics.diagnose(res.fmap_12_init, b1, b2, features1=res.descr1, features2=res.descr2)
+    print(f"\ndiagnostics of the fitted {args.k} x {args.k} fmap (WKS features):")
+    print(report)
+    print(f"\ndiagnostics after ZoomOut to {args.k_final}:")
+    print(diagnostics.diagnose(res.fmap_12, res.basis1, res.basis2))
+    rows = [("fmap + adjoint", res.p2p_21_init), (f"+ ZoomOut to {args.k_final}", res.p2p_21)]
+    print("\naccuracy against the known ground truth (geodesic error on shape 1 / sqrt(area), x100):")
+    print(f"  {'map':<22} {'mean':>8} {'median':>8} {'exact':>8}")
+    summary = {}
+    for name, p2p in rows:
+        err = 100 * evaluation.geodesic_errors(mesh1, p2p, p2p_21_gt)
+        exact = float(np.mean(p2p == p2p_21_gt))
+        summary[name] = {"mean": float(err.mean()), "median": float(np.median(err)), "exact": exact}
+        print(f"  {name:<22} {err.mean():8.3f} {np.median(err):8.3f} {100 * exact:7.1f}%")
+    print("\ntimings: " + ", ".join(f"{k} {v:.2f}s" for k, v in res.timings.items())
+          + f"; total {time.perf_counter() - t0:.1f}s")
+    if args.json:
+        _write_text(args.json, json.dumps({"accuracy": summary, "diagnostics": report.to_dict(),
+                                           "timings": res.timings}, indent=2))
+    return 0
+
+
+def _cmd_match(args) -> int:
+    from geofmap import io, pipeline
+
+    mesh1, mesh2 = io.load_mesh(args.source), io.load_mesh(args.target)
+    res = pipeline.match(mesh1, mesh2, k=args.k, k_final=max(args.k, args.k_final), laplacian=args.laplacian,
+                         cache_dir=args.cache_dir, progress=not args.quiet)
+    _save_array(args.output, res.p2p_21.astype(np.int64))
+    if args.fmap_out:
+        _save_array(args.fmap_out, res.fmap_12)
+    if not args.quiet:
+        print(f"wrote p2p_21 ({mesh2.n_vertices} lines: for each vertex of {args.target}, a 0-based vertex of "
+              f"{args.source}) to {args.output}")
+    return 0
+
+
+def _cmd_diagnose(args) -> int:
+    from geofmap import diagnostics, io, spectral
+
+    fmap_12 = _load_array(args.fmap, "fmap")
+    mesh1, mesh2 = io.load_mesh(args.shape1), io.load_mesh(args.shape2)
+    k2, k1 = fmap_12.shape
+    b1 = spectral.laplacian_basis(mesh1, k1, laplacian=args.laplacian, cache_dir=args.cache_dir)
+    b2 = spectral.laplacian_basis(mesh2, k2, laplacian=args.laplacian, cache_dir=args.cache_dir)
+    feats = {}
+    if (args.features1 is None) != (args.features2 is None):
+        raise SystemExit("error: --features1 and --features2 go together")
+    if args.features1:
+        feats = dict(features1=_load_array(args.features1, "features1"),
+                     features2=_load_array(args.features2, "features2"))
+    report = diagnostics.diagnose(fmap_12, b1, b2, **feats)
+    print(report)
+    if args.json:
+        _write_text(args.json, json.dumps(report.to_dict(), indent=2))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``geofmap``."""
+    p = argparse.ArgumentParser(prog="geofmap", description="Functional maps: match shapes and diagnose maps.")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    d = sub.add_parser("demo", help="match the built-in shape pair and report accuracy and diagnostics")
+    d.add_argument("--subdivisions", type=int, default=4, help="icosphere subdivisions (4: 2562 vertices)")
+    d.add_argument("--bend", type=float, default=0.2, help="bending of shape 2 in rad per unit length")
+    d.add_argument("--seed", type=int, default=0)
+    d.add_argument("--k", type=int, default=30, help="size of the fitted fmap")
+    d.add_argument("--k-final", type=int, default=100, help="size after ZoomOut")
+    d.add_argument("--json", help="also write the numbers to this JSON file")
+    d.add_argument("--quiet", action="store_true", help="no progress bars")
+    d.set_defaults(func=_cmd_demo)
+
+    m = sub.add_parser("match", help="match SOURCE (shape 1) to TARGET (shape 2), write p2p_21")
+    m.add_argument("source", help="shape 1 (.off/.obj/.ply)")
+    m.add_argument("target", help="shape 2 (.off/.obj/.ply)")
+    m.add_argument("-o", "--output", required=True, help="p2p_21: one 0-based index of SOURCE per TARGET vertex")
+    m.add_argument("--fmap-out", help="also write fmap_12 (k2 x k1), .npy or text")
+    m.add_argument("--k", type=int, default=30)
+    m.add_argument("--k-final", type=int, default=100, help="ZoomOut target size (= --k to skip)")
+    m.add_argument("--laplacian", choices=("cotan", "robust"), default="cotan")
+    m.add_argument("--cache-dir", help="eigenbasis cache folder")
+    m.add_argument("--quiet", action="store_true")
+    m.set_defaults(func=_cmd_match)
+
+    g = sub.add_parser("diagnose", help="diagnostics of a saved fmap_12 between two meshes")
+    g.add_argument("shape1")
+    g.add_argument("shape2")
+    g.add_argument("fmap", help="fmap_12, shape (k2, k1), .npy or text")
+    g.add_argument("--features1")
+    g.add_argument("--features2")
+    g.add_argument("--laplacian", choices=("cotan", "robust"), default="cotan")
+    g.add_argument("--cache-dir")
+    g.add_argument("--json")
+    g.set_defaults(func=_cmd_diagnose)
+    return p
+
+
+def main(argv=None) -> int:
+    """Entry point of the ``geofmap`` command."""
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (ValueError, TypeError, FileNotFoundError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,310 @@
+"""Fitting a functional map from descriptors.
+
+The energy, over ``C = fmap_12`` of shape ``(k2, k1)`` (``A_i = Phi_i^+ D_i``):
+
+.. math::
+
+   E(C) = w_d \\|C A_1 - A_2\\|^2 + w_l \\|C \\Lambda_1 - \\Lambda_2 C\\|^2
+        + w_r \\|\\Gamma \\odot C\\|^2
+        + w_c \\sum_j \\|C \\mathcal{D}^1_j - \\mathcal{D}^2_j C\\|^2
+        + w_o \\sum_j \\|C \\mathcal{O}^1_j - \\mathcal{O}^2_j C\\|^2
+
+- descriptor preservation (eq. 1 of Attaiki & Ovsjanikov 2023), weight ``descr_weight``;
+- Laplacian commutativity, ``lap_weight``;
+- the resolvent commutativity of Ren et al. 2019, ``resolvent_weight``;
+- descriptor commutativity (Nogneng & Ovsjanikov 2017), ``descr_comm_weight``: the
+  multiplication operators ``D_j = Phi^+ diag(d_j) Phi``;
+- orientation preservation (Ren, Poulenard, Wonka & Ovsjanikov 2018), ``orient_weight``:
+  the operators ``O_j = Phi^+ (n x grad d_j) . grad Phi``; needs the meshes.
+
+The first three terms are row-separable: each row of ``C`` solves a small ``k1 x k1``
+system (closed form). With any of the last two, the energy couples the rows and is
+minimised by L-BFGS from the closed-form solution. The energy is not rescaled: weights
+are relative to descriptors of unit M-norm (see :func:`geofmap.spectral.normalize_descriptors`).
+
+Symbols: ``n1, n2`` vertices, ``k1, k2`` basis sizes, ``p`` descriptors.
+"""
+
+from __future__ import annotations
+
+import numbers
+import warnings
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.optimize import minimize
+
+from geofmap._validation import check_array, check_positive_int
+from geofmap.laplacian import gradient_operator
+from geofmap.mesh import Mesh, face_areas, face_normals
+from geofmap.spectral import SpectralBasis
+
+__all__ = ["fit", "fmap_energy", "multiplication_operators", "orientation_operators", "resolvent_mask"]
+
+
+def _check_weight(w, name):
+    if isinstance(w, bool) or not isinstance(w, numbers.Real) or not np.isfinite(w) or w < 0:
+        raise ValueError(f"`{name}` must be a finite float >= 0, got {w!r}")
+    return float(w)
+
+
+def _check_descr(descr, basis, name):
+    d = check_array(descr, name, ndim=(1, 2))
+    d = d.reshape(d.shape[0], -1)
+    if d.shape[0] != basis.n_vertices:
+        raise ValueError(f"`{name}` must have {basis.n_vertices} rows (one per vertex), got shape {d.shape}")
+    return d
+
+
+def resolvent_mask(evals1, evals2, *, gamma: float = 0.5) -> np.ndarray:
+    """Penalty mask of the resolvent Laplacian commutativity (Ren et al. 2019).
+
+    ``mask[i, j] = (re2_i - re1_j)^2 + (im2_i - im1_j)^2`` with
+    ``re = l^g / (l^(2g) + 1)``, ``im = 1 / (l^(2g) + 1)`` on eigenvalues ``l`` scaled by
+    the largest of both shapes.
+
+    Parameters
+    ----------
+    evals1 : (k1,) float array
+    evals2 : (k2,) float array
+    gamma : float, default=0.5
+
+    Returns
+    -------
+    mask : (k2, k1) float array
+
+    References
+    ----------
+    .. [1] Ren, Melzi, Ovsjanikov & Wonka, "Structured regularization of functional map
+       computations", SGP 2019. doi:10.1111/cgf.13782
+    """
+    e1 = np.clip(check_array(evals1, "evals1", ndim=1), 0, None)
+    e2 = np.clip(check_array(evals2, "evals2", ndim=1), 0, None)
+    scale = max(e1.max(), e2.max(), np.finfo(float).tiny)
+    e1, e2 = (e1 / scale) ** gamma, (e2 / scale) ** gamma
+    re1, im1 = e1 / (e1**2 + 1), 1 / (e1**2 + 1)
+    re2, im2 = e2 / (e2**2 + 1), 1 / (e2**2 + 1)
+    return (re2[:, None] - re1[None, :]) ** 2 + (im2[:, None] - im1[None, :]) ** 2
+
+
+def multiplication_operators(descr, basis: SpectralBasis) -> np.ndarray:
+    """Operators of pointwise multiplication by each descriptor, in the basis.
+
+    Parameters
+    ----------
+    descr : (n, p) float array
+    basis : SpectralBasis
+
+    Returns
+    -------
+    ops : (p, k, k) float array
+        ``ops[j] = Phi^T M diag(descr[:, j]) Phi``.
+    """
+    d = _check_descr(descr, basis, "descr")
+    phi = basis.evecs
+    m_phi = basis.mass @ phi
+    return np.einsum("ni,nj,nk->jik", m_phi, d, phi, optimize=True)
+
+
+def orientation_operators(descr, basis: SpectralBasis, mesh: Mesh, *, reversing: bool = False) -> np.ndarray:
+    """Orientation-aware operators of each descriptor (Ren et al. 2018), in the basis.
+
+    ``ops[j][a, b] = sum_t area_t * phi_a(t) * <n_t x grad d_j(t), grad phi_b(t)>`` with
+    values at triangle ``t`` averaged from its corners.
+
+    Parameters
+    ----------
+    descr : (n, p) float array
+    basis : SpectralBasis
+    mesh : Mesh
+        The mesh of ``basis`` (a triangle mesh).
+    reversing : bool, default=False
+        Negate the operators (the orientation-reversing variant, for symmetric maps).
+
+    Returns
+    -------
+    ops : (p, k, k) float array
+
+    References
+    ----------
+    .. [1] Ren, Poulenard, Wonka & Ovsjanikov, "Continuous and orientation-preserving
+       correspondences via functional maps", ACM TOG 37(6), 2018. doi:10.1145/3272127.3275040
+    """
+    if not isinstance(mesh, Mesh) or mesh.is_point_cloud:
+        raise TypeError("`mesh` must be a geofmap.Mesh with faces (orientation needs triangles)")
+    if mesh.n_vertices != basis.n_vertices:
+        raise ValueError(f"`mesh` has {mesh.n_vertices} vertices but `basis` {basis.n_vertices}")
+    d = _check_descr(descr, basis, "descr")
+    v, f = mesh.vertices, mesh.faces
+    m = f.shape[0]
+    G = gradient_operator(v, f)
+    normals = face_normals(v, f)
+    areas = face_areas(v, f)
+    phi = basis.evecs
+    grad_phi = (G @ phi).reshape(m, 3, -1)  # (m, 3, k)
+    grad_d = (G @ d).reshape(m, 3, -1)  # (m, 3, p)
+    rot = np.cross(normals[:, :, None], grad_d, axis=1)  # n x grad d, (m, 3, p)
+    # X_j(phi_b) on faces: (m, p, k)
+    xphi = np.einsum("tcp,tck->tpk", rot, grad_phi, optimize=True)
+    face_avg = sp.csr_matrix((np.full(3 * m, 1 / 3), (np.repeat(np.arange(m), 3), f.ravel())), shape=(m, v.shape[0]))
+    phi_face = face_avg @ phi  # (m, k)
+    ops = np.einsum("t,ta,tpb->pab", areas, phi_face, xphi, optimize=True)
+    return -ops if reversing else ops
+
+
+def _closed_form(A1, A2, masks, w_d):
+    """Row-separable minimiser: row i solves (w_d A1 A1^T + diag(mask_i)) c_i = w_d A1 A2_i."""
+    k2, k1 = masks.shape
+    gram = w_d * (A1 @ A1.T)
+    rhs = w_d * (A2 @ A1.T)  # (k2, k1)
+    C = np.empty((k2, k1))
+    for i in range(k2):
+        system = gram + np.diag(masks[i])
+        try:
+            C[i] = np.linalg.solve(system, rhs[i])
+        except np.linalg.LinAlgError:
+            C[i] = np.linalg.lstsq(system, rhs[i], rcond=None)[0]
+    return C
+
+
+def fmap_energy(fmap_12, A1, A2, *, masks, ops1=(), ops2=(), op_weights=(), descr_weight=1.0):
+    """Value and gradient of the energy of the module docstring.
+
+    Parameters
+    ----------
+    fmap_12 : (k2, k1) float array
+    A1 : (k1, p) float array
+    A2 : (k2, p) float array
+    masks : (k2, k1) float array
+        Sum of the diagonal (row-separable) penalties: ``w_l (l1_j - l2_i)^2 + w_r Gamma``.
+    ops1, ops2 : sequences of (q, k1, k1) and (q, k2, k2) arrays
+    op_weights : sequence of floats, one per pair of operator stacks
+    descr_weight : float
+
+    Returns
+    -------
+    energy : float
+    grad : (k2, k1) float array
+    """
+    C = fmap_12
+    r = C @ A1 - A2
+    energy = descr_weight * np.sum(r**2) + np.sum(masks * C**2)
+    grad = 2 * descr_weight * r @ A1.T + 2 * masks * C
+    for O1, O2, w in zip(ops1, ops2, op_weights):
+        if w == 0:
+            continue
+        res = np.einsum("ij,qjk->qik", C, O1) - np.einsum("qij,jk->qik", O2, C)
+        energy += w * np.sum(res**2)
+        grad += 2 * w * (np.einsum("qik,qjk->ij", res, O1) - np.einsum("qji,qjk->ik", O2, res))
+    return float(energy), grad
+
+
+def fit(
+    descr1,
+    descr2,
+    basis1: SpectralBasis,
+    basis2: SpectralBasis,
+    *,
+    descr_weight: float = 1.0,
+    lap_weight: float = 0.0,
+    resolvent_weight: float = 0.0,
+    descr_comm_weight: float = 0.0,
+    orient_weight: float = 0.0,
+    mesh1: Mesh | None = None,
+    mesh2: Mesh | None = None,
+    orientation: str = "preserving",
+    max_iter: int = 500,
+) -> np.ndarray:
+    """Fit ``fmap_12`` from descriptors (see the module docstring for the energy).
+
+    Parameters
+    ----------
+    descr1 : (n1, p) float array
+    descr2 : (n2, p) float array
+        The same descriptors computed on each shape, column for column.
+    basis1 : SpectralBasis
+        ``k1`` functions on shape 1.
+    basis2 : SpectralBasis
+        ``k2`` functions on shape 2.
+    descr_weight : float, default=1.0
+        Weight of ``||C A1 - A2||^2``.
+    lap_weight : float, default=0.0
+        Weight of the Laplacian commutativity ``||C L1 - L2 C||^2``.
+    resolvent_weight : float, default=0.0
+        Weight of the resolvent commutativity (Ren et al. 2019).
+    descr_comm_weight : float, default=0.0
+        Weight of descriptor commutativity (Nogneng & Ovsjanikov 2017).
+    orient_weight : float, default=0.0
+        Weight of orientation preservation (Ren et al. 2018); needs ``mesh1`` and ``mesh2``.
+    mesh1, mesh2 : Mesh, optional
+        The meshes of the bases, for ``orient_weight > 0``.
+    orientation : {'preserving', 'reversing'}, default='preserving'
+    max_iter : int, default=500
+        L-BFGS iterations when the energy is not row-separable.
+
+    Returns
+    -------
+    fmap_12 : (k2, k1) float array
+
+    Notes
+    -----
+    With the default weights this is the least-squares solution of ``C A1 = A2``; when the
+    descriptors are exact (``A2 = C_gt A1`` and ``A1`` of full row rank) it returns
+    ``C_gt`` to machine precision.
+
+    References
+    ----------
+    .. [1] Ovsjanikov et al., "Functional maps", ACM TOG 31(4), 2012. doi:10.1145/2185520.2185526
+    .. [2] Nogneng & Ovsjanikov, "Informative descriptor preservation via commutativity for
+       shape matching", CGF 36(2), 2017. doi:10.1111/cgf.13124
+    """
+    for name, b in (("basis1", basis1), ("basis2", basis2)):
+        if not isinstance(b, SpectralBasis):
+            raise TypeError(f"`{name}` must be a geofmap.spectral.SpectralBasis, got {type(b).__name__}")
+    d1 = _check_descr(descr1, basis1, "descr1")
+    d2 = _check_descr(descr2, basis2, "descr2")
+    if d1.shape[1] != d2.shape[1]:
+        raise ValueError(f"`descr1` and `descr2` must have the same number of columns, got {d1.shape} and {d2.shape}")
+    w_d = _check_weight(descr_weight, "descr_weight")
+    w_l = _check_weight(lap_weight, "lap_weight")
+    w_r = _check_weight(resolvent_weight, "resolvent_weight")
+    w_c = _check_weight(descr_comm_weight, "descr_comm_weight")
+    w_o = _check_weight(orient_weight, "orient_weight")
+    if orientation not in ("preserving", "reversing"):
+        raise ValueError(f"`orientation` must be 'preserving' or 'reversing', got {orientation!r}")
+    max_iter = check_positive_int(max_iter, "max_iter")
+    if w_o > 0 and (mesh1 is None or mesh2 is None):
+        raise ValueError("`orient_weight` > 0 needs `mesh1` and `mesh2`")
+    A1, A2 = basis1.project(d1), basis2.project(d2)
+    ev1, ev2 = basis1.evals, basis2.evals
+    masks = w_l * (ev2[:, None] - ev1[None, :]) ** 2
+    if w_r:
+        masks = masks + w_r * resolvent_mask(ev1, ev2)
+    if w_d == 0 and not masks.any() and w_c == 0 and w_o == 0:
+        raise ValueError("all weights are zero: the energy has no minimiser")
+    C = _closed_form(A1, A2, masks, w_d)
+    if w_c == 0 and w_o == 0:
+        return C
+    ops1, ops2, weights = [], [], []
+    if w_c:
+        ops1.append(multiplication_operators(d1, basis1))
+        ops2.append(multiplication_operators(d2, basis2))
+        weights.append(w_c)
+    if w_o:
+        rev = orientation == "reversing"
+        ops1.append(orientation_operators(d1, basis1, mesh1))
+        ops2.append(orientation_operators(d2, basis2, mesh2, reversing=rev))
+        weights.append(w_o)
+    shape = C.shape
+
+    def fun(x):
+        e, g = fmap_energy(x.reshape(shape), A1, A2, masks=masks, ops1=ops1, ops2=ops2, op_weights=weights,
+                           descr_weight=w_d)
+        return e, g.ravel()
+
+    res = minimize(fun, C.ravel(), jac=True, method="L-BFGS-B",
+                   options={"maxiter": max_iter, "maxcor": 20, "gtol": 1e-12, "ftol": 1e-15})
+    if not res.success and res.nit >= max_iter:
+        warnings.warn(f"fmap.fit: L-BFGS stopped after {res.nit} iterations ({res.message})", RuntimeWarning,
+                      stacklevel=2)
+    return res.x.reshape(shape)

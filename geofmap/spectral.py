@@ -1,0 +1,597 @@
+"""Laplace-Beltrami eigenbases and spectral descriptors.
+
+Conventions (tested in ``tests/test_spectral.py``):
+
+- ``L v = lambda M v`` with ``L`` positive semi-definite: eigenvalues are ``>= 0`` (up to
+  round-off) and **ascending**;
+- eigenvectors are **M-orthonormal**: ``evecs.T @ M @ evecs = I``;
+- the sign of each eigenvector is fixed so that its entry of largest magnitude is
+  positive (the first such entry when several tie);
+- the same inputs give bit-identical arrays on every call (a seeded start vector).
+
+Symbols: ``n`` vertices, ``k`` eigenpairs, ``p`` descriptor columns.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import warnings
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+import scipy.sparse.csgraph as csgraph
+from scipy.sparse.linalg import ArpackError, ArpackNoConvergence, LinearOperator, eigsh
+
+from geofmap._validation import check_array, check_choice, check_positive_int
+from geofmap.laplacian import LAPLACIANS, MASS_KINDS, laplacian_and_mass
+from geofmap.mesh import Mesh
+
+__all__ = [
+    "SpectralBasis",
+    "eigenpairs",
+    "laplacian_basis",
+    "hks",
+    "wks",
+    "hks_landmarks",
+    "wks_landmarks",
+    "normalize_descriptors",
+]
+
+#: Bumped whenever a change in the solver could change cached arrays.
+_CACHE_VERSION = "geofmap-basis-v1"
+#: Below this size (or for k close to n) the dense solver is both exact and fastest.
+_DENSE_MAX_N = 400
+
+
+def _freeze_sparse(M):
+    M = sp.csr_matrix(M, dtype=np.float64, copy=True)
+    for a in (M.data, M.indices, M.indptr):
+        a.flags.writeable = False
+    return M
+
+
+@dataclass(frozen=True, eq=False)
+class SpectralBasis:
+    """A truncated Laplace-Beltrami eigenbasis (frozen, read-only arrays).
+
+    Parameters
+    ----------
+    evals : (k,) float array
+        Ascending eigenvalues.
+    evecs : (n, k) float array
+        M-orthonormal eigenvectors, one per column.
+    mass : (n, n) sparse matrix
+        The mass matrix ``M`` the eigenvectors are orthonormal for.
+
+    Notes
+    -----
+    ``project(f)`` is the pseudo-inverse ``Phi^+ f = Phi^T M f``; ``reconstruct(c)`` is
+    ``Phi c``, so ``reconstruct(project(f))`` is the M-orthogonal projection of ``f`` on the
+    span of the basis.
+    """
+
+    evals: np.ndarray
+    evecs: np.ndarray
+    mass: sp.csr_matrix
+
+    def __post_init__(self):
+        evals = np.array(check_array(self.evals, "evals", ndim=1), copy=True)
+        evecs = np.array(check_array(self.evecs, "evecs", ndim=2), copy=True)
+        if evecs.shape[1] != evals.shape[0]:
+            raise ValueError(
+                f"`evecs` must have shape (n, {evals.shape[0]}) to match `evals`, got {evecs.shape}"
+            )
+        if not sp.issparse(self.mass):
+            raise TypeError(f"`mass` must be a scipy sparse matrix, got {type(self.mass).__name__}")
+        if self.mass.shape != (evecs.shape[0], evecs.shape[0]):
+            raise ValueError(f"`mass` must have shape ({evecs.shape[0]}, {evecs.shape[0]}), got {self.mass.shape}")
+        if evals.size > 1 and np.any(np.diff(evals) < -1e-12 * max(1.0, abs(evals).max())):
+            raise ValueError("`evals` must be ascending")
+        evals.flags.writeable = False
+        evecs.flags.writeable = False
+        object.__setattr__(self, "evals", evals)
+        object.__setattr__(self, "evecs", evecs)
+        object.__setattr__(self, "mass", _freeze_sparse(self.mass))
+
+    @property
+    def k(self) -> int:
+        """Number of basis functions."""
+        return self.evals.shape[0]
+
+    @property
+    def n_vertices(self) -> int:
+        """Number of vertices ``n``."""
+        return self.evecs.shape[0]
+
+    def project(self, values) -> np.ndarray:
+        """Spectral coefficients ``Phi^+ f = Phi^T M f``.
+
+        Parameters
+        ----------
+        values : (n,) or (n, p) float array
+
+        Returns
+        -------
+        coeffs : (k,) or (k, p) float array
+        """
+        f = check_array(values, "values", ndim=(1, 2))
+        if f.shape[0] != self.n_vertices:
+            raise ValueError(f"`values` must have {self.n_vertices} rows (one per vertex), got shape {f.shape}")
+        return self.evecs.T @ (self.mass @ f)
+
+    def reconstruct(self, coeffs) -> np.ndarray:
+        """Function values ``Phi c`` from spectral coefficients.
+
+        Parameters
+        ----------
+        coeffs : (k,) or (k, p) float array
+
+        Returns
+        -------
+        values : (n,) or (n, p) float array
+        """
+        c = check_array(coeffs, "coeffs", ndim=(1, 2))
+        if c.shape[0] != self.k:
+            raise ValueError(f"`coeffs` must have {self.k} rows (one per basis function), got shape {c.shape}")
+        return self.evecs @ c
+
+    def truncate(self, k: int) -> "SpectralBasis":
+        """The first ``k`` eigenpairs, as a new basis."""
+        k = check_positive_int(k, "k", maximum=self.k)
+        return replace(self, evals=self.evals[:k].copy(), evecs=self.evecs[:, :k].copy())
+
+    def __repr__(self) -> str:
+        return f"SpectralBasis(n={self.n_vertices}, k={self.k}, evals=[{self.evals[0]:.4g} .. {self.evals[-1]:.4g}])"
+
+
+def _is_diagonal(M) -> bool:
+    M = sp.coo_matrix(M)
+    return bool(np.all(M.row == M.col) or M.nnz == 0)
+
+
+def _fix_signs(evecs: np.ndarray) -> np.ndarray:
+    idx = np.abs(evecs).argmax(axis=0)
+    signs = np.sign(evecs[idx, np.arange(evecs.shape[1])])
+    signs[signs == 0] = 1.0
+    return evecs * signs
+
+
+class _ShiftedInverse:
+    """Factorisation of a sparse SPD matrix ``S``; ``solve(X)`` returns ``S^{-1} X``.
+
+    Uses a sparse Cholesky (``cholespy``, a pip wheel) when installed and SuperLU from
+    SciPy otherwise.
+    """
+
+    def __init__(self, S):
+        S = sp.csc_matrix(S)
+        self.n = S.shape[0]
+        self.backend = "superlu"
+        try:
+            import cholespy
+        except ImportError:
+            cholespy = None
+        if cholespy is not None:
+            coo = sp.coo_matrix(S)
+            self._chol = cholespy.CholeskySolverD(
+                self.n, coo.row.astype(np.int32), coo.col.astype(np.int32), coo.data.astype(np.float64),
+                cholespy.MatrixType.COO,
+            )
+            self.backend = "cholespy"
+        else:
+            from scipy.sparse.linalg import splu
+
+            self._lu = splu(S, permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True})
+
+    def solve(self, X):
+        X = np.asarray(X, dtype=np.float64)
+        if self.backend == "cholespy":
+            B = np.ascontiguousarray(X.reshape(self.n, -1))
+            out = np.empty_like(B)
+            self._chol.solve(B, out)
+            return out.reshape(X.shape)
+        return self._lu.solve(X)
+
+
+def _check_operators(L, M, k):
+    for name, A in (("L", L), ("M", M)):
+        if not sp.issparse(A):
+            raise TypeError(f"`{name}` must be a scipy sparse matrix, got {type(A).__name__}")
+        if A.ndim != 2 or A.shape[0] != A.shape[1]:
+            raise ValueError(f"`{name}` must be square (n, n), got shape {A.shape}")
+    if L.shape != M.shape:
+        raise ValueError(f"`L` and `M` must have the same shape, got {L.shape} and {M.shape}")
+    n = L.shape[0]
+    if n < 2:
+        raise ValueError(f"`L` must have at least 2 rows to hold an eigenbasis, got shape {L.shape}")
+    k = check_positive_int(k, "k", maximum=n - 1)
+    for name, A in (("L", L), ("M", M)):
+        if not np.all(np.isfinite(A.data)):
+            raise ValueError(f"`{name}` contains NaN or inf entries")
+    if np.any(M.diagonal() <= 0):
+        raise ValueError("`M` must have a positive diagonal (a mass matrix); got entries <= 0")
+    return n, k
+
+
+def eigenpairs(L, M, k: int, *, seed: int = 0, tol: float = 0.0):
+    """The ``k`` smallest eigenpairs of ``L v = lambda M v``.
+
+    Shift-invert Lanczos (ARPACK) on the symmetric standard form
+    ``M^{-1/2} L M^{-1/2}`` when ``M`` is diagonal (the generalised form otherwise), with
+    a sparse Cholesky factor of the shifted matrix as the inverse operator, a Krylov
+    size of about ``1.5 k`` and a seeded start vector. Small problems use a dense solver.
+
+    Parameters
+    ----------
+    L : (n, n) sparse matrix
+        Symmetric positive semi-definite.
+    M : (n, n) sparse matrix
+        Symmetric positive definite (diagonal for the fast path).
+    k : int
+        Number of eigenpairs, ``1 <= k <= n - 1``.
+    seed : int, default=0
+        Seed of ARPACK's start vector.
+    tol : float, default=0.0
+        ARPACK's relative tolerance (0 means machine precision).
+
+    Returns
+    -------
+    evals : (k,) float array
+        Ascending.
+    evecs : (n, k) float array
+        M-orthonormal, sign fixed (largest-magnitude entry positive).
+
+    Raises
+    ------
+    RuntimeError
+        If ARPACK does not converge; the message gives ``n``, ``k`` and the shift.
+
+    See Also
+    --------
+    scipy.sparse.linalg.eigsh, igl.eigs : libigl returns ``(U, S)``, descending.
+    """
+    n, k = _check_operators(L, M, k)
+    L = sp.csr_matrix(L, dtype=np.float64)
+    M = sp.csr_matrix(M, dtype=np.float64)
+    diag_mass = _is_diagonal(M)
+    if n <= _DENSE_MAX_N or k >= n - 2:
+        evals, evecs = sla.eigh(L.toarray(), M.toarray(), subset_by_index=[0, k - 1])
+    else:
+        rng = np.random.default_rng(seed)
+        v0 = rng.uniform(-1.0, 1.0, n)
+        ncv = min(n, max(2 * k + 1, 20) if k < 64 else int(1.5 * k) + 1)
+        scale = float(abs(L.diagonal()).mean() / M.diagonal().mean())
+        sigma = -1e-5 * scale
+        try:
+            if diag_mass:
+                d = M.diagonal()
+                s = 1.0 / np.sqrt(d)
+                A = sp.diags(s) @ L @ sp.diags(s)
+                A = (A + A.T) * 0.5
+                inv = _ShiftedInverse(A - sigma * sp.eye(n))
+                op = LinearOperator((n, n), matvec=inv.solve, matmat=inv.solve, dtype=np.float64)
+                mu, u = eigsh(op, k=k, which="LM", v0=v0, ncv=ncv, tol=tol)
+                evals = sigma + 1.0 / mu
+                evecs = u * s[:, None]
+            else:
+                inv = _ShiftedInverse(L - sigma * M)
+                op = LinearOperator((n, n), matvec=inv.solve, matmat=inv.solve, dtype=np.float64)
+                evals, evecs = eigsh(L, k=k, M=M, sigma=sigma, OPinv=op, which="LM", v0=v0, ncv=ncv, tol=tol)
+        except (ArpackNoConvergence, ArpackError) as err:
+            raise RuntimeError(
+                f"the eigensolver did not converge for n={n}, k={k}, shift={sigma:.3g}: {err}. "
+                "Check that L is positive semi-definite and M positive definite."
+            ) from err
+    order = np.argsort(evals, kind="stable")
+    evals = np.ascontiguousarray(evals[order])
+    evecs = np.ascontiguousarray(evecs[:, order])
+    return evals, _fix_signs(evecs)
+
+
+def _n_components(L) -> int:
+    return int(csgraph.connected_components(sp.csr_matrix(L) != 0, directed=False)[0])
+
+
+def _cache_key(mesh, k, laplacian, mass, seed) -> str:
+    h = hashlib.sha256()
+    h.update(_CACHE_VERSION.encode())
+    h.update(f"|{k}|{laplacian}|{mass}|{seed}|{mesh.vertices.shape}|{mesh.faces.shape}|".encode())
+    h.update(np.ascontiguousarray(mesh.vertices, dtype="<f8").tobytes())
+    h.update(np.ascontiguousarray(mesh.faces, dtype="<i8").tobytes())
+    return h.hexdigest()
+
+
+def _load_cached(path: Path, key: str, n: int, k: int):
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if str(z["key"]) != key:
+                return None
+            evals, evecs = z["evals"], z["evecs"]
+            mass = sp.csr_matrix((z["mass_data"], z["mass_indices"], z["mass_indptr"]), shape=(n, n))
+    except (OSError, KeyError, ValueError) as err:
+        warnings.warn(f"ignoring unreadable cache file {path} ({err}); recomputing", RuntimeWarning, stacklevel=3)
+        return None
+    if evals.shape != (k,) or evecs.shape != (n, k):
+        warnings.warn(f"ignoring cache file {path} with unexpected shapes; recomputing", RuntimeWarning, stacklevel=3)
+        return None
+    return SpectralBasis(evals, evecs, mass)
+
+
+def _save_cached(path: Path, key: str, basis: SpectralBasis) -> None:
+    from geofmap.io import atomic_write
+
+    M = basis.mass
+    atomic_write(
+        path,
+        lambda fh: np.savez(
+            fh, key=np.array(key), evals=basis.evals, evecs=basis.evecs,
+            mass_data=M.data, mass_indices=M.indices, mass_indptr=M.indptr,
+        ),
+    )
+
+
+def laplacian_basis(
+    mesh: Mesh,
+    k: int,
+    *,
+    laplacian: str = "cotan",
+    mass: str = "lumped",
+    seed: int = 0,
+    cache_dir=None,
+) -> SpectralBasis:
+    """The first ``k`` Laplace-Beltrami eigenpairs of a mesh or point cloud.
+
+    Parameters
+    ----------
+    mesh : Mesh
+    k : int
+        Number of eigenpairs, ``1 <= k < mesh.n_vertices``.
+    laplacian : {'cotan', 'robust'}, default='cotan'
+        ``'robust'``: the intrinsic-Delaunay Laplacian of Sharp & Crane (2020), the one the
+        Attaiki & Ovsjanikov paper uses; the only choice for point clouds.
+    mass : {'lumped', 'full'}, default='lumped'
+    seed : int, default=0
+        Seed of the eigensolver's start vector.
+    cache_dir : str or os.PathLike, optional
+        When given, the basis is stored in ``cache_dir`` as an ``.npz`` (no pickle, written
+        atomically) keyed by a SHA-256 of the vertices, faces and every argument, and
+        reused on the next call with the same inputs.
+
+    Returns
+    -------
+    basis : SpectralBasis
+
+    Warns
+    -----
+    UserWarning
+        If the mesh has several connected components (the zero eigenvalue is then
+        repeated and the basis mixes the components).
+
+    Examples
+    --------
+    >>> from geofmap.shapes import icosphere
+    >>> basis = laplacian_basis(icosphere(2), 4)
+    >>> basis.evals.round(2)
+    array([0.  , 1.99, 1.99, 1.99])
+    """
+    if not isinstance(mesh, Mesh):
+        raise TypeError(f"`mesh` must be a geofmap.Mesh, got {type(mesh).__name__}")
+    check_choice(laplacian, "laplacian", LAPLACIANS)
+    check_choice(mass, "mass", MASS_KINDS)
+    k = check_positive_int(k, "k", maximum=mesh.n_vertices - 1)
+    path = key = None
+    if cache_dir is not None:
+        key = _cache_key(mesh, k, laplacian, mass, seed)
+        path = Path(cache_dir) / f"basis-{key[:40]}.npz"
+        if path.is_file():
+            cached = _load_cached(path, key, mesh.n_vertices, k)
+            if cached is not None:
+                return cached
+    L, M = laplacian_and_mass(mesh, laplacian=laplacian, mass=mass)
+    n_comp = _n_components(L)
+    if n_comp > 1:
+        warnings.warn(
+            f"`mesh` has {n_comp} connected components: the eigenvalue 0 is repeated {n_comp} times "
+            "and the basis mixes the components", UserWarning, stacklevel=2,
+        )
+    evals, evecs = eigenpairs(L, M, k, seed=seed)
+    basis = SpectralBasis(evals, evecs, M)
+    if path is not None:
+        _save_cached(path, key, basis)
+    return basis
+
+
+def _check_basis(basis):
+    if not isinstance(basis, SpectralBasis):
+        raise TypeError(f"`basis` must be a geofmap.spectral.SpectralBasis, got {type(basis).__name__}")
+
+
+def _positive_evals(basis):
+    """Indices of the eigenvalues treated as non-zero (relative threshold)."""
+    ev = basis.evals
+    keep = ev > 1e-8 * max(abs(ev).max(), 1e-300)
+    if keep.sum() < 2:
+        raise ValueError("`basis` needs at least two non-zero eigenvalues for automatic scales; use a larger k")
+    return np.flatnonzero(keep)
+
+
+def _check_scales(values, name):
+    v = check_array(values, name, ndim=1)
+    if v.size == 0:
+        raise ValueError(f"`{name}` must not be empty")
+    return v
+
+
+def hks(basis: SpectralBasis, times=None, *, n_times: int = 16) -> np.ndarray:
+    """Heat kernel signature (Sun, Ovsjanikov & Guibas 2009).
+
+    ``HKS(x, t) = sum_i exp(-t lambda_i) phi_i(x)^2``.
+
+    Parameters
+    ----------
+    basis : SpectralBasis
+    times : (p,) float array, optional
+        Diffusion times. By default ``n_times`` log-spaced times in
+        ``[4 ln 10 / lambda_max, 4 ln 10 / lambda_min]`` (``lambda_min``: the first
+        non-zero eigenvalue), the choice of the original paper.
+    n_times : int, default=16
+
+    Returns
+    -------
+    descr : (n, p) float array
+
+    References
+    ----------
+    .. [1] Sun, Ovsjanikov & Guibas, "A concise and provably informative multi-scale
+       signature based on heat diffusion", SGP 2009. doi:10.1111/j.1467-8659.2009.01515.x
+    """
+    _check_basis(basis)
+    if times is None:
+        n_times = check_positive_int(n_times, "n_times")
+        ev = basis.evals[_positive_evals(basis)]
+        times = np.geomspace(4 * np.log(10) / ev[-1], 4 * np.log(10) / ev[0], n_times)
+    times = _check_scales(times, "times")
+    if np.any(times <= 0):
+        raise ValueError(f"`times` must be > 0, got min {times.min()}")
+    coefs = np.exp(-np.outer(np.clip(basis.evals, 0, None), times))  # (k, p)
+    return (basis.evecs**2) @ coefs
+
+
+def hks_landmarks(basis: SpectralBasis, landmarks, times=None, *, n_times: int = 16) -> np.ndarray:
+    """Heat kernel maps centred at landmarks: ``sum_i exp(-t lambda_i) phi_i(x) phi_i(l)``.
+
+    Parameters
+    ----------
+    basis : SpectralBasis
+    landmarks : (q,) int array
+        Vertex indices.
+    times : (p,) float array, optional
+        As in :func:`hks`.
+    n_times : int, default=16
+
+    Returns
+    -------
+    descr : (n, q * p) float array
+        Column ``j * p + t`` is landmark ``j`` at time ``t``.
+    """
+    _check_basis(basis)
+    lm = _check_landmarks(landmarks, basis.n_vertices)
+    if times is None:
+        n_times = check_positive_int(n_times, "n_times")
+        ev = basis.evals[_positive_evals(basis)]
+        times = np.geomspace(4 * np.log(10) / ev[-1], 4 * np.log(10) / ev[0], n_times)
+    times = _check_scales(times, "times")
+    if np.any(times <= 0):
+        raise ValueError(f"`times` must be > 0, got min {times.min()}")
+    coefs = np.exp(-np.outer(np.clip(basis.evals, 0, None), times))  # (k, p)
+    return _landmark_descr(basis, lm, coefs)
+
+
+def _check_landmarks(landmarks, n):
+    from geofmap._validation import check_p2p
+
+    lm = check_p2p(landmarks, n, name="landmarks")
+    if lm.size == 0:
+        raise ValueError("`landmarks` must hold at least one vertex index")
+    return lm
+
+
+def _landmark_descr(basis, lm, coefs):
+    phi_l = basis.evecs[lm]  # (q, k)
+    # (n, k) x (k, q, p): weight each eigenfunction by phi_i(l) * coef_i(t)
+    w = phi_l.T[:, :, None] * coefs[:, None, :]  # (k, q, p)
+    return basis.evecs @ w.reshape(basis.k, -1)
+
+
+def _wks_weights(basis, energies, n_energies, sigma):
+    idx = _positive_evals(basis)
+    log_ev = np.log(basis.evals[idx])
+    if energies is None:
+        n_energies = check_positive_int(n_energies, "n_energies")
+        e_min, e_max = log_ev[0], log_ev[-1]
+        if sigma is None:
+            sigma = 7.0 * (e_max - e_min) / n_energies
+        energies = np.linspace(e_min + 2 * sigma, e_max - 2 * sigma, n_energies)
+    energies = _check_scales(energies, "energies")
+    if sigma is None:
+        span = energies.max() - energies.min()
+        sigma = 7.0 * span / max(energies.size, 1) if span > 0 else 1.0
+    sigma = float(sigma)
+    if not np.isfinite(sigma) or sigma <= 0:
+        raise ValueError(f"`sigma` must be a finite float > 0, got {sigma}")
+    g = np.exp(-((energies[None, :] - log_ev[:, None]) ** 2) / (2 * sigma**2))  # (k', p)
+    g = g / g.sum(axis=0, keepdims=True)
+    coefs = np.zeros((basis.k, energies.size))
+    coefs[idx] = g
+    return coefs
+
+
+def wks(basis: SpectralBasis, energies=None, *, n_energies: int = 100, sigma: float | None = None) -> np.ndarray:
+    """Wave kernel signature (Aubry, Schlickewei & Cremers 2011).
+
+    ``WKS(x, e) = sum_i phi_i(x)^2 g_i(e) / sum_i g_i(e)``, with
+    ``g_i(e) = exp(-(e - log lambda_i)^2 / (2 sigma^2))`` over the non-zero eigenvalues.
+
+    Parameters
+    ----------
+    basis : SpectralBasis
+    energies : (p,) float array, optional
+        Log-energies. By default ``n_energies`` values evenly spaced in
+        ``[log lambda_min + 2 sigma, log lambda_max - 2 sigma]``.
+    n_energies : int, default=100
+    sigma : float, optional
+        Gaussian width; by default ``7 (log lambda_max - log lambda_min) / n_energies``.
+
+    Returns
+    -------
+    descr : (n, p) float array
+
+    References
+    ----------
+    .. [1] Aubry, Schlickewei & Cremers, "The wave kernel signature: A quantum mechanical
+       approach to shape analysis", ICCV Workshops 2011. doi:10.1109/ICCVW.2011.6130444
+    """
+    _check_basis(basis)
+    coefs = _wks_weights(basis, energies, n_energies, sigma)
+    return (basis.evecs**2) @ coefs
+
+
+def wks_landmarks(basis: SpectralBasis, landmarks, energies=None, *, n_energies: int = 100,
+                  sigma: float | None = None) -> np.ndarray:
+    """Wave kernel maps centred at landmarks (the landmark variant of :func:`wks`).
+
+    Returns
+    -------
+    descr : (n, q * p) float array
+        Column ``j * p + e`` is landmark ``j`` at energy ``e``.
+    """
+    _check_basis(basis)
+    lm = _check_landmarks(landmarks, basis.n_vertices)
+    coefs = _wks_weights(basis, energies, n_energies, sigma)
+    return _landmark_descr(basis, lm, coefs)
+
+
+def normalize_descriptors(descr, basis: SpectralBasis) -> np.ndarray:
+    """Scale every descriptor column to unit M-norm (``f^T M f = 1``).
+
+    Parameters
+    ----------
+    descr : (n, p) float array
+    basis : SpectralBasis
+        Supplies the mass matrix.
+
+    Returns
+    -------
+    descr : (n, p) float array
+    """
+    _check_basis(basis)
+    d = check_array(descr, "descr", ndim=2)
+    if d.shape[0] != basis.n_vertices:
+        raise ValueError(f"`descr` must have {basis.n_vertices} rows, got shape {d.shape}")
+    norms = np.sqrt(np.einsum("ij,ij->j", d, basis.mass @ d))
+    if np.any(norms == 0):
+        raise ValueError(f"`descr` has {int((norms == 0).sum())} all-zero column(s), which cannot be normalised")
+    return d / norms
