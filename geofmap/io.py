@@ -95,6 +95,22 @@ def _obj_text(mesh: Mesh) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _ply_bytes(mesh: Mesh) -> bytes:
+    """Binary little-endian PLY with float64 vertices and int32 triangle lists."""
+    header = ["ply", "format binary_little_endian 1.0", f"element vertex {mesh.n_vertices}",
+              "property double x", "property double y", "property double z"]
+    if not mesh.is_point_cloud:
+        header += [f"element face {mesh.n_faces}", "property list uchar int vertex_indices"]
+    header.append("end_header")
+    body = np.ascontiguousarray(mesh.vertices, dtype="<f8").tobytes()
+    if not mesh.is_point_cloud:
+        faces = np.zeros(mesh.n_faces, dtype=[("n", "u1"), ("idx", "<i4", (3,))])
+        faces["n"] = 3
+        faces["idx"] = mesh.faces
+        body += faces.tobytes()
+    return ("\n".join(header) + "\n").encode("ascii") + body
+
+
 def save_mesh(mesh: Mesh, path) -> Path:
     """Write ``mesh`` to ``path`` (OFF, OBJ or PLY by suffix), atomically.
 
@@ -121,10 +137,5 @@ def save_mesh(mesh: Mesh, path) -> Path:
     elif suffix == ".obj":
         data = _obj_text(mesh).encode()
     else:
-        trimesh = _trimesh()
-        if mesh.is_point_cloud:
-            obj = trimesh.PointCloud(np.asarray(mesh.vertices))
-        else:
-            obj = trimesh.Trimesh(np.asarray(mesh.vertices), np.asarray(mesh.faces), process=False)
-        data = obj.export(file_type="ply", encoding="binary")
+        data = _ply_bytes(mesh)
     return atomic_write(path, lambda fh: fh.write(data))

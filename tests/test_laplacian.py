@@ -1,0 +1,128 @@
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from geofmap import Mesh
+from geofmap.laplacian import (
+    cotan_laplacian,
+    gradient_operator,
+    laplacian_and_mass,
+    mass_matrix,
+    robust_laplacian,
+)
+from geofmap.mesh import face_areas
+
+TRI = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0]])
+
+
+def test_single_triangle_by_hand():
+    # right angle at vertex 0, 45 degrees at 1 and 2: cot = 0, 1, 1
+    L = cotan_laplacian(TRI, [[0, 1, 2]]).toarray()
+    expected = np.array([[1.0, -0.5, -0.5], [-0.5, 0.5, 0.0], [-0.5, 0.0, 0.5]])
+    np.testing.assert_allclose(L, expected, atol=1e-15)
+    np.testing.assert_allclose(mass_matrix(TRI, [[0, 1, 2]]).toarray(), np.eye(3) / 6, atol=1e-15)
+    full = mass_matrix(TRI, [[0, 1, 2]], kind="full").toarray()
+    np.testing.assert_allclose(full, (np.ones((3, 3)) + np.eye(3)) / 24, atol=1e-15)
+
+
+@pytest.mark.parametrize("which", ["faust_mesh", "tosca_mesh", "bumpy"])
+def test_equal_to_libigl(which, request):
+    igl = pytest.importorskip("igl")
+    m = request.getfixturevalue(which)
+    L = cotan_laplacian(m.vertices, m.faces)
+    # libigl's cotmatrix is negative semi-definite: ours is its negation
+    assert abs(L + igl.cotmatrix(m.vertices, m.faces)).max() < 1e-10
+    M = mass_matrix(m.vertices, m.faces)
+    assert abs(M - igl.massmatrix(m.vertices, m.faces, igl.MASSMATRIX_TYPE_BARYCENTRIC)).max() < 1e-10
+    Mf = mass_matrix(m.vertices, m.faces, kind="full")
+    assert abs(Mf - igl.massmatrix(m.vertices, m.faces, igl.MASSMATRIX_TYPE_FULL)).max() < 1e-10
+
+
+def test_properties(bumpy, rng):
+    L = cotan_laplacian(bumpy.vertices, bumpy.faces)
+    n = bumpy.n_vertices
+    assert isinstance(L, sp.csr_matrix) and L.shape == (n, n)
+    assert abs(L - L.T).max() < 1e-14  # symmetric by construction, up to summation order
+    np.testing.assert_allclose(L @ np.ones(n), 0, atol=1e-12)
+    x = rng.standard_normal((n, 5))
+    assert np.all(np.einsum("ij,ij->j", x, L @ x) > 0)  # PSD, and definite off the constants
+    for kind in ("lumped", "full"):
+        M = mass_matrix(bumpy.vertices, bumpy.faces, kind=kind)
+        assert M.sum() == pytest.approx(bumpy.area, rel=1e-12)
+        assert abs(M - M.T).max() == 0
+    # the Dirichlet energy of a linear function x -> a.x is |a|^2 times the area on a plane
+    grid = np.stack(np.meshgrid(np.linspace(0, 1, 6), np.linspace(0, 1, 6)), -1).reshape(-1, 2)
+    from scipy.spatial import Delaunay
+
+    tri = Delaunay(grid).simplices
+    V = np.hstack([grid, np.zeros((36, 1))])
+    Lp = cotan_laplacian(V, tri)
+    a = np.array([0.3, -1.2, 0.0])
+    f = V @ a
+    assert f @ Lp @ f == pytest.approx(np.dot(a, a) * 1.0, rel=1e-12)
+
+
+def test_gradient_operator_reproduces_laplacian(bumpy):
+    G = gradient_operator(bumpy.vertices, bumpy.faces)
+    areas = np.repeat(face_areas(bumpy.vertices, bumpy.faces), 3)
+    L = cotan_laplacian(bumpy.vertices, bumpy.faces)
+    assert abs(G.T @ sp.diags(areas) @ G - L).max() < 1e-12
+    # exact on linear functions
+    a = np.array([0.5, -2.0, 1.0])
+    g = (G @ (bumpy.vertices @ a)).reshape(-1, 3)
+    from geofmap.mesh import face_normals
+
+    nrm = face_normals(bumpy.vertices, bumpy.faces)
+    tangential = a - (nrm @ a)[:, None] * nrm
+    np.testing.assert_allclose(g, tangential, atol=1e-12)
+
+
+def test_gradient_matches_libigl(bumpy):
+    igl = pytest.importorskip("igl")
+    G = gradient_operator(bumpy.vertices, bumpy.faces)
+    Gi = igl.grad(bumpy.vertices, bumpy.faces)  # rows ordered [x of all faces; y ...; z ...]
+    m = bumpy.n_faces
+    order = np.arange(3 * m).reshape(3, m).T.ravel()
+    assert abs(G - Gi[order]).max() < 1e-10
+
+
+def test_robust_laplacian_mesh_and_cloud(bumpy, sphere642):
+    pytest.importorskip("robust_laplacian")
+    L, M = robust_laplacian(bumpy.vertices, bumpy.faces)
+    n = bumpy.n_vertices
+    np.testing.assert_allclose(L @ np.ones(n), 0, atol=1e-10)
+    assert abs(L - L.T).max() < 1e-12
+    assert M.sum() == pytest.approx(bumpy.area, rel=1e-3)  # mollification changes the area slightly
+    # on a Delaunay mesh (the icosphere) no edge flips: equal to cotan up to the mollification
+    Ls, _ = robust_laplacian(sphere642.vertices, sphere642.faces)
+    Lc = cotan_laplacian(sphere642.vertices, sphere642.faces)
+    assert abs(Ls - Lc).max() / abs(Lc).max() < 1e-3
+    Lp, Mp = robust_laplacian(bumpy.vertices)
+    np.testing.assert_allclose(Lp @ np.ones(n), 0, atol=1e-10)
+    assert Mp.sum() == pytest.approx(bumpy.area, rel=0.1)  # point-cloud area estimate
+
+
+def test_laplacian_and_mass_dispatch(bumpy):
+    L, M = laplacian_and_mass(bumpy)
+    assert abs(L - cotan_laplacian(bumpy.vertices, bumpy.faces)).max() == 0
+    with pytest.raises(ValueError, match="point cloud.*robust"):
+        laplacian_and_mass(Mesh(bumpy.vertices))
+    with pytest.raises(ValueError, match="mass.*lumped"):
+        laplacian_and_mass(bumpy, laplacian="robust", mass="full")
+    with pytest.raises(ValueError, match="laplacian.*'cotan', 'robust'"):
+        laplacian_and_mass(bumpy, laplacian="uniform")
+    with pytest.raises(TypeError, match="mesh"):
+        laplacian_and_mass(bumpy.vertices)
+
+
+def test_bad_input():
+    with pytest.raises(ValueError, match="kind.*'lumped', 'full'"):
+        mass_matrix(TRI, [[0, 1, 2]], kind="voronoi")
+    with pytest.raises(ValueError, match="faces.*empty"):
+        cotan_laplacian(TRI, np.zeros((0, 3), int))
+    with pytest.raises(ValueError, match=r"faces.*\[0, 3\)"):
+        cotan_laplacian(TRI, [[0, 1, 5]])
+    with pytest.raises(ValueError, match="vertices.*NaN"):
+        mass_matrix(np.array([[np.nan, 0, 0], [1, 0, 0], [0, 1, 0]]), [[0, 1, 2]])
+    with pytest.raises(ValueError, match="mollify_factor"):
+        robust_laplacian(TRI, [[0, 1, 2]], mollify_factor=-1.0)

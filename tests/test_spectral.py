@@ -1,0 +1,318 @@
+import warnings
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+import scipy.sparse as sp
+
+from geofmap import Mesh, spectral
+from geofmap.laplacian import cotan_laplacian, mass_matrix
+from geofmap.shapes import bumpy_shape, icosphere
+from geofmap.spectral import SpectralBasis, eigenpairs, laplacian_basis
+
+
+def _dense(mesh, k, kind="lumped"):
+    L = cotan_laplacian(mesh.vertices, mesh.faces).toarray()
+    M = mass_matrix(mesh.vertices, mesh.faces, kind=kind).toarray()
+    return sla.eigh(L, M, subset_by_index=[0, k - 1])
+
+
+def _assert_same_subspaces(evals, evecs, ref_vals, ref_vecs, M, rel_gap=1e-6):
+    """Compare eigenvectors up to sign (and rotation inside repeated eigenvalues)."""
+    k = evals.size
+    scale = ref_vals.max()
+    start = 0
+    while start < k:
+        stop = start + 1
+        while stop < k and ref_vals[stop] - ref_vals[stop - 1] < rel_gap * scale:
+            stop += 1
+        if stop == k and start > 0:
+            break  # the last cluster may continue past k: skip it
+        overlap = ref_vecs[:, start:stop].T @ M @ evecs[:, start:stop]
+        sv = np.linalg.svd(overlap, compute_uv=False)
+        np.testing.assert_allclose(sv, 1.0, atol=1e-6)
+        start = stop
+
+
+@pytest.fixture(scope="module")
+def bumpy2562():
+    return bumpy_shape(4)
+
+
+@pytest.mark.parametrize("kind", ["lumped", "full"])
+def test_matches_dense_solver(bumpy2562, kind):
+    k = 40
+    basis = laplacian_basis(bumpy2562, k, mass=kind)
+    ref_vals, ref_vecs = _dense(bumpy2562, k, kind)
+    # eigenvalues to 1e-8 relative to the largest one (the issue's criterion)
+    assert np.max(np.abs(basis.evals - ref_vals)) / ref_vals.max() < 1e-8
+    M = basis.mass.toarray()
+    _assert_same_subspaces(basis.evals, basis.evecs, ref_vals, ref_vecs, M)
+
+
+def test_conventions(bumpy):
+    basis = laplacian_basis(bumpy, 30)
+    ev, phi, M = basis.evals, basis.evecs, basis.mass
+    assert np.all(np.diff(ev) >= 0)
+    assert abs(ev[0]) < 1e-10 * ev[-1] and ev[1] > 0
+    np.testing.assert_allclose(phi.T @ (M @ phi), np.eye(30), atol=1e-10)
+    # the largest-magnitude entry of each eigenvector is positive
+    idx = np.abs(phi).argmax(axis=0)
+    assert np.all(phi[idx, np.arange(30)] > 0)
+    # the first eigenvector is constant, 1 / sqrt(area)
+    np.testing.assert_allclose(phi[:, 0], 1 / np.sqrt(bumpy.area), rtol=1e-8)
+    L = cotan_laplacian(bumpy.vertices, bumpy.faces)
+    np.testing.assert_allclose(L @ phi, (M @ phi) * ev, atol=1e-8 * ev[-1])
+
+
+def test_deterministic_and_bit_identical(bumpy):
+    a = laplacian_basis(bumpy, 20)
+    b = laplacian_basis(bumpy, 20)
+    np.testing.assert_array_equal(a.evals, b.evals)
+    np.testing.assert_array_equal(a.evecs, b.evecs)
+
+
+def test_sphere_spectrum_approaches_l_l_plus_1():
+    basis = laplacian_basis(icosphere(4), 16)
+    expected = np.concatenate([[l * (l + 1)] * (2 * l + 1) for l in range(4)])[:16].astype(float)
+    assert abs(basis.evals[0]) < 1e-10
+    # 2562 vertices: 0.43% measured on the first 16; 1e-2 leaves margin
+    np.testing.assert_allclose(basis.evals[1:], expected[1:], rtol=1e-2)
+
+
+def test_permutation_and_rigid_motion_invariance(exact_pair):
+    mesh1, mesh2, p2p_21 = exact_pair
+    b1, b2 = laplacian_basis(mesh1, 25), laplacian_basis(mesh2, 25)
+    np.testing.assert_allclose(b2.evals, b1.evals, rtol=1e-9, atol=1e-12)
+    # on non-repeated eigenvalues, the deterministic sign makes evecs equal after permuting
+    gaps = np.diff(b1.evals)
+    simple = [i for i in range(1, 24) if gaps[i - 1] > 1e-3 * b1.evals[-1] and gaps[i] > 1e-3 * b1.evals[-1]]
+    assert simple
+    np.testing.assert_allclose(b2.evecs[:, simple], b1.evecs[p2p_21][:, simple], atol=1e-7)
+
+
+def test_small_mesh_uses_dense_path_consistently():
+    m = icosphere(2)  # 162 vertices: dense solver
+    basis = laplacian_basis(m, 161)
+    ref, _ = _dense(m, 161)
+    np.testing.assert_allclose(basis.evals, ref, rtol=1e-9, atol=1e-9)
+
+
+def test_sparse_path_equals_dense_path():
+    m = icosphere(3)  # 642 vertices, above the dense threshold
+    L = cotan_laplacian(m.vertices, m.faces)
+    M = mass_matrix(m.vertices, m.faces)
+    ev, vec = eigenpairs(L, M, 30)
+    ref, refvec = sla.eigh(L.toarray(), M.toarray(), subset_by_index=[0, 29])
+    np.testing.assert_allclose(ev, ref, atol=1e-9 * ref.max())
+
+
+def test_disconnected_mesh_warns():
+    a, b = icosphere(2), icosphere(2)
+    v = np.vstack([a.vertices, b.vertices + 5.0])
+    f = np.vstack([a.faces, b.faces + a.n_vertices])
+    with pytest.warns(UserWarning, match="2 connected components"):
+        basis = laplacian_basis(Mesh(v, f), 5)
+    assert np.sum(basis.evals < 1e-8) == 2
+
+
+def test_point_cloud_basis_with_robust_laplacian():
+    pytest.importorskip("robust_laplacian")
+    m = icosphere(3)
+    cloud = Mesh(m.vertices)
+    basis = laplacian_basis(cloud, 10, laplacian="robust")
+    # a point-cloud Laplacian of the unit sphere: l(l+1) within a few percent
+    np.testing.assert_allclose(basis.evals[1:4], 2.0, rtol=0.05)
+    with pytest.raises(ValueError, match="point cloud"):
+        laplacian_basis(cloud, 10)
+
+
+def test_cache_round_trip(tmp_path, bumpy, monkeypatch):
+    a = laplacian_basis(bumpy, 12, cache_dir=tmp_path)
+    files = list(tmp_path.iterdir())
+    assert len(files) == 1 and files[0].suffix == ".npz"
+    with np.load(files[0], allow_pickle=False) as z:  # readable without pickle
+        assert "evecs" in z
+    monkeypatch.setattr(spectral, "eigenpairs", lambda *a, **k: pytest.fail("cache was not used"))
+    b = laplacian_basis(bumpy, 12, cache_dir=tmp_path)
+    np.testing.assert_array_equal(a.evals, b.evals)
+    np.testing.assert_array_equal(a.evecs, b.evecs)
+    assert abs(a.mass - b.mass).max() == 0
+    monkeypatch.undo()
+    # another k, laplacian or mesh is another entry
+    laplacian_basis(bumpy, 13, cache_dir=tmp_path)
+    assert len(list(tmp_path.iterdir())) == 2
+
+
+def test_corrupt_cache_is_recomputed(tmp_path, bumpy):
+    a = laplacian_basis(bumpy, 8, cache_dir=tmp_path)
+    (path,) = tmp_path.iterdir()
+    path.write_bytes(b"not an npz")
+    with pytest.warns(RuntimeWarning, match="unreadable cache"):
+        b = laplacian_basis(bumpy, 8, cache_dir=tmp_path)
+    np.testing.assert_array_equal(a.evecs, b.evecs)
+    c = laplacian_basis(bumpy, 8, cache_dir=tmp_path)  # rewritten atomically, readable again
+    np.testing.assert_array_equal(a.evecs, c.evecs)
+    assert [p.name for p in tmp_path.iterdir()] == [path.name]
+
+
+def test_spectral_basis_is_frozen_and_read_only(bumpy):
+    basis = laplacian_basis(bumpy, 10)
+    with pytest.raises(ValueError):
+        basis.evecs[0, 0] = 1.0
+    with pytest.raises(ValueError):
+        basis.evals[0] = 1.0
+    with pytest.raises(ValueError):
+        basis.mass.data[0] = 1.0
+    with pytest.raises(AttributeError):
+        basis.evals = np.zeros(10)
+
+
+def test_project_reconstruct_truncate(bumpy, rng):
+    basis = laplacian_basis(bumpy, 20)
+    c = rng.standard_normal((20, 3))
+    np.testing.assert_allclose(basis.project(basis.reconstruct(c)), c, atol=1e-10)
+    f = rng.standard_normal(bumpy.n_vertices)
+    proj = basis.reconstruct(basis.project(f))
+    # M-orthogonal projection: the residual is M-orthogonal to the basis
+    np.testing.assert_allclose(basis.project(f - proj), 0, atol=1e-10)
+    t = basis.truncate(5)
+    assert t.k == 5 and t.n_vertices == bumpy.n_vertices
+    np.testing.assert_array_equal(t.evecs, basis.evecs[:, :5])
+    with pytest.raises(ValueError, match="k must be <= 20|`k` must be <= 20"):
+        basis.truncate(21)
+    with pytest.raises(ValueError, match="values.*642 rows"):
+        basis.project(np.zeros(5))
+    with pytest.raises(ValueError, match="coeffs.*20 rows"):
+        basis.reconstruct(np.zeros(5))
+
+
+def test_spectral_basis_validation(bumpy):
+    M = mass_matrix(bumpy.vertices, bumpy.faces)
+    n = bumpy.n_vertices
+    with pytest.raises(ValueError, match="evecs.*match"):
+        SpectralBasis(np.zeros(3), np.zeros((n, 4)), M)
+    with pytest.raises(TypeError, match="mass.*sparse"):
+        SpectralBasis(np.zeros(3), np.zeros((n, 3)), np.eye(n))
+    with pytest.raises(ValueError, match="mass.*shape"):
+        SpectralBasis(np.zeros(3), np.zeros((n - 1, 3)), M)
+    with pytest.raises(ValueError, match="ascending"):
+        SpectralBasis(np.array([0.0, 2, 1]), np.zeros((n, 3)), M)
+
+
+def test_eigenpairs_bad_input(bumpy):
+    L = cotan_laplacian(bumpy.vertices, bumpy.faces)
+    M = mass_matrix(bumpy.vertices, bumpy.faces)
+    n = bumpy.n_vertices
+    with pytest.raises(TypeError, match="`L` must be a scipy sparse"):
+        eigenpairs(L.toarray(), M, 3)
+    with pytest.raises(ValueError, match="`L` and `M` must have the same shape"):
+        eigenpairs(L, M[:-1, :-1], 3)
+    with pytest.raises(ValueError, match="`M` must be square"):
+        eigenpairs(L, M[:-1], 3)
+    with pytest.raises(ValueError, match=f"`k` must be <= {n - 1}"):
+        eigenpairs(L, M, n)
+    with pytest.raises(ValueError, match="`k` must be >= 1"):
+        eigenpairs(L, M, 0)
+    with pytest.raises(TypeError, match="`k` must be an integer"):
+        eigenpairs(L, M, 2.5)
+    bad = L.copy()
+    bad.data[0] = np.nan
+    with pytest.raises(ValueError, match="`L` contains NaN"):
+        eigenpairs(bad, M, 3)
+    with pytest.raises(ValueError, match="`M` must have a positive diagonal"):
+        eigenpairs(L, sp.csr_matrix((n, n)), 3)
+    with pytest.raises(ValueError, match=f"`k` must be <= {n - 1}"):
+        laplacian_basis(bumpy, n)
+    with pytest.raises(TypeError, match="mesh"):
+        laplacian_basis(bumpy.vertices, 3)
+    with pytest.raises(ValueError, match="mass.*'lumped', 'full'"):
+        laplacian_basis(bumpy, 3, mass="voronoi")
+
+
+# ---- descriptors -------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def basis30():
+    return laplacian_basis(bumpy_shape(3), 30)
+
+
+def test_hks_against_loop(basis30):
+    times = np.array([0.01, 0.1, 1.0])
+    got = spectral.hks(basis30, times)
+    ref = np.zeros((basis30.n_vertices, 3))
+    for i in range(basis30.k):
+        for j, t in enumerate(times):
+            ref[:, j] += np.exp(-t * max(basis30.evals[i], 0)) * basis30.evecs[:, i] ** 2
+    np.testing.assert_allclose(got, ref, rtol=1e-12)
+    auto = spectral.hks(basis30, n_times=7)
+    assert auto.shape == (basis30.n_vertices, 7) and np.all(auto > 0)
+    # heat is conserved: sum_x M_x HKS(x, t) = sum_i exp(-t lambda_i)
+    np.testing.assert_allclose(basis30.mass.diagonal() @ got, np.exp(-np.outer(np.clip(basis30.evals, 0, None), times)).sum(0))
+
+
+def test_wks_against_loop(basis30):
+    energies = np.log(basis30.evals[[3, 10, 20]])
+    sigma = 0.4
+    got = spectral.wks(basis30, energies, sigma=sigma)
+    ref = np.zeros((basis30.n_vertices, 3))
+    for j, e in enumerate(energies):
+        w = np.array([np.exp(-((e - np.log(l)) ** 2) / (2 * sigma**2)) for l in basis30.evals[1:]])
+        ref[:, j] = (basis30.evecs[:, 1:] ** 2) @ w / w.sum()
+    np.testing.assert_allclose(got, ref, rtol=1e-12)
+    auto = spectral.wks(basis30, n_energies=50)
+    assert auto.shape == (basis30.n_vertices, 50) and np.all(np.isfinite(auto))
+
+
+def test_landmark_descriptors_against_loop(basis30):
+    lm = np.array([3, 100])
+    times = np.array([0.05, 0.5])
+    got = spectral.hks_landmarks(basis30, lm, times)
+    phi, ev = basis30.evecs, np.clip(basis30.evals, 0, None)
+    ref = np.stack([(phi * (np.exp(-t * ev) * phi[l])) .sum(1) for l in lm for t in times], axis=1)
+    np.testing.assert_allclose(got, ref, rtol=1e-10, atol=1e-14)
+    # the wave-kernel variant at landmark l, energy e has the same structure
+    e, sigma = np.log(basis30.evals[[5, 15]]), 0.5
+    got = spectral.wks_landmarks(basis30, lm, e, sigma=sigma)
+    w = np.exp(-((e[None] - np.log(basis30.evals[1:, None])) ** 2) / (2 * sigma**2))
+    w /= w.sum(0)
+    ref = np.stack([(phi[:, 1:] * (w[:, j] * phi[l, 1:])).sum(1) for l in lm for j in range(2)], axis=1)
+    np.testing.assert_allclose(got, ref, rtol=1e-10, atol=1e-14)
+
+
+def test_descriptors_are_permutation_equivariant(exact_pair):
+    mesh1, mesh2, p2p_21 = exact_pair
+    b1, b2 = laplacian_basis(mesh1, 30), laplacian_basis(mesh2, 30)
+    # HKS and WKS only use phi^2 and eigenvalues: invariant to signs and rotations in eigenspaces
+    # only when eigenspaces are complete; 30 ends inside no cluster for this shape
+    np.testing.assert_allclose(spectral.wks(b2, n_energies=20), spectral.wks(b1, n_energies=20)[p2p_21], rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(spectral.hks(b2, n_times=5), spectral.hks(b1, n_times=5)[p2p_21], rtol=1e-6, atol=1e-9)
+
+
+def test_normalize_descriptors(basis30):
+    d = spectral.normalize_descriptors(spectral.wks(basis30, n_energies=10), basis30)
+    np.testing.assert_allclose(np.einsum("ij,ij->j", d, basis30.mass @ d), 1.0)
+    with pytest.raises(ValueError, match="all-zero column"):
+        spectral.normalize_descriptors(np.zeros((basis30.n_vertices, 2)), basis30)
+    with pytest.raises(ValueError, match="descr.*rows"):
+        spectral.normalize_descriptors(np.ones((3, 2)), basis30)
+
+
+def test_descriptor_bad_input(basis30):
+    with pytest.raises(ValueError, match="times.*> 0"):
+        spectral.hks(basis30, [-1.0])
+    with pytest.raises(ValueError, match="times.*empty"):
+        spectral.hks(basis30, [])
+    with pytest.raises(ValueError, match="sigma"):
+        spectral.wks(basis30, [1.0, 2.0], sigma=0.0)
+    with pytest.raises(ValueError, match="landmarks.*index"):
+        spectral.hks_landmarks(basis30, [10_000])
+    with pytest.raises(ValueError, match="landmarks.*at least one"):
+        spectral.wks_landmarks(basis30, np.array([], dtype=int))
+    with pytest.raises(TypeError, match="basis"):
+        spectral.wks(np.zeros((3, 3)))
+    with pytest.raises(ValueError, match="two non-zero eigenvalues"):
+        spectral.wks(basis30.truncate(2))
+    with pytest.raises(ValueError, match="n_energies"):
+        spectral.wks(basis30, n_energies=0)
