@@ -374,8 +374,8 @@ def laplacian_basis(
     --------
     >>> from geofmap.shapes import icosphere
     >>> basis = laplacian_basis(icosphere(2), 4)
-    >>> basis.evals.round(2)
-    array([0.  , 1.99, 1.99, 1.99])
+    >>> basis.evals.round(1)  # l (l + 1) for l = 0, 1 on the unit sphere
+    array([0., 2., 2., 2.])
     """
     if not isinstance(mesh, Mesh):
         raise TypeError(f"`mesh` must be a geofmap.Mesh, got {type(mesh).__name__}")

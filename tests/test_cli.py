@@ -1,0 +1,68 @@
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from geofmap import io
+from geofmap.cli import main
+from geofmap.shapes import demo_pair
+
+
+def test_demo_runs_and_is_accurate(tmp_path, capsys):
+    out = tmp_path / "demo.json"
+    assert main(["demo", "--quiet", "--subdivisions", "3", "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "properness" in text and "FM / NN agreement" in text and "ZoomOut" in text
+    res = json.loads(out.read_text())
+    zo = res["accuracy"]["+ ZoomOut to 100"]["mean"]
+    init = res["accuracy"]["fmap + adjoint"]["mean"]
+    # ZoomOut improves the fitted map, and the result is a usable correspondence
+    assert zo < init and zo < 10.0
+
+
+@pytest.fixture(scope="module")
+def mesh_files(tmp_path_factory):
+    d = tmp_path_factory.mktemp("meshes")
+    m1, m2, gt = demo_pair(3, bend=0.0, seed=2)
+    return io.save_mesh(m1, d / "a.off"), io.save_mesh(m2, d / "b.ply"), gt
+
+
+def test_match_writes_p2p_and_fmap(tmp_path, mesh_files):
+    a, b, gt = mesh_files
+    out, fm = tmp_path / "map.txt", tmp_path / "fmap.npy"
+    assert main(["match", str(a), str(b), "-o", str(out), "--fmap-out", str(fm), "--k", "20", "--k-final", "40",
+                 "--quiet"]) == 0
+    p2p = np.loadtxt(out, dtype=int)
+    assert p2p.shape == (len(gt),)
+    assert np.mean(p2p == gt) > 0.9  # an exact copy: almost every vertex recovered
+    assert np.load(fm).shape == (40, 40)
+
+
+def test_diagnose_saved_fmap(tmp_path, mesh_files, capsys):
+    a, b, gt = mesh_files
+    from geofmap import conversion, spectral
+
+    b1 = spectral.laplacian_basis(io.load_mesh(a), 20)
+    b2 = spectral.laplacian_basis(io.load_mesh(b), 20)
+    np.savetxt(tmp_path / "fmap.txt", conversion.p2p_to_fmap(gt, b1, b2))
+    js = tmp_path / "report.json"
+    assert main(["diagnose", str(a), str(b), str(tmp_path / "fmap.txt"), "--json", str(js)]) == 0
+    report = json.loads(js.read_text())
+    assert report["k1"] == 20 and report["properness"] < 1e-8 and report["coverage"] == 1.0
+    assert "basis alignment" in capsys.readouterr().out
+
+
+def test_errors_are_reported_not_raised(tmp_path, mesh_files, capsys):
+    a, b, _ = mesh_files
+    assert main(["match", str(a), str(tmp_path / "nope.off"), "-o", str(tmp_path / "m.txt"), "--quiet"]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    assert not (tmp_path / "m.txt").exists()
+    with pytest.raises(SystemExit, match="fmap file not found"):
+        main(["diagnose", str(a), str(b), str(tmp_path / "missing.npy")])
+
+
+def test_console_script_help():
+    r = subprocess.run([sys.executable, "-m", "geofmap.cli", "--help"], capture_output=True, text=True)
+    assert r.returncode == 0 and "demo" in r.stdout and "diagnose" in r.stdout

@@ -1,0 +1,279 @@
+import numpy as np
+import pytest
+
+from geofmap import conversion, fmap
+from geofmap.conversion import (
+    adjoint_embeddings,
+    features_to_p2p,
+    fmap_to_p2p,
+    icp,
+    nearest_neighbors,
+    p2p_to_fmap,
+    proper_fmap,
+    soft_p2p,
+    soft_proper_fmap,
+    soft_transfer,
+    zoomout,
+)
+from geofmap.mesh import farthest_point_sampling
+from geofmap.spectral import laplacian_basis
+
+
+@pytest.fixture(scope="module")
+def pair():
+    from geofmap.shapes import demo_pair
+
+    mesh1, mesh2, gt = demo_pair(3, bend=0.0, seed=3)
+    return mesh1, mesh2, gt, laplacian_basis(mesh1, 60), laplacian_basis(mesh2, 60)
+
+
+@pytest.fixture(scope="module")
+def bent_pair():
+    from geofmap.shapes import demo_pair
+
+    mesh1, mesh2, gt = demo_pair(3, bend=0.2, seed=0)
+    return mesh1, mesh2, gt, laplacian_basis(mesh1, 60), laplacian_basis(mesh2, 60)
+
+
+def _brute_nn(ref, qry):
+    return np.array([np.argmin(np.sum((ref - q) ** 2, axis=1)) for q in qry])
+
+
+@pytest.mark.parametrize("d", [2, 8, 9, 30, 100])
+def test_nearest_neighbors_against_brute_force(d, rng):
+    ref = rng.standard_normal((700, d))
+    qry = rng.standard_normal((300, d))
+    qry[:40] = ref[rng.integers(0, 700, 40)] + 1e-10 * rng.standard_normal((40, d))  # near-ties
+    np.testing.assert_array_equal(nearest_neighbors(ref, qry), _brute_nn(ref, qry))
+    # block size does not change the result
+    np.testing.assert_array_equal(nearest_neighbors(ref, qry, block_size=7), _brute_nn(ref, qry))
+
+
+def test_nearest_neighbors_ties_and_degenerate_rows(rng):
+    ref = rng.standard_normal((50, 20))
+    ref[7] = ref[3]  # duplicated reference row: the lowest index wins
+    qry = np.vstack([ref[3], np.zeros((5, 20))])
+    ref_zero = np.zeros((10, 20))  # every distance equal
+    assert nearest_neighbors(ref, qry)[0] == 3
+    np.testing.assert_array_equal(nearest_neighbors(ref_zero, qry), 0)
+    # large offsets (bad float32 conditioning) are still exact
+    ref_far = rng.standard_normal((300, 12)) * 1e-3 + 1e3
+    qry_far = ref_far[::3] + 1e-7
+    np.testing.assert_array_equal(nearest_neighbors(ref_far, qry_far), np.arange(0, 300, 3))
+
+
+def test_nearest_neighbors_bad_input():
+    with pytest.raises(ValueError, match="same number of columns"):
+        nearest_neighbors(np.zeros((3, 2)), np.zeros((3, 3)))
+    with pytest.raises(ValueError, match="reference.*at least one row"):
+        nearest_neighbors(np.zeros((0, 3)), np.zeros((3, 3)))
+    with pytest.raises(ValueError, match="query.*2-D"):
+        nearest_neighbors(np.zeros((3, 3)), np.zeros(3))
+
+
+def test_identity_round_trip(pair):
+    mesh1, _, _, b1, _ = pair
+    n = mesh1.n_vertices
+    C = p2p_to_fmap(np.arange(n), b1, b1)
+    np.testing.assert_allclose(C, np.eye(b1.k), atol=1e-10)  # evecs are M-orthonormal
+    np.testing.assert_array_equal(fmap_to_p2p(C, b1, b1), np.arange(n))
+    np.testing.assert_array_equal(fmap_to_p2p(C, b1, b1, method="pullback"), np.arange(n))
+
+
+def test_ground_truth_round_trip_on_exact_copy(pair):
+    _, _, gt, b1, b2 = pair
+    C = p2p_to_fmap(gt, b1, b2)
+    # shape (k2, k1), and the p2p of the exact map is the ground truth
+    assert C.shape == (b2.k, b1.k)
+    np.testing.assert_array_equal(fmap_to_p2p(C, b1, b2), gt)
+    np.testing.assert_array_equal(fmap_to_p2p(C, b1, b2, method="pullback"), gt)
+    # an orthogonal C transports the basis exactly: Phi2 C = Phi1[gt]
+    np.testing.assert_allclose(b2.evecs @ C, b1.evecs[gt], atol=1e-6)
+
+
+def test_p2p_to_fmap_against_formula(bent_pair, rng):
+    _, _, _, b1, b2 = bent_pair
+    p2p = rng.integers(0, b1.n_vertices, b2.n_vertices)
+    ref = b2.evecs.T @ b2.mass.toarray() @ b1.evecs[p2p]
+    np.testing.assert_allclose(p2p_to_fmap(p2p, b1, b2), ref, atol=1e-12)
+    # rectangular bases: (k2, k1)
+    assert p2p_to_fmap(p2p, b1.truncate(10), b2.truncate(20)).shape == (20, 10)
+
+
+def test_fmap_to_p2p_against_brute_force(bent_pair, rng):
+    _, _, _, b1, b2 = bent_pair
+    C = rng.standard_normal((15, 12))
+    emb1, emb2 = adjoint_embeddings(C, b1, b2)
+    np.testing.assert_array_equal(emb1, b1.evecs[:, :12])
+    np.testing.assert_allclose(emb2, b2.evecs[:, :15] @ C)
+    np.testing.assert_array_equal(fmap_to_p2p(C, b1, b2), _brute_nn(emb1, emb2))
+    np.testing.assert_array_equal(fmap_to_p2p(C, b1, b2, method="pullback"),
+                                  _brute_nn(b1.evecs[:, :12] @ C.T, b2.evecs[:, :15]))
+
+
+def test_features_to_p2p(rng):
+    f1 = rng.standard_normal((80, 10))
+    perm = rng.permutation(80)
+    np.testing.assert_array_equal(features_to_p2p(f1, f1[perm]), perm)
+    with pytest.raises(ValueError, match="same number of columns"):
+        features_to_p2p(f1, f1[:, :3])
+
+
+def test_soft_map_rows_and_transfer(bent_pair, rng):
+    _, _, _, b1, b2 = bent_pair
+    C = p2p_to_fmap(rng.integers(0, b1.n_vertices, b2.n_vertices), b1.truncate(20), b2.truncate(20))
+    g1, g2 = adjoint_embeddings(C, b1, b2)
+    pi = soft_p2p(g1, g2, temperature=0.07)
+    assert pi.shape == (b2.n_vertices, b1.n_vertices)
+    np.testing.assert_allclose(pi.sum(axis=1), 1.0, rtol=1e-12)
+    assert np.all(pi >= 0)
+    # row i, entry j from the formula
+    s = g2[5] @ g1.T / 0.07
+    ref = np.exp(s - s.max()) / np.exp(s - s.max()).sum()
+    np.testing.assert_allclose(pi[5], ref, rtol=1e-10, atol=1e-300)
+    vals = rng.standard_normal((b1.n_vertices, 3))
+    for bs in (None, 13):
+        np.testing.assert_allclose(soft_transfer(vals, g1, g2, block_size=bs), pi @ vals, rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("similarity", ["euclidean", "dot"])
+def test_soft_map_tends_to_hard_map(bent_pair, rng, similarity):
+    _, _, gt, b1, b2 = bent_pair
+    C = p2p_to_fmap(gt, b1.truncate(20), b2.truncate(20))
+    g1, g2 = adjoint_embeddings(C, b1, b2)
+    if similarity == "euclidean":
+        hard = nearest_neighbors(g1, g2)
+    else:
+        hard = np.argmax(g2 @ g1.T, axis=1)  # the zero-temperature limit of the dot softmax
+    errs = []
+    for tau in (1e-1, 1e-2, 1e-3, 1e-5):
+        pi = soft_p2p(g1, g2, temperature=tau, similarity=similarity)
+        errs.append(1.0 - np.mean(pi[np.arange(len(hard)), hard]))
+    assert errs[-1] < 1e-3 and errs == sorted(errs, reverse=True)
+    np.testing.assert_array_equal(np.argmax(pi, axis=1), hard)
+
+
+def test_proper_fmap_is_projection(bent_pair, rng):
+    _, _, gt, b1, b2 = bent_pair
+    b1, b2 = b1.truncate(20), b2.truncate(20)
+    C_gt = p2p_to_fmap(gt, b1, b2)
+    noisy = C_gt + 0.05 * rng.standard_normal(C_gt.shape)
+    P = proper_fmap(noisy, b1, b2)
+    np.testing.assert_allclose(P, p2p_to_fmap(fmap_to_p2p(noisy, b1, b2), b1, b2))
+    # C_proper is a fixed point when its own adjoint map reproduces it (idempotent here)
+    P2 = proper_fmap(P, b1, b2)
+    assert np.linalg.norm(P2 - P) <= np.linalg.norm(P - noisy)
+
+
+def test_soft_proper_fmap_tends_to_proper_fmap(bent_pair):
+    _, _, gt, b1, b2 = bent_pair
+    b1, b2 = b1.truncate(20), b2.truncate(20)
+    C = p2p_to_fmap(gt, b1, b2)
+    g1, g2 = adjoint_embeddings(C, b1, b2)
+    hard = proper_fmap(C, b1, b2)
+    soft = soft_proper_fmap(g1, g2, b1, b2, temperature=1e-6, similarity="euclidean")
+    np.testing.assert_allclose(soft, hard, atol=1e-8)
+    with pytest.raises(ValueError, match="features2.*rows"):
+        soft_proper_fmap(g1, g2[:-1], b1, b2)
+
+
+def test_zoomout_exact_pair_stays_exact(pair):
+    _, _, gt, b1, b2 = pair
+    C20 = p2p_to_fmap(gt, b1.truncate(20), b2.truncate(20))
+    C = zoomout(C20, b1, b2, k_final=60)
+    assert C.shape == (60, 60)
+    np.testing.assert_allclose(C, p2p_to_fmap(gt, b1, b2), atol=1e-12)
+    np.testing.assert_array_equal(fmap_to_p2p(C, b1, b2), gt)
+    np.testing.assert_array_equal(fmap_to_p2p(zoomout(C20, b1, b2, k_final=60, method="adjoint"), b1, b2), gt)
+
+
+def test_zoomout_against_reference_loop(bent_pair, rng):
+    _, _, gt, b1, b2 = bent_pair
+    C0 = p2p_to_fmap(gt, b1.truncate(10), b2.truncate(10)) + 0.1 * rng.standard_normal((10, 10))
+    got = zoomout(C0, b1, b2, k_final=40, step=3)
+    C, k = C0, 10
+    M2 = b2.mass.toarray()
+    while k < 40:
+        p2p = _brute_nn(b1.evecs[:, :k] @ C.T, b2.evecs[:, :k])
+        k = min(k + 3, 40)
+        C = b2.evecs[:, :k].T @ M2 @ b1.evecs[p2p, :k]
+    np.testing.assert_allclose(got, C, atol=1e-10)
+
+
+def test_zoomout_improves_a_noisy_map(bent_pair, rng):
+    mesh1, _, gt, b1, b2 = bent_pair
+    C0 = p2p_to_fmap(gt, b1.truncate(15), b2.truncate(15)) + 0.15 * rng.standard_normal((15, 15))
+    def err(C, k):
+        p = fmap_to_p2p(C, b1.truncate(k), b2.truncate(k))
+        return np.linalg.norm(mesh1.vertices[p] - mesh1.vertices[gt], axis=1).mean()
+    assert err(zoomout(C0, b1, b2, k_final=50), 50) < 0.7 * err(C0, 15)
+    s1 = farthest_point_sampling(mesh1.vertices, 400)
+    s2 = farthest_point_sampling(bent_pair[1].vertices, 400)
+    # subsampled iterations on 400 of 642 vertices: a smaller but clear gain
+    assert err(zoomout(C0, b1, b2, k_final=50, samples1=s1, samples2=s2), 50) < 0.8 * err(C0, 15)
+
+
+def test_zoomout_bad_input(pair):
+    _, _, _, b1, b2 = pair
+    C = np.eye(10)
+    with pytest.raises(ValueError, match="k_final.*<= 60"):
+        zoomout(C, b1, b2, k_final=61)
+    with pytest.raises(ValueError, match="fmap_12.*shape"):
+        zoomout(np.eye(30), b1, b2, k_final=20)
+    with pytest.raises(ValueError, match="samples1.*samples2.*together"):
+        zoomout(C, b1, b2, k_final=20, samples1=np.arange(30))
+    with pytest.raises(ValueError, match="samples2.*at least"):
+        zoomout(C, b1, b2, k_final=20, samples1=np.arange(10), samples2=np.arange(10))
+    with pytest.raises(ValueError, match="method.*'adjoint', 'pullback'"):
+        zoomout(C, b1, b2, k_final=20, method="sinkhorn")
+    with pytest.raises(ValueError, match="step"):
+        zoomout(C, b1, b2, k_final=20, step=0)
+
+
+def test_icp_returns_orthogonal_map_and_fixes_rotation(pair, rng):
+    _, _, gt, b1, b2 = pair
+    k = 20
+    C_gt = p2p_to_fmap(gt, b1.truncate(k), b2.truncate(k))
+    q, _ = np.linalg.qr(np.eye(k) + 0.05 * rng.standard_normal((k, k)))
+    q *= np.sign(np.diag(q))  # a small rotation, not a sign flip
+    assert not np.array_equal(fmap_to_p2p(C_gt @ q, b1.truncate(k), b2.truncate(k)), gt)
+    C = icp(C_gt @ q, b1, b2, n_iter=20)
+    np.testing.assert_allclose(C.T @ C, np.eye(k), atol=1e-10)
+    np.testing.assert_array_equal(fmap_to_p2p(C, b1.truncate(k), b2.truncate(k)), gt)
+    with pytest.raises(ValueError, match="square"):
+        icp(np.ones((3, 4)), b1, b2)
+
+
+def test_bad_maps_and_bases(pair):
+    _, _, gt, b1, b2 = pair
+    with pytest.raises(ValueError, match=r"p2p_21.*index \[0, "):
+        p2p_to_fmap(np.full(b2.n_vertices, b1.n_vertices), b1, b2)
+    with pytest.raises(ValueError, match=r"p2p_21.*must have shape"):
+        p2p_to_fmap(gt[:-1], b1, b2)
+    with pytest.raises(TypeError, match="p2p_21.*integer"):
+        p2p_to_fmap(gt + 0.5, b1, b2)
+    with pytest.raises(ValueError, match="fmap_12.*k2, k1"):
+        fmap_to_p2p(np.eye(61), b1, b2)
+    with pytest.raises(ValueError, match="fmap_12.*2-D"):
+        fmap_to_p2p(np.ones(3), b1, b2)
+    with pytest.raises(ValueError, match="fmap_12.*NaN"):
+        fmap_to_p2p(np.full((3, 3), np.nan), b1, b2)
+    with pytest.raises(TypeError, match="basis1"):
+        fmap_to_p2p(np.eye(3), np.eye(3), b2)
+    with pytest.raises(ValueError, match="method"):
+        fmap_to_p2p(np.eye(3), b1, b2, method="magic")
+    with pytest.raises(ValueError, match="temperature"):
+        soft_p2p(b1.evecs, b2.evecs, temperature=0.0)
+    with pytest.raises(ValueError, match="similarity"):
+        soft_p2p(b1.evecs, b2.evecs, similarity="cosine")
+    with pytest.raises(ValueError, match="values1.*rows"):
+        soft_transfer(np.zeros(3), b1.evecs, b2.evecs)
+
+
+def test_fit_then_convert_on_exact_copy_recovers_ground_truth(pair, rng):
+    # a quick end-to-end check through fmap.fit: complete descriptors, exact copy
+    _, _, gt, b1, b2 = pair
+    b1, b2 = b1.truncate(20), b2.truncate(20)
+    F1 = b1.evecs @ rng.standard_normal((20, 40))
+    C = fmap.fit(F1, F1[gt], b1, b2)
+    np.testing.assert_array_equal(conversion.fmap_to_p2p(C, b1, b2), gt)
