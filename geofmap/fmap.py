@@ -18,8 +18,10 @@ The energy, over ``C = fmap_12`` of shape ``(k2, k1)`` (``A_i = Phi_i^+ D_i``):
   the operators ``O_j = Phi^+ (n x grad d_j) . grad Phi``; needs the meshes.
 
 The first three terms are row-separable: each row of ``C`` solves a small ``k1 x k1``
-system (closed form). With any of the last two, the energy couples the rows and is
-minimised by L-BFGS from the closed-form solution. The energy is not rescaled: weights
+system (closed form). With any of the last two, the energy couples the rows; it is still
+quadratic, so for ``k1 * k2 <= 2500`` its normal equations are assembled through Kronecker
+identities and solved exactly (a dense ``k1 k2`` system), and above that it is minimised
+by L-BFGS from the closed-form solution. The energy is not rescaled: weights
 are relative to descriptors of unit M-norm (see :func:`geofmap.spectral.normalize_descriptors`).
 
 Symbols: ``n1, n2`` vertices, ``k1, k2`` basis sizes, ``p`` descriptors.
@@ -167,6 +169,32 @@ def _closed_form(A1, A2, masks, w_d):
     return C
 
 
+#: Largest ``k1 * k2`` for which the coupled energy is solved by a dense direct solve.
+_DIRECT_MAX_UNKNOWNS = 2500
+
+
+def _direct_solve(A1, A2, masks, w_d, ops1, ops2, weights):
+    """Exact minimiser of the full quadratic energy via its normal equations.
+
+    With ``c = vec(C)`` row-major, ``vec(X C Y) = (X kron Y^T) c``, so
+    ``C O1 - O2 C`` is ``K c`` with ``K = I kron O1^T - O2 kron I`` and
+    ``K^T K = I kron O1 O1^T - O2 kron O1 - O2^T kron O1^T + O2^T O2 kron I``.
+    """
+    k2, k1 = masks.shape
+    I1, I2 = np.eye(k1), np.eye(k2)
+    H = w_d * np.kron(I2, A1 @ A1.T) + np.diag(masks.ravel())
+    for O1, O2, w in zip(ops1, ops2, weights):
+        s1 = np.einsum("qab,qcb->ac", O1, O1)  # sum_q O1 O1^T
+        s2 = np.einsum("qba,qbc->ac", O2, O2)  # sum_q O2^T O2
+        cross = np.einsum("qab,qcd->acbd", O2, O1).reshape(k2 * k1, k2 * k1)  # sum_q O2 kron O1
+        H += w * (np.kron(I2, s1) + np.kron(s2, I1) - cross - cross.T)
+    rhs = w_d * (A2 @ A1.T).ravel()
+    try:
+        return np.linalg.solve(H, rhs).reshape(k2, k1)
+    except np.linalg.LinAlgError:
+        return np.linalg.lstsq(H, rhs, rcond=None)[0].reshape(k2, k1)
+
+
 def fmap_energy(fmap_12, A1, A2, *, masks, ops1=(), ops2=(), op_weights=(), descr_weight=1.0):
     """Value and gradient of the energy of the module docstring.
 
@@ -240,7 +268,7 @@ def fit(
         The meshes of the bases, for ``orient_weight > 0``.
     orientation : {'preserving', 'reversing'}, default='preserving'
     max_iter : int, default=500
-        L-BFGS iterations when the energy is not row-separable.
+        L-BFGS iterations when the energy is not row-separable and ``k1 * k2 > 2500``.
 
     Returns
     -------
@@ -296,6 +324,8 @@ def fit(
         ops2.append(orientation_operators(d2, basis2, mesh2, reversing=rev))
         weights.append(w_o)
     shape = C.shape
+    if C.size <= _DIRECT_MAX_UNKNOWNS:
+        return _direct_solve(A1, A2, masks, w_d, ops1, ops2, weights)
 
     def fun(x):
         e, g = fmap_energy(x.reshape(shape), A1, A2, masks=masks, ops1=ops1, ops2=ops2, op_weights=weights,
