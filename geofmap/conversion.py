@@ -21,12 +21,12 @@ from scipy.spatial import cKDTree
 
 from geofmap._validation import (
     check_array,
+    check_choice,
     check_features_pair,
     check_fmap,
     check_p2p,
     check_positive_int,
     check_temperature,
-    check_choice,
 )
 from geofmap.spectral import SpectralBasis
 
