@@ -341,8 +341,9 @@ def proper_fmap(fmap_12, basis1: SpectralBasis, basis2: SpectralBasis) -> np.nda
     .. [1] Ren, Melzi, Wonka & Ovsjanikov, "Discrete optimization for shape matching",
        SGP 2021. doi:10.1111/cgf.14360
     """
-    c = check_fmap(fmap_12, basis2.k if isinstance(basis2, SpectralBasis) else None,
-                   basis1.k if isinstance(basis1, SpectralBasis) else None)
+    _check_basis(basis1, "basis1")
+    _check_basis(basis2, "basis2")
+    c = check_fmap(fmap_12, basis2.k, basis1.k)
     k2, k1 = c.shape
     p2p_21 = fmap_to_p2p(c, basis1, basis2)
     return p2p_to_fmap(p2p_21, basis1.truncate(k1), basis2.truncate(k2))

@@ -146,11 +146,12 @@ def orientation_operators(descr, basis: SpectralBasis, mesh: Mesh, *, reversing:
     grad_phi = (G @ phi).reshape(m, 3, -1)  # (m, 3, k)
     grad_d = (G @ d).reshape(m, 3, -1)  # (m, 3, p)
     rot = np.cross(normals[:, :, None], grad_d, axis=1)  # n x grad d, (m, 3, p)
-    # X_j(phi_b) on faces: (m, p, k)
-    xphi = np.einsum("tcp,tck->tpk", rot, grad_phi, optimize=True)
     face_avg = sp.csr_matrix((np.full(3 * m, 1 / 3), (np.repeat(np.arange(m), 3), f.ravel())), shape=(m, v.shape[0]))
-    phi_face = face_avg @ phi  # (m, k)
-    ops = np.einsum("t,ta,tpb->pab", areas, phi_face, xphi, optimize=True)
+    weighted_phi = areas[:, None] * (face_avg @ phi)  # area_t * phi_a(t), (m, k)
+    ops = np.empty((d.shape[1], basis.k, basis.k))
+    for j in range(d.shape[1]):  # one descriptor at a time: memory O(m k)
+        x_phi = np.einsum("tc,tck->tk", rot[:, :, j], grad_phi)  # X_j(phi_b) on each face
+        ops[j] = weighted_phi.T @ x_phi
     return -ops if reversing else ops
 
 
