@@ -33,6 +33,7 @@ import numbers
 import warnings
 
 import numpy as np
+import scipy.linalg as sla
 import scipy.sparse as sp
 from scipy.optimize import minimize
 
@@ -156,7 +157,15 @@ def orientation_operators(descr, basis: SpectralBasis, mesh: Mesh, *, reversing:
 
 
 def _closed_form(A1, A2, masks, w_d):
-    """Row-separable minimiser: row i solves (w_d A1 A1^T + diag(mask_i)) c_i = w_d A1 A2_i."""
+    """Row-separable minimiser: row i solves (w_d A1 A1^T + diag(mask_i)) c_i = w_d A1 A2_i.
+
+    Without masks this is ``C = A2 A1^+``, computed by least squares on ``A1`` itself (better
+    conditioned than the normal equations, and the minimum-norm solution when ``A1`` is
+    rank-deficient). A masked row whose system is singular or ill-conditioned falls back to
+    its minimum-norm least-squares solution.
+    """
+    if not masks.any():
+        return np.linalg.lstsq(A1.T, A2.T, rcond=None)[0].T
     k2, k1 = masks.shape
     gram = w_d * (A1 @ A1.T)
     rhs = w_d * (A2 @ A1.T)  # (k2, k1)
@@ -164,8 +173,10 @@ def _closed_form(A1, A2, masks, w_d):
     for i in range(k2):
         system = gram + np.diag(masks[i])
         try:
-            C[i] = np.linalg.solve(system, rhs[i])
-        except np.linalg.LinAlgError:
+            with warnings.catch_warnings():
+                warnings.simplefilter("error", sla.LinAlgWarning)
+                C[i] = sla.solve(system, rhs[i], assume_a="pos")
+        except (np.linalg.LinAlgError, sla.LinAlgWarning):
             C[i] = np.linalg.lstsq(system, rhs[i], rcond=None)[0]
     return C
 
@@ -302,8 +313,15 @@ def fit(
     if orientation not in ("preserving", "reversing"):
         raise ValueError(f"`orientation` must be 'preserving' or 'reversing', got {orientation!r}")
     max_iter = check_positive_int(max_iter, "max_iter")
-    if w_o > 0 and (mesh1 is None or mesh2 is None):
-        raise ValueError("`orient_weight` > 0 needs `mesh1` and `mesh2`")
+    if w_o > 0:
+        if mesh1 is None or mesh2 is None:
+            raise ValueError("`orient_weight` > 0 needs `mesh1` and `mesh2`")
+        for name, mesh, bname, basis in (("mesh1", mesh1, "basis1", basis1), ("mesh2", mesh2, "basis2", basis2)):
+            if not isinstance(mesh, Mesh) or mesh.is_point_cloud:
+                raise TypeError(f"`{name}` must be a geofmap.Mesh with faces (orientation needs triangles), "
+                                f"got {type(mesh).__name__}")
+            if mesh.n_vertices != basis.n_vertices:
+                raise ValueError(f"`{name}` has {mesh.n_vertices} vertices but `{bname}` has {basis.n_vertices}")
     A1, A2 = basis1.project(d1), basis2.project(d2)
     ev1, ev2 = basis1.evals, basis2.evals
     masks = w_l * (ev2[:, None] - ev1[None, :]) ** 2
