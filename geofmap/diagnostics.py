@@ -13,7 +13,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from geofmap._validation import check_array, check_features_pair, check_fmap, check_p2p
+from geofmap._validation import check_array, check_features_pair, check_fmap, check_p2p, check_positive_int
 from geofmap.conversion import features_to_p2p, fmap_to_p2p, p2p_to_fmap
 from geofmap.spectral import SpectralBasis
 
@@ -184,6 +184,7 @@ def coverage(p2p_21, n1: int) -> float:
     -------
     value : float
     """
+    n1 = check_positive_int(n1, "n1")
     p = check_p2p(p2p_21, n1, name="p2p_21")
     return float(np.unique(p).size / n1)
 

@@ -99,12 +99,16 @@ def sphere_copy():
     return mesh1, mesh2, gt, laplacian_basis(mesh1, 16), laplacian_basis(mesh2, 16)
 
 
-@pytest.fixture(scope="module")
-def noisy_problem():
+@pytest.fixture(scope="module", params=["lumped", "full"])
+def noisy_problem(request):
     """A bent (non-isometric) pair with noisy, incomplete descriptors, k1 != k2, so that
-    every regulariser moves the minimiser and a transposition would be caught."""
+    every regulariser moves the minimiser and a transposition would be caught. With the
+    full mass matrix the multiplication operators are not symmetric (with the lumped one
+    they are, and the orientation operators are antisymmetric), so a confusion of O with
+    O^T in the solver is caught too."""
     mesh1, mesh2, gt = demo_pair(2, bend=0.3, seed=0)
-    b1, b2 = laplacian_basis(mesh1, 8), laplacian_basis(mesh2, 10)
+    b1 = laplacian_basis(mesh1, 8, mass=request.param)
+    b2 = laplacian_basis(mesh2, 10, mass=request.param)
     rng = np.random.default_rng(0)
     F1 = b1.evecs @ rng.standard_normal((8, 6)) + 0.3 * rng.standard_normal((mesh1.n_vertices, 6))
     F2 = F1[gt] + 0.3 * rng.standard_normal((mesh2.n_vertices, 6))
@@ -203,17 +207,53 @@ def test_closed_form_matches_dense_kron_solve(noisy_problem, lap_weight, resolve
     assert np.abs(C_plain - C_ref).max() > 1e-2
 
 
-@pytest.mark.parametrize("wc,wo,orientation", [
+@pytest.fixture
+def solver_calls(monkeypatch):
+    """Record the L-BFGS runs of ``fmap.fit`` (a list of ``OptimizeResult``)."""
+    calls = []
+    real_minimize = fmap.minimize
+
+    def recording_minimize(*args, **kwargs):
+        res = real_minimize(*args, **kwargs)
+        calls.append(res)
+        return res
+
+    monkeypatch.setattr(fmap, "minimize", recording_minimize)
+    return calls
+
+
+def _lbfgs_tolerance(e_min, lam_min):
+    """How close L-BFGS-B can get to the minimiser of a quadratic in double precision.
+
+    It stops when the relative energy decrease falls below ftol = 1e-15, i.e. at the
+    energy's resolution eps * max(E, 1). Since E(c) - E(c*) >= lambda_min |c - c*|^2, that
+    pins c down to sqrt(eps * max(E, 1) / lambda_min); a factor 100 covers the line search's
+    slack (measured errors are 0.2-0.5 of the estimate).
+    """
+    return 100 * np.sqrt(EPS * max(e_min, 1.0) / lam_min)
+
+
+_COUPLED_CASES = [
     (0.5, 0.0, "preserving"),
     (0.0, 0.5, "preserving"),
     (0.0, 0.5, "reversing"),
     (0.5, 0.5, "preserving"),
-])
-def test_lbfgs_matches_dense_kron_solve(noisy_problem, wc, wo, orientation):
+]
+
+
+@pytest.mark.parametrize("path", ["direct", "lbfgs"])
+@pytest.mark.parametrize("wc,wo,orientation", _COUPLED_CASES)
+def test_coupled_energy_matches_dense_kron_solve(noisy_problem, monkeypatch, solver_calls, path, wc, wo,
+                                                 orientation):
+    """Descriptor commutativity / orientation couple the rows. Small problems are solved
+    directly, large ones by L-BFGS; ``_DIRECT_MAX_UNKNOWNS = 0`` forces L-BFGS here."""
     mesh1, mesh2, b1, b2, F1, F2 = noisy_problem
+    if path == "lbfgs":
+        monkeypatch.setattr(fmap, "_DIRECT_MAX_UNKNOWNS", 0)
     kw = dict(descr_weight=0.7, lap_weight=0.05, resolvent_weight=0.5)
     C = fmap.fit(F1, F2, b1, b2, descr_comm_weight=wc, orient_weight=wo, mesh1=mesh1, mesh2=mesh2,
                  orientation=orientation, **kw)
+    assert len(solver_calls) == (path == "lbfgs")  # the path under test is the one that ran
     terms = []
     if wc:
         terms.append((fmap.multiplication_operators(F1, b1), fmap.multiplication_operators(F2, b2), wc))
@@ -223,20 +263,46 @@ def test_lbfgs_matches_dense_kron_solve(noisy_problem, wc, wo, orientation):
                       fmap.orientation_operators(F2, b2, mesh2, reversing=rev), wo))
     K, y = _stacked_system(b1.project(F1), b2.project(F2), b1.evals, b2.evals, op_terms=terms, **kw)
     C_ref, lam_min = _dense_minimiser(K, y, C.shape)
-    e_min = float(np.sum((K @ C_ref.ravel() - y) ** 2))
-    # L-BFGS-B stops when the relative energy decrease falls below ftol = 1e-15, i.e. at the
-    # resolution of the energy in double precision. Since E(c) - E(c*) >= lambda_min |c - c*|^2,
-    # an energy known to eps * max(E, 1) pins c down to sqrt(eps * max(E, 1) / lambda_min)
-    # (~1e-8 here; measured errors ~1e-8); a factor 100 covers the line search's slack.
-    tol = 100 * np.sqrt(EPS * max(e_min, 1.0) / lam_min)
+    if path == "direct":
+        # two direct solves of systems with condition number <~ 1e2 (measured 10-40): the
+        # difference is rounding, ~1e-14; 1e-10 relative to max|C| ~ 1 leaves room for BLAS
+        tol = 1e-10 * np.abs(C_ref).max()
+    else:
+        tol = _lbfgs_tolerance(float(np.sum((K @ C_ref.ravel() - y) ** 2)), lam_min)  # ~2e-6 here
     np.testing.assert_allclose(C, C_ref, atol=tol)
     # the coupling terms change the answer by far more than the tolerance (measured ~0.5)
     C_closed = fmap.fit(F1, F2, b1, b2, **kw)
-    assert np.abs(C_closed - C_ref).max() > 1e3 * tol
+    assert np.abs(C_closed - C_ref).max() > 1e3 * max(tol, 1e-6)
 
 
-def test_lbfgs_warns_when_it_runs_out_of_iterations(noisy_problem):
+def test_lbfgs_path_above_the_direct_size_limit(monkeypatch, solver_calls):
+    """k1 * k2 = 2601 > 2500: fit runs L-BFGS without any patching, and agrees with the
+    direct solve (checked against the Kronecker reference above) of the same energy."""
+    mesh1, mesh2, gt = demo_pair(2, bend=0.3, seed=1)
+    b1, b2 = laplacian_basis(mesh1, 51), laplacian_basis(mesh2, 51)
+    rng = np.random.default_rng(10)
+    F1 = b1.evecs @ rng.standard_normal((51, 8)) + 0.3 * rng.standard_normal((mesh1.n_vertices, 8))
+    F2 = F1[gt] + 0.3 * rng.standard_normal((mesh2.n_vertices, 8))
+    kw = dict(lap_weight=0.01, descr_comm_weight=0.5, orient_weight=0.5, mesh1=mesh1, mesh2=mesh2)
+    C = fmap.fit(F1, F2, b1, b2, **kw)
+    assert len(solver_calls) == 1 and solver_calls[0].nit > 1
+    monkeypatch.setattr(fmap, "_DIRECT_MAX_UNKNOWNS", 10**9)
+    C_direct = fmap.fit(F1, F2, b1, b2, **kw)
+    assert len(solver_calls) == 1  # the second fit solved directly
+    A1, A2 = b1.project(F1), b2.project(F2)
+    masks = 0.01 * (b2.evals[:, None] - b1.evals[None, :]) ** 2
+    ops1 = (fmap.multiplication_operators(F1, b1), fmap.orientation_operators(F1, b1, mesh1))
+    ops2 = (fmap.multiplication_operators(F2, b2), fmap.orientation_operators(F2, b2, mesh2))
+    e_min, _ = fmap.fmap_energy(C_direct, A1, A2, masks=masks, ops1=ops1, ops2=ops2, op_weights=(0.5, 0.5))
+    # lambda_min of the Hessian is at least that of its row-separable part (the coupling
+    # terms are PSD): min over rows of lambda_min(A1 A1^T + diag(masks_i))
+    lam_lb = min(np.linalg.eigvalsh(A1 @ A1.T + np.diag(masks[i]))[0] for i in range(51))
+    np.testing.assert_allclose(C, C_direct, atol=_lbfgs_tolerance(e_min, lam_lb))
+
+
+def test_lbfgs_warns_when_it_runs_out_of_iterations(noisy_problem, monkeypatch):
     _, _, b1, b2, F1, F2 = noisy_problem
+    monkeypatch.setattr(fmap, "_DIRECT_MAX_UNKNOWNS", 0)
     with pytest.warns(RuntimeWarning, match="L-BFGS stopped after 1 iterations"):
         fmap.fit(F1, F2, b1, b2, descr_comm_weight=0.5, max_iter=1)
 
@@ -499,29 +565,30 @@ def test_fit_bad_input(fit_args, change, exc, match):
 
 def test_fit_bad_meshes_for_orientation(fit_args):
     mesh1, mesh2, b1, b2, F1, F2 = fit_args
-    with pytest.raises(TypeError, match="mesh"):
-        fmap.fit(F1, F2, b1, b2, orient_weight=1.0, mesh1=mesh1, mesh2=Mesh(mesh2.vertices))
-    with pytest.raises(ValueError, match="mesh"):
-        fmap.fit(F1, F2, b1, b2, orient_weight=1.0, mesh1=mesh1, mesh2=icosphere(2))
+    point_cloud, wrong_size = Mesh(mesh2.vertices), icosphere(2)
+    for name, meshes in (("mesh1", dict(mesh1=point_cloud, mesh2=mesh2)),
+                         ("mesh2", dict(mesh1=mesh1, mesh2=point_cloud)),
+                         ("mesh2", dict(mesh1=mesh1, mesh2=mesh2.vertices))):
+        with pytest.raises(TypeError, match=f"`{name}` must be a geofmap.Mesh with faces"):
+            fmap.fit(F1, F2, b1, b2, orient_weight=1.0, **meshes)
+    for name, meshes in (("mesh1", dict(mesh1=wrong_size, mesh2=mesh2)), ("mesh2", dict(mesh1=mesh1, mesh2=wrong_size))):
+        with pytest.raises(ValueError, match=f"`{name}` has 162 vertices but `basis{name[-1]}` has 642"):
+            fmap.fit(F1, F2, b1, b2, orient_weight=1.0, **meshes)
+    # without the orientation term the meshes are not used (nor checked)
+    fmap.fit(F1, F2, b1, b2, mesh1=wrong_size, mesh2=point_cloud)
 
 
-@pytest.mark.xfail(strict=True, reason="bug: fit's mesh errors come from orientation_operators and say "
-                                       "`mesh`/`basis`, not which of `mesh1`/`mesh2` is wrong")
-def test_fit_bad_mesh_error_names_the_argument(fit_args):
-    mesh1, _, b1, b2, F1, F2 = fit_args
-    with pytest.raises(ValueError, match="mesh2"):
-        fmap.fit(F1, F2, b1, b2, orient_weight=1.0, mesh1=mesh1, mesh2=icosphere(2))
-
-
-@pytest.mark.xfail(strict=True, reason="bug: with fewer descriptors than k1 (A1 rank-deficient) fit returns an "
-                                       "arbitrary, rounding-dependent solution instead of the minimum-norm least "
-                                       "squares one; the lstsq fallback is dead code since np.linalg.solve does "
-                                       "not raise on numerically singular matrices")
 def test_fit_rank_deficient_descriptors_give_minimum_norm_solution(bumpy_copy):
+    """Fewer descriptors than k1: the least-squares problem has many solutions; fit returns
+    the minimum-norm one, A2 A1^+ (at 51d91a2 it returned an arbitrary, rounding-dependent
+    solution with entries ~20x larger)."""
     _, _, gt, B1, B2 = bumpy_copy
     b1, b2 = B1.truncate(10), B2.truncate(10)
     F1, F2 = _complete_descriptors(b1, gt, 3, seed=9)  # p = 3 < k1 = 10
     A1, A2 = b1.project(F1), b2.project(F2)
     C = fmap.fit(F1, F2, b1, b2)
-    # the minimum-norm solution A2 A1^+ is well conditioned here (cond(A1) ~ 10 on its range)
+    # A1 has condition number ~10 on its range, so A2 A1^+ is computed to ~1e-14
     np.testing.assert_allclose(C, A2 @ np.linalg.pinv(A1), atol=1e-8)
+    # masks only (descr_weight=0): every row system is diagonal with a zero entry where the
+    # eigenvalues match; the right-hand side is 0, so the minimum-norm minimiser is C = 0
+    np.testing.assert_array_equal(fmap.fit(F1, F2, b1, b2, descr_weight=0.0, lap_weight=1.0), 0.0)
