@@ -475,3 +475,28 @@ def test_coverage_validates_n1(n1):
     with pytest.raises((ValueError, TypeError), match="n1"):
         coverage(np.array([], dtype=int), n1)
 
+
+
+def test_theorem_3_1_on_a_real_faust_shape(faust_mesh):
+    """Part (1) of Theorem 3.1 on FAUST_r tr_reg_000 and a permuted, rigidly moved copy."""
+    from geofmap import Mesh
+    from geofmap.conversion import features_to_p2p, fmap_to_p2p, p2p_to_fmap
+    from geofmap.fmap import fit
+    from geofmap.shapes import random_rotation
+    from geofmap.spectral import laplacian_basis
+
+    rng = np.random.default_rng(7)
+    perm = rng.permutation(faust_mesh.n_vertices)  # vertex i of shape 2 is vertex perm[i] of shape 1
+    inv = np.empty_like(perm)
+    inv[perm] = np.arange(perm.size)
+    moved = faust_mesh.vertices @ random_rotation(rng).T + np.array([0.3, -1.0, 2.0])
+    mesh2 = Mesh(moved[perm], inv[faust_mesh.faces])
+    b1, b2 = laplacian_basis(faust_mesh, 30), laplacian_basis(mesh2, 30)
+    F1 = b1.evecs @ rng.standard_normal((30, 60))
+    F2 = F1[perm]
+    C = fit(F1, F2, b1, b2)
+    np.testing.assert_allclose(C, p2p_to_fmap(perm, b1, b2), atol=1e-8)  # exact input, exact map
+    assert properness(C, b1, b2) < 1e-16
+    assert basis_alignment(C, b1, b2) < 1e-6
+    np.testing.assert_array_equal(fmap_to_p2p(C, b1, b2), perm)
+    np.testing.assert_array_equal(features_to_p2p(F1, F2), perm)
