@@ -51,13 +51,13 @@ def _cmd_demo(args) -> int:
     mesh1, mesh2, p2p_21_gt = demo_pair(args.subdivisions, bend=args.bend, seed=args.seed)
     print(f"demo pair: shape 2 is shape 1 bent by {args.bend} rad/unit, moved and shuffled")
     print(f"  shape 1: {mesh1}\n  shape 2: {mesh2}")
-    res = pipeline.match(mesh1, mesh2, k=args.k, k_final=args.k_final, progress=not args.quiet)
-    b1, b2 = res.basis1.truncate(args.k), res.basis2.truncate(args.k)
+    basis1, basis2, res = pipeline.match(mesh1, mesh2, k=args.k, k_final=args.k_final, progress=not args.quiet)
+    b1, b2 = basis1.truncate(args.k), basis2.truncate(args.k)
     report = diagnostics.diagnose(res.fmap_12_init, b1, b2, features1=res.descr1, features2=res.descr2)
     print(f"\ndiagnostics of the fitted {args.k} x {args.k} fmap (WKS features):")
     print(report)
     print(f"\ndiagnostics after ZoomOut to {args.k_final}:")
-    print(diagnostics.diagnose(res.fmap_12, res.basis1, res.basis2))
+    print(diagnostics.diagnose(res.fmap_12, basis1, basis2))
     rows = [("fmap + adjoint", res.p2p_21_init), (f"+ ZoomOut to {args.k_final}", res.p2p_21)]
     print("\naccuracy against the known ground truth (geodesic error on shape 1 / sqrt(area), x100):")
     print(f"  {'map':<22} {'mean':>8} {'median':>8} {'exact':>8}")
@@ -79,8 +79,8 @@ def _cmd_match(args) -> int:
     from geofmap import io, pipeline
 
     mesh1, mesh2 = io.load_mesh(args.source), io.load_mesh(args.target)
-    res = pipeline.match(mesh1, mesh2, k=args.k, k_final=max(args.k, args.k_final), laplacian=args.laplacian,
-                         cache_dir=args.cache_dir, progress=not args.quiet)
+    _, _, res = pipeline.match(mesh1, mesh2, k=args.k, k_final=max(args.k, args.k_final), laplacian=args.laplacian,
+                               cache_dir=args.cache_dir, progress=not args.quiet)
     _save_array(args.output, res.p2p_21.astype(np.int64))
     if args.fmap_out:
         _save_array(args.fmap_out, res.fmap_12)

@@ -1,0 +1,379 @@
+"""Loaders for the standard shape-correspondence benchmarks and for a user's own folders.
+
+No downloads: every loader takes the root folder of a dataset laid out as published
+(``../shared/data/README.md`` describes the copies this project tests against) and raises
+a clear error naming the expected file when something is missing.
+
+Ground truth (``.vts`` files): line ``i`` holds the **1-based** vertex of this shape matched
+to point ``i`` of a shared template. Between shapes A and B the ground truth pairs
+``A.vts[i]`` with ``B.vts[i]``. :meth:`ShapeCollection.ground_truth` returns them 0-based; a
+map ``p2p_21`` (for each vertex of shape 2 a vertex of shape 1) is evaluated by comparing
+``p2p_21[vts2]`` with ``vts1`` on shape 1.
+
+Pair protocols (:meth:`ShapeCollection.pairs`):
+
+- ``"unordered"``: every unordered pair of distinct shapes of the split, each once
+  (FAUST_r test: 20 shapes, 190 pairs);
+- ``"ordered"``: every ordered pair of distinct shapes, both directions (FAUST_r test: 380);
+- ``"file"``: the dataset's published pair list (FAUST_r ``test_pairs.txt``: the BCICP
+  paper's 300 pairs; TOSCA_r ``test_pairs.txt``: 284 within-class pairs).
+
+Datasets whose shapes fall into classes (TOSCA_r) only pair shapes of the same class.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from functools import lru_cache
+from itertools import combinations, permutations
+from pathlib import Path
+
+import numpy as np
+
+from geofmap.io import load_mesh
+from geofmap.mesh import Mesh
+
+__all__ = [
+    "ShapeCollection",
+    "faust_r",
+    "smal_r",
+    "tosca_r",
+    "scape",
+    "folder",
+    "load_dataset",
+    "DATASETS",
+    "PROTOCOLS",
+    "read_vts",
+]
+
+PROTOCOLS = ("unordered", "ordered", "file")
+_MESH_SUFFIXES = (".off", ".obj", ".ply")
+
+
+def read_vts(path, n_vertices: int | None = None, n_template: int | None = None) -> np.ndarray:
+    """Read a ``.vts`` ground-truth file and return **0-based** vertex indices.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+    n_vertices : int, optional
+        Vertices of the shape; every index must lie in ``[1, n_vertices]`` (1-based).
+    n_template : int, optional
+        Required number of lines.
+
+    Returns
+    -------
+    vts : (t,) int array
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"ground-truth file not found: {path}")
+    try:
+        raw = np.loadtxt(path, dtype=np.float64, ndmin=1)
+    except ValueError as err:
+        raise ValueError(f"{path}: not a list of integers, one per line ({err})") from None
+    if raw.ndim != 1 or raw.size == 0:
+        raise ValueError(f"{path}: expected one vertex index per line, got an array of shape {raw.shape}")
+    if not np.all(raw == np.round(raw)):
+        raise ValueError(f"{path}: vertex indices must be integers")
+    vts = raw.astype(np.intp)
+    if n_template is not None and vts.size != n_template:
+        raise ValueError(f"{path}: expected {n_template} lines (one per template point), got {vts.size}")
+    lo, hi = int(vts.min()), int(vts.max())
+    if lo < 1 or (n_vertices is not None and hi > n_vertices):
+        bound = f"[1, {n_vertices}]" if n_vertices is not None else ">= 1"
+        raise ValueError(f"{path}: 1-based vertex indices must lie in {bound}, got [{lo}, {hi}]")
+    return vts - 1
+
+
+@dataclass(frozen=True, eq=False)
+class ShapeCollection:
+    """A benchmark: shape files, ground truth, splits and pair protocols.
+
+    Use the loaders (:func:`faust_r`, :func:`smal_r`, :func:`tosca_r`, :func:`scape`,
+    :func:`folder`) rather than building one by hand.
+
+    Attributes
+    ----------
+    name : str
+    root : pathlib.Path
+    shape_paths : dict
+        Shape name -> mesh file.
+    vts_paths : dict
+        Shape name -> ``.vts`` file (empty when the ground truth is the identity).
+    sym_paths : dict
+        Shape name -> left-right flipped ``.sym.vts`` file, where available.
+    splits : dict
+        Split name (``"train"``, ``"test"``, ``"all"``) -> tuple of shape names.
+    pair_files : dict
+        Split name -> published pair-list file.
+    n_template : int or None
+        Lines of every ``.vts`` file.
+    classes : dict
+        Shape name -> class; pairs are only formed within a class. Empty: one class.
+    """
+
+    name: str
+    root: Path
+    shape_paths: dict
+    vts_paths: dict = field(default_factory=dict)
+    sym_paths: dict = field(default_factory=dict)
+    splits: dict = field(default_factory=dict)
+    pair_files: dict = field(default_factory=dict)
+    n_template: int | None = None
+    classes: dict = field(default_factory=dict)
+
+    @property
+    def names(self) -> tuple:
+        """Every shape name, sorted."""
+        return tuple(sorted(self.shape_paths))
+
+    def split(self, split: str = "test") -> tuple:
+        """Shape names of a split (``"all"`` is always available)."""
+        if split == "all":
+            return self.names
+        if split not in self.splits:
+            raise ValueError(f"`split` must be one of {sorted(set(self.splits) | {'all'})} for {self.name}, got {split!r}")
+        return self.splits[split]
+
+    def _check_name(self, name):
+        if name not in self.shape_paths:
+            raise ValueError(f"unknown shape {name!r} in {self.name} (root {self.root})")
+
+    def mesh(self, name: str) -> Mesh:
+        """Load one shape."""
+        self._check_name(name)
+        return _load_cached_mesh(self.shape_paths[name])
+
+    def vts(self, name: str, *, symmetric: bool = False) -> np.ndarray:
+        """0-based template correspondences of one shape (``symmetric``: the flipped ones)."""
+        self._check_name(name)
+        mesh = self.mesh(name)
+        if symmetric:
+            if name not in self.sym_paths:
+                raise ValueError(f"{self.name} has no symmetric ground truth (.sym.vts) for {name!r}")
+            return read_vts(self.sym_paths[name], mesh.n_vertices, self.n_template)
+        if not self.vts_paths:  # identity ground truth: vertex i is template point i
+            return np.arange(mesh.n_vertices)
+        return read_vts(self.vts_paths[name], mesh.n_vertices, self.n_template)
+
+    @property
+    def has_symmetry(self) -> bool:
+        """Whether every shape has a ``.sym.vts``."""
+        return bool(self.sym_paths) and set(self.sym_paths) == set(self.shape_paths)
+
+    def ground_truth(self, name1: str, name2: str, *, symmetric: bool = False):
+        """``(vts1, vts2)``: 0-based vertices of shape 1 and shape 2 that correspond.
+
+        A map ``p2p_21`` is right at template point ``i`` when ``p2p_21[vts2[i]] == vts1[i]``.
+        ``symmetric=True`` returns the left-right flipped truth of shape 1 instead.
+        """
+        return self.vts(name1, symmetric=symmetric), self.vts(name2)
+
+    def pairs(self, split: str = "test", protocol: str = "unordered") -> list:
+        """Pairs ``(name1, name2)`` of a split under a named protocol (module docstring)."""
+        if protocol not in PROTOCOLS:
+            raise ValueError(f"`protocol` must be one of {PROTOCOLS}, got {protocol!r}")
+        if protocol == "file":
+            if split not in self.pair_files:
+                raise ValueError(f"{self.name} has no pair-list file for split {split!r} "
+                                 f"(available: {sorted(self.pair_files) or 'none'})")
+            return read_pair_file(self.pair_files[split], self.shape_paths)
+        names = self.split(split)
+        gen = combinations(names, 2) if protocol == "unordered" else permutations(names, 2)
+        return [(a, b) for a, b in gen if self.classes.get(a) == self.classes.get(b)]
+
+
+@lru_cache(maxsize=64)
+def _load_cached_mesh(path: Path) -> Mesh:
+    return load_mesh(path)
+
+
+def read_pair_file(path, known) -> list:
+    """Read a pair list (two shape names a line, whitespace separated, blank lines ignored)."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"pair-list file not found: {path}")
+    pairs = []
+    for lineno, line in enumerate(path.read_text().splitlines(), 1):
+        parts = line.split()
+        if not parts:
+            continue
+        if len(parts) != 2:
+            raise ValueError(f"{path}:{lineno}: expected two shape names, got {line!r}")
+        for p in parts:
+            if p not in known:
+                raise ValueError(f"{path}:{lineno}: unknown shape {p!r}")
+        pairs.append((parts[0], parts[1]))
+    return pairs
+
+
+def _require_dir(path: Path, what: str) -> Path:
+    if not path.is_dir():
+        raise FileNotFoundError(f"{what}: folder not found: {path}")
+    return path
+
+
+def _shapes_in(folder: Path, suffixes=_MESH_SUFFIXES) -> dict:
+    return {p.stem: p for p in sorted(folder.iterdir()) if p.suffix.lower() in suffixes and not p.name.startswith(".")}
+
+
+def _match_vts(shapes: dict, corres: Path, dataset: str, layout: str):
+    vts, sym = {}, {}
+    missing = []
+    for name in shapes:
+        v = corres / f"{name}.vts"
+        if not v.is_file():
+            missing.append(v.name)
+            continue
+        vts[name] = v
+        s = corres / f"{name}.sym.vts"
+        if s.is_file():
+            sym[name] = s
+    if missing:
+        raise FileNotFoundError(
+            f"{dataset}: {len(missing)} shape(s) have no ground truth in {corres} (first: {missing[0]}); "
+            f"expected layout: {layout}"
+        )
+    return vts, sym
+
+
+_FAUST_LAYOUT = "ROOT/shapes/tr_reg_000.off .. tr_reg_099.off, ROOT/corres/tr_reg_XXX.vts (+ .sym.vts), ROOT/test_pairs.txt"
+
+
+def faust_r(root) -> ShapeCollection:
+    """FAUST remeshed (Ren et al. 2018): 100 shapes, train 000-079, test 080-099.
+
+    Parameters
+    ----------
+    root : path
+        The folder holding ``shapes/``, ``corres/`` and ``test_pairs.txt``.
+    """
+    root = Path(root)
+    shapes = _shapes_in(_require_dir(root / "shapes", f"FAUST_r (expected {_FAUST_LAYOUT})"))
+    expected = {f"tr_reg_{i:03d}" for i in range(100)}
+    if set(shapes) != expected:
+        missing, extra = sorted(expected - set(shapes)), sorted(set(shapes) - expected)
+        raise FileNotFoundError(f"FAUST_r at {root}: missing {missing[:3]}, unexpected {extra[:3]}; expected {_FAUST_LAYOUT}")
+    vts, sym = _match_vts(shapes, _require_dir(root / "corres", f"FAUST_r (expected {_FAUST_LAYOUT})"), "FAUST_r",
+                          _FAUST_LAYOUT)
+    names = sorted(shapes)
+    pair_files = {"test": root / "test_pairs.txt"} if (root / "test_pairs.txt").is_file() else {}
+    return ShapeCollection("FAUST_r", root, shapes, vts, sym,
+                           splits={"train": tuple(names[:80]), "test": tuple(names[80:])},
+                           pair_files=pair_files, n_template=5000)
+
+
+_SMAL_LAYOUT = "ROOT/shapes_train/*.off, ROOT/shapes_test/*.off, ROOT/corres/NAME.vts"
+
+
+def smal_r(root) -> ShapeCollection:
+    """SMAL remeshed as published with DUO-FM: ``shapes_train`` (32) and ``shapes_test`` (17).
+
+    The seed paper speaks of a 25/25 split it did not publish: a protocol difference.
+    """
+    root = Path(root)
+    train = _shapes_in(_require_dir(root / "shapes_train", f"SMAL_r (expected {_SMAL_LAYOUT})"))
+    test = _shapes_in(_require_dir(root / "shapes_test", f"SMAL_r (expected {_SMAL_LAYOUT})"))
+    both = set(train) & set(test)
+    if both:
+        raise ValueError(f"SMAL_r at {root}: shapes in both splits: {sorted(both)[:3]}")
+    shapes = {**train, **test}
+    vts, sym = _match_vts(shapes, _require_dir(root / "corres", f"SMAL_r (expected {_SMAL_LAYOUT})"), "SMAL_r",
+                          _SMAL_LAYOUT)
+    return ShapeCollection("SMAL_r", root, shapes, vts, sym, splits={"train": tuple(sorted(train)),
+                                                                      "test": tuple(sorted(test))}, n_template=3889)
+
+
+_TOSCA_LAYOUT = "ROOT/shapes/CLASSN.off (cat0.off, ...), ROOT/corres/CLASSN.vts (+ .sym.vts), ROOT/test_pairs.txt"
+
+
+def tosca_r(root) -> ShapeCollection:
+    """TOSCA isometric, remeshed: 76 shapes in 8 classes; pairs only within a class.
+
+    There is no training split: ``"test"`` holds every shape, and ``"file"`` pairs come from
+    ``test_pairs.txt`` (284 within-class pairs).
+    """
+    root = Path(root)
+    shapes = _shapes_in(_require_dir(root / "shapes", f"TOSCA_r (expected {_TOSCA_LAYOUT})"))
+    if not shapes:
+        raise FileNotFoundError(f"TOSCA_r at {root}: no meshes in shapes/; expected {_TOSCA_LAYOUT}")
+    vts, sym = _match_vts(shapes, _require_dir(root / "corres", f"TOSCA_r (expected {_TOSCA_LAYOUT})"), "TOSCA_r",
+                          _TOSCA_LAYOUT)
+    classes = {}
+    for name in shapes:
+        m = re.fullmatch(r"([a-z]+)\d+", name)
+        if m is None:
+            raise ValueError(f"TOSCA_r at {root}: shape name {name!r} is not CLASS + number")
+        classes[name] = m.group(1)
+    pair_files = {"test": root / "test_pairs.txt"} if (root / "test_pairs.txt").is_file() else {}
+    return ShapeCollection("TOSCA_r", root, shapes, vts, sym, splits={"test": tuple(sorted(shapes))},
+                           pair_files=pair_files, n_template=5000, classes=classes)
+
+
+_SCAPE_LAYOUT = "ROOT/shapes/mesh000.off .. mesh071.off (vertex i of every mesh is the same body point)"
+
+
+def scape(root) -> ShapeCollection:
+    """SCAPE, original meshes (not the remeshed SCAPE_r): identity ground truth.
+
+    Train ``mesh000``-``mesh050``, test ``mesh052``-``mesh071`` (there is no ``mesh051``).
+    """
+    root = Path(root)
+    shapes = _shapes_in(_require_dir(root / "shapes", f"SCAPE (expected {_SCAPE_LAYOUT})"))
+    bad = [n for n in shapes if not re.fullmatch(r"mesh\d{3}", n)]
+    if bad or not shapes:
+        raise FileNotFoundError(f"SCAPE at {root}: unexpected files {bad[:3]}; expected {_SCAPE_LAYOUT}")
+    names = sorted(shapes)
+    return ShapeCollection("SCAPE", root, shapes, splits={
+        "train": tuple(n for n in names if int(n[4:]) <= 50), "test": tuple(n for n in names if int(n[4:]) >= 52)})
+
+
+def folder(shapes_dir, corres_dir=None, *, pair_file=None, train=None, test=None, n_template=None,
+           name="folder") -> ShapeCollection:
+    """A user's own data: a folder of meshes and a folder of ``.vts`` files named after them.
+
+    Parameters
+    ----------
+    shapes_dir : path
+        Meshes (``.off``, ``.obj``, ``.ply``); the file stem is the shape name.
+    corres_dir : path, optional
+        ``NAME.vts`` (and optionally ``NAME.sym.vts``) per shape. ``None``: identity ground
+        truth (all meshes share their vertex order).
+    pair_file : path, optional
+        Pair list for ``protocol="file"`` on the ``"test"`` split.
+    train, test : sequences of str, optional
+        Shape names of the splits (default: every shape is in ``"test"``).
+    n_template : int, optional
+        Required line count of every ``.vts``.
+    name : str, default='folder'
+    """
+    shapes_dir = Path(shapes_dir)
+    shapes = _shapes_in(_require_dir(shapes_dir, "shapes_dir"))
+    if not shapes:
+        raise FileNotFoundError(f"`shapes_dir` holds no .off/.obj/.ply meshes: {shapes_dir}")
+    vts, sym = {}, {}
+    if corres_dir is not None:
+        vts, sym = _match_vts(shapes, _require_dir(Path(corres_dir), "corres_dir"), name,
+                              "SHAPES/NAME.off with CORRES/NAME.vts")
+    splits = {"test": tuple(sorted(test)) if test is not None else tuple(sorted(shapes))}
+    if train is not None:
+        splits["train"] = tuple(sorted(train))
+    for split, members in splits.items():
+        unknown = [m for m in members if m not in shapes]
+        if unknown:
+            raise ValueError(f"`{split}` names shapes not in {shapes_dir}: {unknown[:3]}")
+    pair_files = {"test": Path(pair_file)} if pair_file is not None else {}
+    return ShapeCollection(name, shapes_dir, shapes, vts, sym, splits=splits, pair_files=pair_files,
+                           n_template=n_template)
+
+
+DATASETS = {"FAUST_r": faust_r, "SMAL_r": smal_r, "TOSCA_r": tosca_r, "SCAPE": scape}
+
+
+def load_dataset(name: str, root) -> ShapeCollection:
+    """A dataset by name: ``"FAUST_r"``, ``"SMAL_r"``, ``"TOSCA_r"`` or ``"SCAPE"``."""
+    if name not in DATASETS:
+        raise ValueError(f"`name` must be one of {sorted(DATASETS)}, got {name!r}")
+    return DATASETS[name](root)
