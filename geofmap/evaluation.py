@@ -7,16 +7,31 @@ papers report the mean times 100.
 
 from __future__ import annotations
 
+import time
+from dataclasses import dataclass
+
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
 
-from geofmap._validation import check_choice, check_p2p
+from geofmap._validation import check_choice, check_p2p, check_positive_int
 from geofmap.mesh import Mesh
 
-__all__ = ["edge_graph", "geodesic_errors"]
+__all__ = [
+    "edge_graph",
+    "geodesic_errors",
+    "symmetric_geodesic_errors",
+    "error_curve",
+    "auc",
+    "pair_errors",
+    "evaluate_pairs",
+    "EvaluationResult",
+    "DEFAULT_THRESHOLDS",
+]
 
-_METHODS = ("dijkstra",)
+_METHODS = ("dijkstra", "exact", "heat")
+#: Thresholds of the cumulative error curve, in units of sqrt(area) (0 to 0.25, 251 points).
+DEFAULT_THRESHOLDS = np.linspace(0.0, 0.25, 251)
 #: Sources per Dijkstra batch: memory is ``batch * n`` floats.
 _BATCH = 256
 
@@ -46,11 +61,41 @@ def edge_graph(mesh: Mesh) -> sp.csr_matrix:
     return g.tocsr()
 
 
+def _distance_rows(mesh, method, sources, targets_per_source):
+    """Yield ``(source_index, distances to its targets)`` for each source."""
+    if method == "dijkstra":
+        graph = edge_graph(mesh)
+        for start in range(0, sources.size, _BATCH):
+            batch = sources[start:start + _BATCH]
+            dist = dijkstra(graph, directed=False, indices=batch)
+            for local in range(batch.size):
+                i = start + local
+                yield i, dist[local, targets_per_source[i]]
+    elif method == "exact":
+        try:
+            import igl
+        except ImportError as err:
+            raise ImportError("method='exact' needs libigl: pip install libigl") from err
+        v = np.asarray(mesh.vertices, dtype=np.float64)
+        f = np.asarray(mesh.faces, dtype=np.int64)
+        for i, s in enumerate(sources):
+            tg = np.asarray(targets_per_source[i], dtype=np.int64)
+            yield i, igl.exact_geodesic(v, f, VS=np.array([s], dtype=np.int64), VT=tg)
+    else:
+        try:
+            import potpourri3d as pp3d
+        except ImportError as err:
+            raise ImportError("method='heat' needs potpourri3d: pip install potpourri3d") from err
+        solver = pp3d.MeshHeatMethodDistanceSolver(np.asarray(mesh.vertices), np.asarray(mesh.faces))
+        for i, s in enumerate(sources):
+            yield i, solver.compute_distance(int(s))[targets_per_source[i]]
+
+
 def geodesic_errors(mesh: Mesh, pred, gt, *, method: str = "dijkstra", normalize: bool = True) -> np.ndarray:
     """Geodesic distance on ``mesh`` between ``pred[i]`` and ``gt[i]`` for every ``i``.
 
-    Distances are computed from the distinct ground-truth vertices only, in batches, so
-    memory is ``O(batch * n)`` and no dense ``n x n`` matrix is ever built.
+    Distances are computed from the distinct ground-truth vertices only (in batches for
+    Dijkstra), so memory is ``O(batch * n)`` and no dense ``n x n`` matrix is ever built.
 
     Parameters
     ----------
@@ -60,8 +105,12 @@ def geodesic_errors(mesh: Mesh, pred, gt, *, method: str = "dijkstra", normalize
         Predicted vertices of shape 1 (e.g. ``p2p_21[vts2]``).
     gt : (p,) int array
         True vertices of shape 1.
-    method : {'dijkstra'}, default='dijkstra'
-        Shortest paths along mesh edges (an upper bound of the surface geodesic).
+    method : {'dijkstra', 'exact', 'heat'}, default='dijkstra'
+        ``'dijkstra'``: shortest paths along mesh edges (an upper bound of the surface
+        geodesic; see ``docs/benchmarks.md`` for how much it overestimates on FAUST_r).
+        ``'exact'``: the exact polyhedral geodesic of libigl (Mitchell-Mount-Papadimitriou;
+        slow, one call per distinct source). ``'heat'``: the heat method of potpourri3d
+        (fast, approximate, smooth).
     normalize : bool, default=True
         Divide by ``sqrt(mesh.area)``.
 
@@ -77,22 +126,257 @@ def geodesic_errors(mesh: Mesh, pred, gt, *, method: str = "dijkstra", normalize
     [0.0, 0.0]
     """
     check_choice(method, "method", _METHODS)
-    graph = edge_graph(mesh)
+    if not isinstance(mesh, Mesh):
+        raise TypeError(f"`mesh` must be a geofmap.Mesh, got {type(mesh).__name__}")
+    if mesh.is_point_cloud:
+        raise ValueError("`mesh` is a point cloud: geodesic distances need faces")
     n = mesh.n_vertices
     pred = check_p2p(pred, n, name="pred")
     gt = check_p2p(gt, n, name="gt")
     if pred.shape != gt.shape:
         raise ValueError(f"`pred` and `gt` must have the same length, got {pred.shape[0]} and {gt.shape[0]}")
     sources, inverse = np.unique(gt, return_inverse=True)
-    out = np.empty(pred.shape[0])
+    inverse = inverse.ravel()
     order = np.argsort(inverse, kind="stable")
     bounds = np.searchsorted(inverse[order], np.arange(sources.size + 1))
-    for start in range(0, sources.size, _BATCH):
-        batch = sources[start:start + _BATCH]
-        dist = dijkstra(graph, directed=False, indices=batch)
-        for local in range(batch.size):
-            rows = order[bounds[start + local]:bounds[start + local + 1]]
-            out[rows] = dist[local, pred[rows]]
+    rows_of = [order[bounds[i]:bounds[i + 1]] for i in range(sources.size)]
+    out = np.empty(pred.shape[0])
+    for i, dist in _distance_rows(mesh, method, sources, [pred[r] for r in rows_of]):
+        out[rows_of[i]] = dist
+    # a vertex's distance to itself is 0 whatever the method's round-off
+    out[pred == gt] = 0.0
     if normalize:
         out /= np.sqrt(mesh.area)
     return out
+
+
+def symmetric_geodesic_errors(mesh: Mesh, pred, gt, gt_sym, *, method: str = "dijkstra",
+                              normalize: bool = True) -> np.ndarray:
+    """Symmetry-aware error: the smaller of the errors against ``gt`` and against its
+    left-right flip ``gt_sym`` (from ``.sym.vts`` files), point by point.
+
+    This forgives maps that swap left and right; report it separately from
+    :func:`geodesic_errors`, never in its place.
+
+    Returns
+    -------
+    errors : (p,) float array
+    """
+    a = geodesic_errors(mesh, pred, gt, method=method, normalize=normalize)
+    b = geodesic_errors(mesh, pred, gt_sym, method=method, normalize=normalize)
+    return np.minimum(a, b)
+
+
+def error_curve(errors, thresholds=None):
+    """Cumulative error curve: the fraction of points whose error is ``<=`` each threshold.
+
+    Parameters
+    ----------
+    errors : (p,) float array
+        Normalised geodesic errors (not multiplied by 100).
+    thresholds : (t,) float array, optional
+        Ascending; default :data:`DEFAULT_THRESHOLDS` (0 to 0.25).
+
+    Returns
+    -------
+    thresholds : (t,) float array
+    fractions : (t,) float array
+        Non-decreasing, in ``[0, 1]``.
+    """
+    from geofmap._validation import check_array
+
+    e = check_array(errors, "errors", ndim=1)
+    if e.size == 0:
+        raise ValueError("`errors` must not be empty")
+    t = DEFAULT_THRESHOLDS if thresholds is None else check_array(thresholds, "thresholds", ndim=1)
+    if t.size < 2 or np.any(np.diff(t) <= 0):
+        raise ValueError("`thresholds` must hold at least two strictly ascending values")
+    e_sorted = np.sort(e)
+    return t, np.searchsorted(e_sorted, t, side="right") / e.size
+
+
+def auc(errors, thresholds=None) -> float:
+    """Area under the cumulative error curve, normalised by the threshold range (in [0, 1],
+    higher is better).
+
+    Parameters
+    ----------
+    errors : (p,) float array
+    thresholds : (t,) float array, optional
+        Default :data:`DEFAULT_THRESHOLDS`.
+
+    Returns
+    -------
+    value : float
+    """
+    t, frac = error_curve(errors, thresholds)
+    return float(np.trapezoid(frac, t) / (t[-1] - t[0]))
+
+
+def pair_errors(dataset, name1: str, name2: str, p2p_21, *, method: str = "dijkstra", symmetric: bool = False):
+    """Normalised geodesic errors of ``p2p_21`` on one dataset pair (at the template points).
+
+    Parameters
+    ----------
+    dataset : geofmap.datasets.ShapeCollection
+    name1, name2 : str
+        Shape 1 and shape 2.
+    p2p_21 : (n2,) int array
+        For each vertex of shape 2, a vertex of shape 1.
+    method : {'dijkstra', 'exact', 'heat'}, default='dijkstra'
+    symmetric : bool, default=False
+        Use :func:`symmetric_geodesic_errors` with shape 1's ``.sym.vts``.
+
+    Returns
+    -------
+    errors : (t,) float array
+        One per template point, divided by ``sqrt(area of shape 1)``.
+    """
+    mesh1, mesh2 = dataset.mesh(name1), dataset.mesh(name2)
+    p2p = check_p2p(p2p_21, mesh1.n_vertices, name="p2p_21", n_target=mesh2.n_vertices)
+    vts1, vts2 = dataset.ground_truth(name1, name2)
+    if symmetric:
+        sym1 = dataset.vts(name1, symmetric=True)
+        return symmetric_geodesic_errors(mesh1, p2p[vts2], vts1, sym1, method=method)
+    return geodesic_errors(mesh1, p2p[vts2], vts1, method=method)
+
+
+@dataclass(frozen=True, eq=False)
+class EvaluationResult:
+    """Per-pair records and their summary.
+
+    Attributes
+    ----------
+    records : list of dict
+        One per pair: ``name1``, ``name2``, ``mean_x100``, ``median_x100``, ``auc``,
+        ``time_s`` (pipeline time, bases excluded).
+    summary : dict
+        Means over pairs, the pair count and the settings.
+    curve : (t, 2) float array
+        Thresholds and the fraction of all evaluated points under each (pooled over pairs).
+    """
+
+    records: list
+    summary: dict
+    curve: np.ndarray
+
+    def table(self) -> str:
+        """The summary as a small text table."""
+        s = self.summary
+        rows = [("pairs", f"{s['n_pairs']}"), ("mean geodesic error x100", f"{s['mean_x100']:.3f}"),
+                ("median of per-pair means x100", f"{s['median_x100']:.3f}"), ("AUC", f"{s['auc']:.4f}"),
+                ("time per pair (s)", f"{s['time_per_pair_s']:.3f}")]
+        w = max(len(r[0]) for r in rows)
+        head = f"{s['dataset']} / {s['pipeline']} / {s['protocol']} ({s['geodesic']}" + \
+            (", symmetric" if s["symmetric"] else "") + ")"
+        return "\n".join([head] + [f"  {a:<{w}}  {b}" for a, b in rows])
+
+    def to_csv(self) -> str:
+        """Per-pair records as CSV text."""
+        cols = ["name1", "name2", "mean_x100", "median_x100", "auc", "time_s"]
+        lines = [",".join(cols)]
+        for r in self.records:
+            lines.append(",".join(f"{r[c]:.6f}" if isinstance(r[c], float) else str(r[c]) for c in cols))
+        return "\n".join(lines) + "\n"
+
+
+def _run_pair(dataset, name1, name2, pipeline, basis_kw, features, method, symmetric, thresholds):
+    from geofmap.spectral import laplacian_basis
+
+    mesh1, mesh2 = dataset.mesh(name1), dataset.mesh(name2)
+    b1 = laplacian_basis(mesh1, pipeline.basis_size, **basis_kw)
+    b2 = laplacian_basis(mesh2, pipeline.basis_size, **basis_kw)
+    f1 = f2 = None
+    if features is not None:
+        f1, f2 = features(name1), features(name2)
+    t = time.perf_counter()
+    res = pipeline.run(mesh1, mesh2, b1, b2, f1, f2)
+    elapsed = time.perf_counter() - t
+    err = pair_errors(dataset, name1, name2, res.p2p_21, method=method, symmetric=symmetric)
+    _, frac = error_curve(err, thresholds)
+    return {"name1": name1, "name2": name2, "mean_x100": float(100 * err.mean()),
+            "median_x100": float(100 * np.median(err)), "auc": auc(err, thresholds), "time_s": float(elapsed),
+            "_frac": frac}
+
+
+def evaluate_pairs(dataset, pairs, pipeline, *, features=None, laplacian: str = "cotan", cache_dir=None,
+                   method: str = "dijkstra", symmetric: bool = False, n_jobs: int = 1, thresholds=None,
+                   progress: bool = False, protocol: str = "custom") -> EvaluationResult:
+    """Run a pipeline on every pair and evaluate it against the dataset's ground truth.
+
+    Parameters
+    ----------
+    dataset : geofmap.datasets.ShapeCollection
+    pairs : list of (str, str)
+        E.g. ``dataset.pairs("test", "unordered")``.
+    pipeline : str or pipeline object
+        A name of :data:`geofmap.pipeline.PIPELINES` or a configured pipeline.
+    features : callable, optional
+        ``features(name) -> (n, p) array``, for the feature pipelines.
+    laplacian : {'cotan', 'robust'}, default='cotan'
+    cache_dir : path, optional
+        Eigenbasis cache: each shape's basis is computed once and reused by every pair,
+        every worker and every later run.
+    method : {'dijkstra', 'exact', 'heat'}, default='dijkstra'
+    symmetric : bool, default=False
+    n_jobs : int, default=1
+        Pairs run in parallel with joblib (processes) when > 1.
+    thresholds : (t,) float array, optional
+    progress : bool, default=False
+    protocol : str, default='custom'
+        Recorded in the summary.
+
+    Returns
+    -------
+    result : EvaluationResult
+    """
+    from geofmap.pipeline import get_pipeline
+
+    pipe = get_pipeline(pipeline) if isinstance(pipeline, str) else pipeline
+    name = pipeline if isinstance(pipeline, str) else type(pipeline).__name__
+    n_jobs = check_positive_int(n_jobs, "n_jobs")
+    check_choice(method, "method", _METHODS)
+    pairs = [tuple(p) for p in pairs]
+    if not pairs:
+        raise ValueError("`pairs` is empty")
+    for a, b in pairs:
+        dataset._check_name(a)
+        dataset._check_name(b)
+    basis_kw = {"laplacian": laplacian, "cache_dir": cache_dir}
+    t0 = time.perf_counter()
+    if n_jobs > 1 and cache_dir is not None:
+        # compute every basis once, in parallel, before the pairs share them through the cache
+        from joblib import Parallel, delayed
+
+        shapes = sorted({s for p in pairs for s in p})
+        Parallel(n_jobs=n_jobs)(delayed(_basis_only)(dataset, s, pipe.basis_size, basis_kw) for s in shapes)
+    args = (pipe, basis_kw, features, method, symmetric, thresholds)
+    if n_jobs == 1:
+        it = pairs
+        if progress:
+            from tqdm.auto import tqdm
+
+            it = tqdm(pairs, desc="pairs")
+        records = [_run_pair(dataset, a, b, *args) for a, b in it]
+    else:
+        from joblib import Parallel, delayed
+
+        records = Parallel(n_jobs=n_jobs, verbose=5 if progress else 0)(
+            delayed(_run_pair)(dataset, a, b, *args) for a, b in pairs)
+    wall = time.perf_counter() - t0
+    t_grid = DEFAULT_THRESHOLDS if thresholds is None else np.asarray(thresholds, dtype=float)
+    frac = np.mean([r.pop("_frac") for r in records], axis=0)
+    means = np.array([r["mean_x100"] for r in records])
+    summary = {
+        "dataset": dataset.name, "pipeline": name, "protocol": protocol, "geodesic": method, "symmetric": symmetric,
+        "laplacian": laplacian, "n_pairs": len(records), "mean_x100": float(means.mean()),
+        "median_x100": float(np.median(means)), "auc": float(np.mean([r["auc"] for r in records])),
+        "time_per_pair_s": float(np.mean([r["time_s"] for r in records])), "wall_s": float(wall), "n_jobs": n_jobs,
+    }
+    return EvaluationResult(records, summary, np.stack([t_grid, frac], axis=1))
+
+
+def _basis_only(dataset, name, k, basis_kw):
+    from geofmap.spectral import laplacian_basis
+
+    laplacian_basis(dataset.mesh(name), k, **basis_kw)
