@@ -78,3 +78,93 @@ def test_bad_input():
         geodesic_errors(m, [0], [0], method="exact-ish")
     with pytest.raises(ValueError, match="point cloud"):
         geodesic_errors(Mesh(m.vertices), [0], [0])
+
+
+def test_exact_and_heat_methods_bound_dijkstra(rng):
+    pytest.importorskip("igl")
+    pytest.importorskip("potpourri3d")
+    m = icosphere(3)
+    gt = rng.integers(0, m.n_vertices, 25)
+    pred = rng.integers(0, m.n_vertices, 25)
+    d = geodesic_errors(m, pred, gt, normalize=False)
+    e = geodesic_errors(m, pred, gt, method="exact", normalize=False)
+    h = geodesic_errors(m, pred, gt, method="heat", normalize=False)
+    arc = np.arccos(np.clip(np.sum(m.vertices[pred] * m.vertices[gt], axis=1), -1, 1))
+    # exact polyhedral geodesics lie between the chord and the edge-path length, near the arc
+    assert np.all(e <= d + 1e-9)
+    np.testing.assert_allclose(e, arc, rtol=0.02, atol=1e-9)
+    np.testing.assert_allclose(h, arc, rtol=0.1, atol=0.05)  # the heat method is approximate
+
+
+def test_symmetric_errors_take_the_minimum(rng):
+    from geofmap.evaluation import symmetric_geodesic_errors
+
+    m = icosphere(2)
+    pred, gt, sym = rng.integers(0, m.n_vertices, (3, 40))
+    got = symmetric_geodesic_errors(m, pred, gt, sym)
+    np.testing.assert_allclose(got, np.minimum(geodesic_errors(m, pred, gt), geodesic_errors(m, pred, sym)))
+    np.testing.assert_array_equal(symmetric_geodesic_errors(m, sym, gt, sym), 0.0)
+
+
+def test_error_curve_and_auc():
+    from geofmap.evaluation import auc, error_curve
+
+    errors = np.array([0.0, 0.1, 0.1, 0.3])
+    t, frac = error_curve(errors, [0.0, 0.05, 0.1, 0.2, 0.4])
+    np.testing.assert_allclose(frac, [0.25, 0.25, 0.75, 0.75, 1.0])
+    assert auc(np.zeros(10)) == pytest.approx(1.0)
+    assert auc(np.full(10, 1.0)) == 0.0
+    # a uniform error in [0, 0.25] covers half of the unit square
+    assert auc(np.linspace(0, 0.25, 100001)) == pytest.approx(0.5, abs=1e-4)
+    with pytest.raises(ValueError, match="thresholds.*ascending"):
+        error_curve(errors, [0.2, 0.1])
+    with pytest.raises(ValueError, match="errors.*empty"):
+        auc(np.array([]))
+
+
+@pytest.fixture(scope="module")
+def copy_dataset(tmp_path_factory):
+    from geofmap import datasets, io
+    from geofmap.shapes import demo_pair
+
+    root = tmp_path_factory.mktemp("copies")
+    (root / "shapes").mkdir()
+    m1, m2, gt = demo_pair(3, bend=0.0, seed=4)
+    io.save_mesh(m1, root / "shapes" / "a.off")
+    io.save_mesh(m2, root / "shapes" / "b.off")
+    (root / "corres").mkdir()
+    tmpl = np.arange(m1.n_vertices)
+    np.savetxt(root / "corres" / "a.vts", tmpl + 1, fmt="%d")
+    np.savetxt(root / "corres" / "b.vts", np.argsort(gt) + 1, fmt="%d")
+    return datasets.folder(root / "shapes", root / "corres")
+
+
+def test_evaluate_pairs_on_exact_copies(copy_dataset, tmp_path):
+    from geofmap.evaluation import evaluate_pairs
+    from geofmap.pipeline import get_pipeline
+
+    pairs = copy_dataset.pairs("test", "ordered")
+    pipe = get_pipeline("wks-zoomout", k_final=60, orient_weight=0.0)
+    res = evaluate_pairs(copy_dataset, pairs, pipe, cache_dir=tmp_path)
+    assert res.summary["n_pairs"] == 2
+    assert res.summary["mean_x100"] < 0.5 and res.summary["auc"] > 0.99  # an exact copy
+    assert res.curve.shape[1] == 2 and res.curve[-1, 1] == 1.0
+    again = evaluate_pairs(copy_dataset, pairs, pipe, cache_dir=tmp_path, n_jobs=2)
+    # cached operators and parallel pairs give identical numbers
+    assert [r["mean_x100"] for r in again.records] == [r["mean_x100"] for r in res.records]
+    csv = res.to_csv()
+    assert csv.splitlines()[0] == "name1,name2,mean_x100,median_x100,auc,time_s" and len(csv.splitlines()) == 3
+    assert "mean geodesic error x100" in res.table()
+
+
+def test_evaluate_pairs_bad_input(copy_dataset):
+    from geofmap.evaluation import evaluate_pairs
+
+    with pytest.raises(ValueError, match="needs `features1`"):
+        evaluate_pairs(copy_dataset, [("a", "b")], "features-nn")
+    with pytest.raises(ValueError, match="unknown shape 'z'"):
+        evaluate_pairs(copy_dataset, [("a", "z")], "wks-fmap")
+    with pytest.raises(ValueError, match="`pipeline` must be one of"):
+        evaluate_pairs(copy_dataset, [("a", "b")], "magic")
+    with pytest.raises(ValueError, match="`pairs` is empty"):
+        evaluate_pairs(copy_dataset, [], "wks-fmap")

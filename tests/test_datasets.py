@@ -1,0 +1,151 @@
+import numpy as np
+import pytest
+
+from geofmap import datasets, io
+from geofmap.datasets import read_vts
+from geofmap.shapes import demo_pair, icosphere
+from tests.conftest import data_path
+
+
+@pytest.mark.parametrize(
+    "name, n_shapes, splits, n_unordered, n_file, n_template",
+    [
+        ("FAUST_r", 100, {"train": 80, "test": 20}, 190, 300, 5000),
+        ("SMAL_r", 49, {"train": 32, "test": 17}, 136, None, 3889),
+        ("TOSCA_r", 76, {"test": 76}, None, 284, 5000),
+        ("SCAPE", 71, {"train": 51, "test": 20}, 190, None, None),
+    ],
+)
+def test_real_layouts(name, n_shapes, splits, n_unordered, n_file, n_template):
+    d = datasets.load_dataset(name, data_path(name))
+    assert len(d.names) == n_shapes
+    assert {k: len(v) for k, v in d.splits.items()} == splits
+    if n_unordered is not None:
+        assert len(d.pairs("test", "unordered")) == n_unordered
+        assert len(d.pairs("test", "ordered")) == 2 * n_unordered
+    if n_file is not None:
+        pairs = d.pairs("test", "file")
+        assert len(pairs) == n_file and all(a in d.shape_paths and b in d.shape_paths for a, b in pairs)
+    a, b = d.pairs("test", "file" if n_file else "unordered")[0]
+    v1, v2 = d.ground_truth(a, b)
+    assert v1.shape == v2.shape
+    if n_template:
+        assert v1.shape == (n_template,)
+    assert v1.min() >= 0 and v1.max() < d.mesh(a).n_vertices
+
+
+def test_faust_split_and_vts_semantics():
+    d = datasets.faust_r(data_path("FAUST_r"))
+    assert d.split("test")[0] == "tr_reg_080" and d.split("train")[-1] == "tr_reg_079"
+    raw = np.loadtxt(d.vts_paths["tr_reg_080"], dtype=int)
+    np.testing.assert_array_equal(d.vts("tr_reg_080"), raw - 1)  # 1-based on disk, 0-based here
+    assert d.has_symmetry
+    sym = d.vts("tr_reg_080", symmetric=True)
+    assert sym.shape == (5000,) and not np.array_equal(sym, d.vts("tr_reg_080"))
+
+
+def test_tosca_pairs_stay_within_class():
+    d = datasets.tosca_r(data_path("TOSCA_r"))
+    for protocol in ("unordered", "file"):
+        for a, b in d.pairs("test", protocol):
+            assert d.classes[a] == d.classes[b]
+    assert set(d.classes.values()) == {"cat", "centaur", "david", "dog", "horse", "michael", "victoria", "wolf"}
+
+
+def test_scape_identity_ground_truth():
+    d = datasets.scape(data_path("SCAPE"))
+    v1, v2 = d.ground_truth("mesh052", "mesh053")
+    np.testing.assert_array_equal(v1, np.arange(12500))
+    np.testing.assert_array_equal(v1, v2)
+    assert "mesh051" not in d.names
+
+
+@pytest.fixture
+def user_folder(tmp_path):
+    shapes, corres = tmp_path / "shapes", tmp_path / "corres"
+    shapes.mkdir()
+    corres.mkdir()
+    m1, m2, gt = demo_pair(2, bend=0.0)
+    io.save_mesh(m1, shapes / "a.off")
+    io.save_mesh(m2, shapes / "b.off")
+    io.save_mesh(icosphere(1), shapes / "c.off")
+    template = np.arange(0, m1.n_vertices, 3)  # template point i = vertex 3i of a
+    inv = np.argsort(gt)  # vertex j of a is vertex inv[j] of b
+    np.savetxt(corres / "a.vts", template + 1, fmt="%d")
+    np.savetxt(corres / "b.vts", inv[template] + 1, fmt="%d")
+    np.savetxt(corres / "c.vts", np.ones(template.size, dtype=int), fmt="%d")
+    (tmp_path / "pairs.txt").write_text("a\tb\nb a\n\n")
+    return tmp_path, gt
+
+
+def test_folder_dataset(user_folder):
+    root, gt = user_folder
+    d = datasets.folder(root / "shapes", root / "corres", pair_file=root / "pairs.txt", train=["c"], test=["a", "b"])
+    assert d.pairs("test", "file") == [("a", "b"), ("b", "a")]
+    assert d.pairs("test", "unordered") == [("a", "b")]
+    v1, v2 = d.ground_truth("a", "b")
+    # the ground-truth map p2p_21 = gt sends template points of b onto those of a
+    np.testing.assert_array_equal(gt[v2], v1)
+
+
+def test_missing_and_bad_files(user_folder, tmp_path):
+    root, _ = user_folder
+    (root / "corres" / "b.vts").unlink()
+    with pytest.raises(FileNotFoundError, match="b.vts"):
+        datasets.folder(root / "shapes", root / "corres")
+    with pytest.raises(FileNotFoundError, match="shapes_dir.*not found"):
+        datasets.folder(tmp_path / "nowhere")
+    with pytest.raises(FileNotFoundError, match="FAUST_r.*expected ROOT/shapes"):
+        datasets.faust_r(tmp_path / "nowhere")
+    with pytest.raises(ValueError, match="`name` must be one of"):
+        datasets.load_dataset("FAUST", tmp_path)
+
+
+def test_extra_or_missing_faust_shapes(tmp_path):
+    (tmp_path / "shapes").mkdir()
+    io.save_mesh(icosphere(1), tmp_path / "shapes" / "tr_reg_000.off")
+    io.save_mesh(icosphere(1), tmp_path / "shapes" / "extra.off")
+    with pytest.raises(FileNotFoundError, match=r"missing \['tr_reg_001'.*unexpected \['extra'\]"):
+        datasets.faust_r(tmp_path)
+
+
+def test_bad_vts_files(tmp_path):
+    p = tmp_path / "x.vts"
+    p.write_text("1\n2\n99\n")
+    with pytest.raises(ValueError, match=r"x.vts.*\[1, 10\], got \[1, 99\]"):
+        read_vts(p, n_vertices=10)
+    p.write_text("0\n2\n")
+    with pytest.raises(ValueError, match="x.vts.*1-based"):
+        read_vts(p)
+    p.write_text("1\n2\n")
+    with pytest.raises(ValueError, match="x.vts: expected 3 lines"):
+        read_vts(p, n_template=3)
+    p.write_text("1.5\n2\n")
+    with pytest.raises(ValueError, match="x.vts.*integers"):
+        read_vts(p)
+    p.write_text("a b\n")
+    with pytest.raises(ValueError, match="x.vts"):
+        read_vts(p)
+    with pytest.raises(FileNotFoundError, match="missing.vts"):
+        read_vts(tmp_path / "missing.vts")
+
+
+def test_bad_pair_lists_and_names(user_folder):
+    root, _ = user_folder
+    (root / "pairs.txt").write_text("a b\na zebra\n")
+    d = datasets.folder(root / "shapes", root / "corres", pair_file=root / "pairs.txt")
+    with pytest.raises(ValueError, match=r"pairs.txt:2: unknown shape 'zebra'"):
+        d.pairs("test", "file")
+    (root / "pairs.txt").write_text("a b c\n")
+    with pytest.raises(ValueError, match=r"pairs.txt:1: expected two shape names"):
+        d.pairs("test", "file")
+    with pytest.raises(ValueError, match="`protocol` must be one of"):
+        d.pairs("test", "all-pairs")
+    with pytest.raises(ValueError, match="`split` must be one of"):
+        d.pairs("validation")
+    with pytest.raises(ValueError, match="unknown shape 'zz'"):
+        d.mesh("zz")
+    with pytest.raises(ValueError, match="no symmetric ground truth"):
+        d.vts("a", symmetric=True)
+    with pytest.raises(ValueError, match="`test` names shapes not in"):
+        datasets.folder(root / "shapes", root / "corres", test=["a", "q"])
