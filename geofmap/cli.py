@@ -111,6 +111,41 @@ def _cmd_diagnose(args) -> int:
     return 0
 
 
+def _default_cache_dir() -> Path:
+    import os
+
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "geofmap"
+
+
+def _cmd_evaluate(args) -> int:
+    from geofmap import datasets, evaluation
+
+    ds = datasets.load_dataset(args.dataset, args.root)
+    pairs = ds.pairs(args.split, args.pairs)
+    if args.limit:
+        pairs = pairs[: args.limit]
+    features = None
+    if args.features_dir:
+        fdir = Path(args.features_dir)
+
+        def features(name, fdir=fdir):
+            return np.load(fdir / f"{name}.npy", allow_pickle=False)
+
+    cache = None if args.no_cache else (args.cache_dir or _default_cache_dir())
+    res = evaluation.evaluate_pairs(ds, pairs, args.pipeline, features=features, laplacian=args.laplacian,
+                                    cache_dir=cache, method=args.geodesic, symmetric=args.symmetric, n_jobs=args.jobs,
+                                    progress=not args.quiet, protocol=f"{args.split}/{args.pairs}")
+    print(res.table())
+    out = Path(args.out)
+    _write_text(out / "pairs.csv", res.to_csv())
+    _write_text(out / "summary.json", json.dumps(res.summary, indent=2))
+    _save_array(out / "curve.txt", res.curve)
+    if not args.quiet:
+        print(f"wrote {out / 'pairs.csv'}, {out / 'summary.json'} and {out / 'curve.txt'}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``geofmap``."""
     p = argparse.ArgumentParser(prog="geofmap", description="Functional maps: match shapes and diagnose maps.")
@@ -148,6 +183,25 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--cache-dir")
     g.add_argument("--json")
     g.set_defaults(func=_cmd_diagnose)
+
+    e = sub.add_parser("evaluate", help="run a pipeline on a benchmark's test pairs and report geodesic errors")
+    e.add_argument("--dataset", required=True, choices=("FAUST_r", "SMAL_r", "TOSCA_r", "SCAPE"))
+    e.add_argument("--root", required=True, help="the dataset's folder")
+    e.add_argument("--pipeline", default="wks-zoomout",
+                   help="wks-fmap, wks-zoomout, features-nn or features-fmap (see geofmap.pipeline)")
+    e.add_argument("--split", default="test")
+    e.add_argument("--pairs", default="unordered", choices=("unordered", "ordered", "file"), help="pair protocol")
+    e.add_argument("--limit", type=int, default=0, help="only the first N pairs (0: all)")
+    e.add_argument("--features-dir", help="NAME.npy per-vertex features, for the feature pipelines")
+    e.add_argument("--laplacian", choices=("cotan", "robust"), default="cotan")
+    e.add_argument("--geodesic", choices=("dijkstra", "exact", "heat"), default="dijkstra")
+    e.add_argument("--symmetric", action="store_true", help="symmetry-aware errors (needs .sym.vts)")
+    e.add_argument("-j", "--jobs", type=int, default=1, help="pairs in parallel (joblib processes)")
+    e.add_argument("--cache-dir", help="eigenbasis cache (default: ~/.cache/geofmap)")
+    e.add_argument("--no-cache", action="store_true")
+    e.add_argument("-o", "--out", default="geofmap-eval", help="folder for pairs.csv, summary.json, curve.txt")
+    e.add_argument("--quiet", action="store_true")
+    e.set_defaults(func=_cmd_evaluate)
     return p
 
 

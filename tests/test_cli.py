@@ -66,3 +66,21 @@ def test_errors_are_reported_not_raised(tmp_path, mesh_files, capsys):
 def test_console_script_help():
     r = subprocess.run([sys.executable, "-m", "geofmap.cli", "--help"], capture_output=True, text=True)
     assert r.returncode == 0 and "demo" in r.stdout and "diagnose" in r.stdout
+
+
+def test_evaluate_on_faust(tmp_path, capsys):
+    from tests.conftest import data_path
+
+    root = data_path("FAUST_r")
+    out = tmp_path / "eval"
+    args = ["evaluate", "--dataset", "FAUST_r", "--root", str(root), "--pipeline", "wks-fmap", "--limit", "1",
+            "--cache-dir", str(tmp_path / "cache"), "-o", str(out), "--quiet"]
+    assert main(args) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["n_pairs"] == 1 and summary["dataset"] == "FAUST_r" and summary["mean_x100"] > 0
+    assert (out / "pairs.csv").read_text().startswith("name1,name2,mean_x100")
+    assert np.loadtxt(out / "curve.txt").shape[1] == 2
+    first = summary["mean_x100"]
+    assert main(args) == 0  # a rerun reuses the cache and gives the same number
+    assert json.loads((out / "summary.json").read_text())["mean_x100"] == first
+    assert "mean geodesic error x100" in capsys.readouterr().out
