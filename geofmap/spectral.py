@@ -41,7 +41,8 @@ __all__ = [
 ]
 
 #: Bumped whenever a change in the solver could change cached arrays.
-_CACHE_VERSION = "geofmap-basis-v1"
+_CACHE_VERSION = "geofmap-basis-v2"
+_SOLVERS = ("auto", "slicing", "arpack", "dense")
 #: Below this size (or for k close to n) the dense solver is both exact and fastest.
 _DENSE_MAX_N = 400
 
@@ -216,26 +217,36 @@ def _check_operators(L, M, k):
     return n, k
 
 
-def eigenpairs(L, M, k: int, *, seed: int = 0, tol: float = 0.0):
+def eigenpairs(L, M, k: int, *, seed: int = 0, solver: str = "auto"):
     """The ``k`` smallest eigenpairs of ``L v = lambda M v``.
 
-    Shift-invert Lanczos (ARPACK) on the symmetric standard form
-    ``M^{-1/2} L M^{-1/2}`` when ``M`` is diagonal (the generalised form otherwise), with
-    a sparse Cholesky factor of the shifted matrix as the inverse operator, a Krylov
-    size of about ``1.5 k`` and a seeded start vector. Small problems use a dense solver.
+    Solvers:
+
+    - ``'slicing'`` (the default for a diagonal ``M``): the symmetric standard form
+      ``M^{-1/2} L M^{-1/2}``, cut into slices of about 56 eigenpairs, each computed by a
+      block shift-invert Lanczos run (sparse Cholesky or symmetric LDL^T factor) and
+      verified by Sylvester's law of inertia, so that no eigenvalue is skipped
+      (``geofmap._eigsolve``). About 2-2.7x faster than ARPACK at k = 128-200 on 5k
+      vertices (``benchmarks/bench_spectral.py``).
+    - ``'arpack'`` (the default for a non-diagonal ``M``): shift-invert ARPACK with a
+      Cholesky factor of the shifted matrix as the inverse operator, on the standard form
+      when ``M`` is diagonal.
+    - ``'dense'``: ``scipy.linalg.eigh``; used automatically for small problems.
+
+    If the slicing solver fails (it raises when its inertia counts do not reconcile), a
+    ``RuntimeWarning`` says so and ARPACK computes the result.
 
     Parameters
     ----------
     L : (n, n) sparse matrix
         Symmetric positive semi-definite.
     M : (n, n) sparse matrix
-        Symmetric positive definite (diagonal for the fast path).
+        Symmetric positive definite (diagonal for the fast paths).
     k : int
         Number of eigenpairs, ``1 <= k <= n - 1``.
     seed : int, default=0
-        Seed of ARPACK's start vector.
-    tol : float, default=0.0
-        ARPACK's relative tolerance (0 means machine precision).
+        Seed of the solvers' random start vectors.
+    solver : {'auto', 'slicing', 'arpack', 'dense'}, default='auto'
 
     Returns
     -------
@@ -254,51 +265,66 @@ def eigenpairs(L, M, k: int, *, seed: int = 0, tol: float = 0.0):
     scipy.sparse.linalg.eigsh, igl.eigs : libigl returns ``(U, S)``, descending.
     """
     n, k = _check_operators(L, M, k)
+    check_choice(solver, "solver", _SOLVERS)
     L = sp.csr_matrix(L, dtype=np.float64)
     M = sp.csr_matrix(M, dtype=np.float64)
     diag_mass = _is_diagonal(M)
-    if n <= _DENSE_MAX_N or k >= n - 2:
-        evals, evecs = sla.eigh(L.toarray(), M.toarray(), subset_by_index=[0, k - 1])
-    else:
-        rng = np.random.default_rng(seed)
-        v0 = rng.uniform(-1.0, 1.0, n)
-        ncv = min(n, max(2 * k + 1, 20) if k < 64 else int(1.5 * k) + 1)
-        scale = float(abs(L.diagonal()).mean() / M.diagonal().mean())
-        sigma = -1e-5 * scale
+    if solver == "slicing" and not diag_mass:
+        raise ValueError("solver='slicing' needs a diagonal (lumped) `M`")
+    if solver == "auto":
+        solver = "dense" if (n <= _DENSE_MAX_N or k >= n - 2) else ("slicing" if diag_mass else "arpack")
+    if solver == "slicing":
+        from geofmap._eigsolve import fast_eigenpairs
+
         try:
-            if diag_mass:
-                d = M.diagonal()
-                s = 1.0 / np.sqrt(d)
-                A = sp.diags(s) @ L @ sp.diags(s)
-                A = (A + A.T) * 0.5
-                inv = _ShiftedInverse(A - sigma * sp.eye(n))
-                op = LinearOperator((n, n), matvec=inv.solve, matmat=inv.solve, dtype=np.float64)
-                mu, u = eigsh(op, k=k, which="LM", v0=v0, ncv=ncv, tol=tol)
-                evals = sigma + 1.0 / mu
-                evecs = u * s[:, None]
-            else:
-                inv = _ShiftedInverse(L - sigma * M)
-                op = LinearOperator((n, n), matvec=inv.solve, matmat=inv.solve, dtype=np.float64)
-                evals, evecs = eigsh(L, k=k, M=M, sigma=sigma, OPinv=op, which="LM", v0=v0, ncv=ncv, tol=tol)
-        except (ArpackNoConvergence, ArpackError) as err:
-            raise RuntimeError(
-                f"the eigensolver did not converge for n={n}, k={k}, shift={sigma:.3g}: {err}. "
-                "Check that L is positive semi-definite and M positive definite."
-            ) from err
+            evals, evecs = fast_eigenpairs(L, M, k, seed=seed)
+        except RuntimeError as err:
+            warnings.warn(f"the slicing eigensolver failed ({err}); using ARPACK instead", RuntimeWarning,
+                          stacklevel=2)
+            solver = "arpack"
+    if solver == "dense":
+        evals, evecs = sla.eigh(L.toarray(), M.toarray(), subset_by_index=[0, k - 1])
+    elif solver == "arpack":
+        evals, evecs = _arpack(L, M, k, n, diag_mass, seed)
     order = np.argsort(evals, kind="stable")
     evals = np.ascontiguousarray(evals[order])
     evecs = np.ascontiguousarray(evecs[:, order])
     return evals, _fix_signs(evecs)
 
 
+def _arpack(L, M, k, n, diag_mass, seed):
+    rng = np.random.default_rng(seed)
+    v0 = rng.uniform(-1.0, 1.0, n)
+    ncv = min(n, max(2 * k + 1, 20) if k < 64 else int(1.5 * k) + 1)
+    scale = float(abs(L.diagonal()).mean() / M.diagonal().mean())
+    sigma = -1e-5 * scale
+    try:
+        if diag_mass:
+            s = 1.0 / np.sqrt(M.diagonal())
+            A = sp.diags(s) @ L @ sp.diags(s)
+            A = (A + A.T) * 0.5
+            inv = _ShiftedInverse(A - sigma * sp.eye(n))
+            op = LinearOperator((n, n), matvec=inv.solve, matmat=inv.solve, dtype=np.float64)
+            mu, u = eigsh(op, k=k, which="LM", v0=v0, ncv=ncv)
+            return sigma + 1.0 / mu, u * s[:, None]
+        inv = _ShiftedInverse(L - sigma * M)
+        op = LinearOperator((n, n), matvec=inv.solve, matmat=inv.solve, dtype=np.float64)
+        return eigsh(L, k=k, M=M, sigma=sigma, OPinv=op, which="LM", v0=v0, ncv=ncv)
+    except (ArpackNoConvergence, ArpackError) as err:
+        raise RuntimeError(
+            f"the eigensolver did not converge for n={n}, k={k}, shift={sigma:.3g}: {err}. "
+            "Check that L is positive semi-definite and M positive definite."
+        ) from err
+
+
 def _n_components(L) -> int:
     return int(csgraph.connected_components(sp.csr_matrix(L) != 0, directed=False)[0])
 
 
-def _cache_key(mesh, k, laplacian, mass, seed) -> str:
+def _cache_key(mesh, k, laplacian, mass, seed, solver) -> str:
     h = hashlib.sha256()
     h.update(_CACHE_VERSION.encode())
-    h.update(f"|{k}|{laplacian}|{mass}|{seed}|{mesh.vertices.shape}|{mesh.faces.shape}|".encode())
+    h.update(f"|{k}|{laplacian}|{mass}|{seed}|{solver}|{mesh.vertices.shape}|{mesh.faces.shape}|".encode())
     h.update(np.ascontiguousarray(mesh.vertices, dtype="<f8").tobytes())
     h.update(np.ascontiguousarray(mesh.faces, dtype="<i8").tobytes())
     return h.hexdigest()
@@ -340,6 +366,7 @@ def laplacian_basis(
     laplacian: str = "cotan",
     mass: str = "lumped",
     seed: int = 0,
+    solver: str = "auto",
     cache_dir=None,
 ) -> SpectralBasis:
     """The first ``k`` Laplace-Beltrami eigenpairs of a mesh or point cloud.
@@ -355,6 +382,8 @@ def laplacian_basis(
     mass : {'lumped', 'full'}, default='lumped'
     seed : int, default=0
         Seed of the eigensolver's start vector.
+    solver : {'auto', 'slicing', 'arpack', 'dense'}, default='auto'
+        See :func:`eigenpairs`.
     cache_dir : str or os.PathLike, optional
         When given, the basis is stored in ``cache_dir`` as an ``.npz`` (no pickle, written
         atomically) keyed by a SHA-256 of the vertices, faces and every argument, and
@@ -381,10 +410,11 @@ def laplacian_basis(
         raise TypeError(f"`mesh` must be a geofmap.Mesh, got {type(mesh).__name__}")
     check_choice(laplacian, "laplacian", LAPLACIANS)
     check_choice(mass, "mass", MASS_KINDS)
+    check_choice(solver, "solver", _SOLVERS)
     k = check_positive_int(k, "k", maximum=mesh.n_vertices - 1)
     path = key = None
     if cache_dir is not None:
-        key = _cache_key(mesh, k, laplacian, mass, seed)
+        key = _cache_key(mesh, k, laplacian, mass, seed, solver)
         path = Path(cache_dir) / f"basis-{key[:40]}.npz"
         if path.is_file():
             cached = _load_cached(path, key, mesh.n_vertices, k)
@@ -397,7 +427,7 @@ def laplacian_basis(
             f"`mesh` has {n_comp} connected components: the eigenvalue 0 is repeated {n_comp} times "
             "and the basis mixes the components", UserWarning, stacklevel=2,
         )
-    evals, evecs = eigenpairs(L, M, k, seed=seed)
+    evals, evecs = eigenpairs(L, M, k, seed=seed, solver=solver)
     basis = SpectralBasis(evals, evecs, M)
     if path is not None:
         _save_cached(path, key, basis)

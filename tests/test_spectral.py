@@ -315,3 +315,85 @@ def test_descriptor_bad_input(basis30):
         spectral.wks(basis30.truncate(2))
     with pytest.raises(ValueError, match="n_energies"):
         spectral.wks(basis30, n_energies=0)
+
+
+@pytest.mark.parametrize("solver", ["slicing", "arpack", "dense"])
+def test_every_solver_matches_dense(bumpy2562, solver):
+    L = cotan_laplacian(bumpy2562.vertices, bumpy2562.faces)
+    M = mass_matrix(bumpy2562.vertices, bumpy2562.faces)
+    ev, vec = eigenpairs(L, M, 40, solver=solver)
+    ref_vals, ref_vecs = _dense(bumpy2562, 40)
+    assert np.max(np.abs(ev - ref_vals)) / ref_vals.max() < 1e-8
+    _assert_same_subspaces(ev, vec, ref_vals, ref_vecs, M.toarray())
+
+
+def test_slicing_across_several_slices_and_clusters():
+    # k = 120 on the sphere: two slices, eigenvalues with multiplicities 2l + 1 (up to 21)
+    m = icosphere(4)
+    L = cotan_laplacian(m.vertices, m.faces)
+    M = mass_matrix(m.vertices, m.faces)
+    ev, vec = eigenpairs(L, M, 120, solver="slicing")
+    ref_vals, ref_vecs = sla.eigh(L.toarray(), M.toarray(), subset_by_index=[0, 119])
+    assert np.max(np.abs(ev - ref_vals)) / ref_vals.max() < 1e-8
+    np.testing.assert_allclose(vec.T @ (M @ vec), np.eye(120), atol=1e-8)
+    _assert_same_subspaces(ev, vec, ref_vals, ref_vecs, M.toarray(), rel_gap=1e-4)
+
+
+def test_slicing_on_faust_at_k128_equals_arpack(faust_mesh):
+    L = cotan_laplacian(faust_mesh.vertices, faust_mesh.faces)
+    M = mass_matrix(faust_mesh.vertices, faust_mesh.faces)
+    ev, vec = eigenpairs(L, M, 128, solver="slicing")
+    ref, ref_vec = eigenpairs(L, M, 128, solver="arpack")
+    assert np.max(np.abs(ev - ref)) / ref.max() < 1e-8
+    _assert_same_subspaces(ev, vec, ref, ref_vec, M)
+
+
+def test_slicing_failure_warns_and_falls_back(bumpy2562, monkeypatch):
+    import geofmap._eigsolve as fast
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("inertia counts do not reconcile")
+
+    monkeypatch.setattr(fast, "fast_eigenpairs", broken)
+    L = cotan_laplacian(bumpy2562.vertices, bumpy2562.faces)
+    M = mass_matrix(bumpy2562.vertices, bumpy2562.faces)
+    with pytest.warns(RuntimeWarning, match="slicing eigensolver failed.*using ARPACK"):
+        ev, _ = eigenpairs(L, M, 10, solver="slicing")
+    ref, _ = _dense(bumpy2562, 10)
+    assert np.max(np.abs(ev - ref)) / ref.max() < 1e-8
+
+
+def test_solver_argument_is_checked(bumpy):
+    L = cotan_laplacian(bumpy.vertices, bumpy.faces)
+    with pytest.raises(ValueError, match="solver.*'auto'"):
+        eigenpairs(L, mass_matrix(bumpy.vertices, bumpy.faces), 3, solver="lobpcg")
+    with pytest.raises(ValueError, match="slicing.*diagonal"):
+        eigenpairs(L, mass_matrix(bumpy.vertices, bumpy.faces, kind="full"), 3, solver="slicing")
+
+
+def test_slicing_with_narrow_slices_cut_at_clusters(monkeypatch):
+    import geofmap._eigsolve as fast
+
+    monkeypatch.setattr(fast, "_SLICE_TARGET", 20)  # planned cuts land inside sphere clusters
+    m = icosphere(4)
+    L = cotan_laplacian(m.vertices, m.faces)
+    M = mass_matrix(m.vertices, m.faces)
+    ev, vec = fast.fast_eigenpairs(L, M, 64)
+    ref = sla.eigh(L.toarray(), M.toarray(), subset_by_index=[0, 63], eigvals_only=True)
+    assert np.max(np.abs(ev - ref)) / ref.max() < 1e-8
+    np.testing.assert_allclose(vec.T @ (M @ vec), np.eye(64), atol=1e-8)
+
+
+def test_slicing_recovers_multiplicities_above_the_block_size():
+    import geofmap._eigsolve as fast
+
+    # two disjoint spheres: every eigenvalue doubles (multiplicities up to 2 * 9 = 18 > block 8)
+    a = icosphere(3)
+    v = np.vstack([a.vertices, a.vertices + 3.0])
+    f = np.vstack([a.faces, a.faces + a.n_vertices])
+    L = cotan_laplacian(v, f)
+    M = mass_matrix(v, f)
+    ev, vec = fast.fast_eigenpairs(L, M, 60)
+    ref = sla.eigh(L.toarray(), M.toarray(), subset_by_index=[0, 59], eigvals_only=True)
+    assert np.max(np.abs(ev - ref)) / ref.max() < 1e-8
+    np.testing.assert_allclose(vec.T @ (M @ vec), np.eye(60), atol=1e-8)
