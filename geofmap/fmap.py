@@ -109,7 +109,8 @@ def multiplication_operators(descr, basis: SpectralBasis) -> np.ndarray:
     return np.einsum("ni,nj,nk->jik", m_phi, d, phi, optimize=True)
 
 
-def orientation_operators(descr, basis: SpectralBasis, mesh: Mesh, *, reversing: bool = False) -> np.ndarray:
+def orientation_operators(descr, basis: SpectralBasis, mesh: Mesh, *, reversing: bool = False,
+                          normalize: bool = False) -> np.ndarray:
     """Orientation-aware operators of each descriptor (Ren et al. 2018), in the basis.
 
     ``ops[j][a, b] = sum_t area_t * phi_a(t) * <n_t x grad d_j(t), grad phi_b(t)>`` with
@@ -123,6 +124,11 @@ def orientation_operators(descr, basis: SpectralBasis, mesh: Mesh, *, reversing:
         The mesh of ``basis`` (a triangle mesh).
     reversing : bool, default=False
         Negate the operators (the orientation-reversing variant, for symmetric maps).
+    normalize : bool, default=False
+        Use the unit vector field ``grad d_j / |grad d_j|`` on each triangle (zero where the
+        gradient vanishes) instead of ``grad d_j``. The default field ``n x grad d_j`` is
+        divergence-free, which makes each operator antisymmetric (tested); the unit field
+        is not.
 
     Returns
     -------
@@ -146,6 +152,9 @@ def orientation_operators(descr, basis: SpectralBasis, mesh: Mesh, *, reversing:
     phi = basis.evecs
     grad_phi = (G @ phi).reshape(m, 3, -1)  # (m, 3, k)
     grad_d = (G @ d).reshape(m, 3, -1)  # (m, 3, p)
+    if normalize:
+        norm = np.linalg.norm(grad_d, axis=1, keepdims=True)
+        grad_d = np.divide(grad_d, norm, out=np.zeros_like(grad_d), where=norm > 0)
     rot = np.cross(normals[:, :, None], grad_d, axis=1)  # n x grad d, (m, 3, p)
     face_avg = sp.csr_matrix((np.full(3 * m, 1 / 3), (np.repeat(np.arange(m), 3), f.ravel())), shape=(m, v.shape[0]))
     weighted_phi = areas[:, None] * (face_avg @ phi)  # area_t * phi_a(t), (m, k)
@@ -253,6 +262,7 @@ def fit(
     mesh1: Mesh | None = None,
     mesh2: Mesh | None = None,
     orientation: str = "preserving",
+    normalize_weights: bool = True,
     max_iter: int = 500,
 ) -> np.ndarray:
     """Fit ``fmap_12`` from descriptors (see the module docstring for the energy).
@@ -279,6 +289,13 @@ def fit(
     mesh1, mesh2 : Mesh, optional
         The meshes of the bases, for ``orient_weight > 0``.
     orientation : {'preserving', 'reversing'}, default='preserving'
+    normalize_weights : bool, default=True
+        Divide each weight by the typical size of its term, so that weights are relative
+        to the descriptor term and do not depend on the descriptors' or the eigenvalues'
+        scale: ``||A2||^2`` for descriptors, ``sum(mask) / k1`` for the (resolvent)
+        Laplacian masks (their value for a random orthogonal map), and
+        ``sum_j (||O1_j||^2 + ||O2_j||^2) / 2`` for each operator family. ``False`` uses the
+        raw energy of the module docstring.
     max_iter : int, default=500
         L-BFGS iterations when the energy is not row-separable and ``k1 * k2 > 2500``.
 
@@ -324,9 +341,17 @@ def fit(
                 raise ValueError(f"`{name}` has {mesh.n_vertices} vertices but `{bname}` has {basis.n_vertices}")
     A1, A2 = basis1.project(d1), basis2.project(d2)
     ev1, ev2 = basis1.evals, basis2.evals
-    masks = w_l * (ev2[:, None] - ev1[None, :]) ** 2
+    k1 = A1.shape[0]
+    lap_mask = (ev2[:, None] - ev1[None, :]) ** 2
+    res_mask = resolvent_mask(ev1, ev2) if w_r else None
+    if normalize_weights:
+        w_d = w_d / max(float(np.sum(A2**2)), np.finfo(float).tiny)
+        w_l = w_l / max(float(lap_mask.sum()) / k1, np.finfo(float).tiny)
+        if w_r:
+            w_r = w_r / max(float(res_mask.sum()) / k1, np.finfo(float).tiny)
+    masks = w_l * lap_mask
     if w_r:
-        masks = masks + w_r * resolvent_mask(ev1, ev2)
+        masks = masks + w_r * res_mask
     if w_d == 0 and not masks.any() and w_c == 0 and w_o == 0:
         raise ValueError("all weights are zero: the energy has no minimiser")
     C = _closed_form(A1, A2, masks, w_d)
@@ -342,6 +367,9 @@ def fit(
         ops1.append(orientation_operators(d1, basis1, mesh1))
         ops2.append(orientation_operators(d2, basis2, mesh2, reversing=rev))
         weights.append(w_o)
+    if normalize_weights:
+        weights = [w / max(0.5 * float(np.sum(o1**2) + np.sum(o2**2)), np.finfo(float).tiny)
+                   for w, o1, o2 in zip(weights, ops1, ops2)]
     shape = C.shape
     if C.size <= _DIRECT_MAX_UNKNOWNS:
         return _direct_solve(A1, A2, masks, w_d, ops1, ops2, weights)

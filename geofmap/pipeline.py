@@ -77,16 +77,18 @@ class WKSPipeline:
         ZoomOut target size; ``None`` skips ZoomOut.
     n_descr : int, default=100
         WKS energies.
-    lap_weight : float, default=1e-3
-    orient_weight : float, default=0.0
-        Orientation preservation (Ren et al. 2018).
+    lap_weight : float, default=30.0
+        Laplacian commutativity, relative to the descriptor term (``fit``'s
+        ``normalize_weights``); tuned on FAUST_r training pairs (``benchmarks/tune_wks.py``).
+    orient_weight : float, default=1.0
+        Orientation preservation (Ren et al. 2018), relative likewise.
     """
 
     k: int = 30
     k_final: int | None = None
     n_descr: int = 100
-    lap_weight: float = 1e-3
-    orient_weight: float = 0.0
+    lap_weight: float = 30.0
+    orient_weight: float = 1.0
 
     @property
     def basis_size(self) -> int:
@@ -160,8 +162,8 @@ class FeaturePipeline:
 
 
 PIPELINES = {
-    "wks-fmap": WKSPipeline(k=30, orient_weight=0.1),
-    "wks-zoomout": WKSPipeline(k=30, k_final=100, orient_weight=0.1),
+    "wks-fmap": WKSPipeline(k=30),
+    "wks-zoomout": WKSPipeline(k=30, k_final=100),
     "features-nn": FeaturePipeline(mode="nn"),
     "features-fmap": FeaturePipeline(mode="fmap"),
 }
@@ -181,8 +183,8 @@ def match(
     k: int = 30,
     k_final: int = 100,
     n_descr: int = 100,
-    lap_weight: float = 1e-3,
-    orient_weight: float = 0.0,
+    lap_weight: float = 30.0,
+    orient_weight: float = 1.0,
     laplacian: str = "cotan",
     cache_dir=None,
     progress: bool = False,

@@ -13,12 +13,17 @@ Vectorisation convention (row-major, ``c = C.ravel()``, ``C`` of shape ``(k2, k1
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pytest
 
 from geofmap import Mesh, conversion, fmap
 from geofmap.shapes import demo_pair, icosphere, random_rotation
 from geofmap.spectral import laplacian_basis
+
+# these tests compare against the raw energy of geofmap/fmap.py's module docstring
+fit_raw = functools.partial(fmap.fit, normalize_weights=False)
 
 EPS = np.finfo(float).eps
 
@@ -131,7 +136,7 @@ def test_fit_exact_descriptors_give_exact_map(bumpy_copy, k1, k2):
     b1, b2 = B1.truncate(k1), B2.truncate(k2)
     F1, F2 = _complete_descriptors(b1, gt, 2 * k1 + 3, seed=k1 + k2)
     C_gt = conversion.p2p_to_fmap(gt, b1, b2)
-    C = fmap.fit(F1, F2, b1, b2)
+    C = fit_raw(F1, F2, b1, b2)
     assert C.shape == (k2, k1)
     # C_gt A1 = A2 holds exactly (A2 = Phi2^T M2 Pi Phi1 A and A1 = A); the only error is
     # rounding in the projections times cond(A1) ~ 10, i.e. ~1e-13.
@@ -148,7 +153,7 @@ def test_fit_exact_descriptors_with_repeated_eigenvalues(sphere_copy, k):
     # block-diagonal, not diagonal: this is the case the test is meant to cover
     assert np.abs(C_gt - np.diag(np.diag(C_gt))).max() > 0.1
     # same argument as above (rounding times cond(A1))
-    np.testing.assert_allclose(fmap.fit(F1, F2, b1, b2), C_gt, atol=1e-8)
+    np.testing.assert_allclose(fit_raw(F1, F2, b1, b2), C_gt, atol=1e-8)
 
 
 @pytest.mark.parametrize("kwargs", [
@@ -166,7 +171,7 @@ def test_fit_exact_descriptors_every_term_vanishes_at_the_truth(bumpy_copy, kwar
     kwargs = dict(kwargs)
     if kwargs.pop("with_meshes", False):
         kwargs.update(mesh1=mesh1, mesh2=mesh2)
-    C = fmap.fit(F1, F2, b1, b2, **kwargs)
+    C = fit_raw(F1, F2, b1, b2, **kwargs)
     # the terms vanish at C_gt up to rounding of the eigenbases (~1e-13), far below this
     np.testing.assert_allclose(C, conversion.p2p_to_fmap(gt, b1, b2), atol=1e-8)
 
@@ -180,8 +185,8 @@ def test_fit_orientation_reversing_recovers_a_mirror_map(bumpy_copy):
     C_gt = conversion.p2p_to_fmap(ident, b1, b_m)
     F1, F2 = _complete_descriptors(b1, ident, 14, seed=2)
     kw = dict(orient_weight=1.0, mesh1=mesh1, mesh2=mesh_m)
-    C_rev = fmap.fit(F1, F2, b1, b_m, orientation="reversing", **kw)
-    C_pre = fmap.fit(F1, F2, b1, b_m, orientation="preserving", **kw)
+    C_rev = fit_raw(F1, F2, b1, b_m, orientation="reversing", **kw)
+    C_pre = fit_raw(F1, F2, b1, b_m, orientation="preserving", **kw)
     # reversing: every term vanishes at C_gt (see the test above for the tolerance)
     np.testing.assert_allclose(C_rev, C_gt, atol=1e-8)
     # preserving: ||C O1 - O2 C|| = 2 ||C_gt O1|| != 0 at C_gt, so the minimiser moves away
@@ -196,14 +201,14 @@ def test_fit_orientation_reversing_recovers_a_mirror_map(bumpy_copy):
 def test_closed_form_matches_dense_kron_solve(noisy_problem, lap_weight, resolvent_weight):
     _, _, b1, b2, F1, F2 = noisy_problem
     kw = dict(descr_weight=0.7, lap_weight=lap_weight, resolvent_weight=resolvent_weight)
-    C = fmap.fit(F1, F2, b1, b2, **kw)
+    C = fit_raw(F1, F2, b1, b2, **kw)
     K, y = _stacked_system(b1.project(F1), b2.project(F2), b1.evals, b2.evals, **kw)
     C_ref, _ = _dense_minimiser(K, y, C.shape)
     # both are direct solves of systems with condition number <~ 1e3 (measured 240): the
     # difference is rounding, ~1e-13; 1e-10 relative to max|C| ~ 1 leaves room for BLAS
     np.testing.assert_allclose(C, C_ref, atol=1e-10 * np.abs(C_ref).max())
     # the regulariser matters here, so the comparison can tell a wrong mask from a right one
-    C_plain = fmap.fit(F1, F2, b1, b2, descr_weight=0.7)
+    C_plain = fit_raw(F1, F2, b1, b2, descr_weight=0.7)
     assert np.abs(C_plain - C_ref).max() > 1e-2
 
 
@@ -251,7 +256,7 @@ def test_coupled_energy_matches_dense_kron_solve(noisy_problem, monkeypatch, sol
     if path == "lbfgs":
         monkeypatch.setattr(fmap, "_DIRECT_MAX_UNKNOWNS", 0)
     kw = dict(descr_weight=0.7, lap_weight=0.05, resolvent_weight=0.5)
-    C = fmap.fit(F1, F2, b1, b2, descr_comm_weight=wc, orient_weight=wo, mesh1=mesh1, mesh2=mesh2,
+    C = fit_raw(F1, F2, b1, b2, descr_comm_weight=wc, orient_weight=wo, mesh1=mesh1, mesh2=mesh2,
                  orientation=orientation, **kw)
     assert len(solver_calls) == (path == "lbfgs")  # the path under test is the one that ran
     terms = []
@@ -271,7 +276,7 @@ def test_coupled_energy_matches_dense_kron_solve(noisy_problem, monkeypatch, sol
         tol = _lbfgs_tolerance(float(np.sum((K @ C_ref.ravel() - y) ** 2)), lam_min)  # ~2e-6 here
     np.testing.assert_allclose(C, C_ref, atol=tol)
     # the coupling terms change the answer by far more than the tolerance (measured ~0.5)
-    C_closed = fmap.fit(F1, F2, b1, b2, **kw)
+    C_closed = fit_raw(F1, F2, b1, b2, **kw)
     assert np.abs(C_closed - C_ref).max() > 1e3 * max(tol, 1e-6)
 
 
@@ -284,10 +289,10 @@ def test_lbfgs_path_above_the_direct_size_limit(monkeypatch, solver_calls):
     F1 = b1.evecs @ rng.standard_normal((51, 8)) + 0.3 * rng.standard_normal((mesh1.n_vertices, 8))
     F2 = F1[gt] + 0.3 * rng.standard_normal((mesh2.n_vertices, 8))
     kw = dict(lap_weight=0.01, descr_comm_weight=0.5, orient_weight=0.5, mesh1=mesh1, mesh2=mesh2)
-    C = fmap.fit(F1, F2, b1, b2, **kw)
+    C = fit_raw(F1, F2, b1, b2, **kw)
     assert len(solver_calls) == 1 and solver_calls[0].nit > 1
     monkeypatch.setattr(fmap, "_DIRECT_MAX_UNKNOWNS", 10**9)
-    C_direct = fmap.fit(F1, F2, b1, b2, **kw)
+    C_direct = fit_raw(F1, F2, b1, b2, **kw)
     assert len(solver_calls) == 1  # the second fit solved directly
     A1, A2 = b1.project(F1), b2.project(F2)
     masks = 0.01 * (b2.evals[:, None] - b1.evals[None, :]) ** 2
@@ -304,7 +309,7 @@ def test_lbfgs_warns_when_it_runs_out_of_iterations(noisy_problem, monkeypatch):
     _, _, b1, b2, F1, F2 = noisy_problem
     monkeypatch.setattr(fmap, "_DIRECT_MAX_UNKNOWNS", 0)
     with pytest.warns(RuntimeWarning, match="L-BFGS stopped after 1 iterations"):
-        fmap.fit(F1, F2, b1, b2, descr_comm_weight=0.5, max_iter=1)
+        fit_raw(F1, F2, b1, b2, descr_comm_weight=0.5, max_iter=1)
 
 
 def test_fmap_energy_matches_stacked_system_and_finite_differences(noisy_problem):
@@ -560,7 +565,7 @@ def test_fit_bad_input(fit_args, change, exc, match):
         else:
             kwargs[key] = value
     with pytest.raises(exc, match=match):
-        fmap.fit(args["descr1"], args["descr2"], args["basis1"], args["basis2"], **kwargs)
+        fit_raw(args["descr1"], args["descr2"], args["basis1"], args["basis2"], **kwargs)
 
 
 def test_fit_bad_meshes_for_orientation(fit_args):
@@ -570,12 +575,12 @@ def test_fit_bad_meshes_for_orientation(fit_args):
                          ("mesh2", dict(mesh1=mesh1, mesh2=point_cloud)),
                          ("mesh2", dict(mesh1=mesh1, mesh2=mesh2.vertices))):
         with pytest.raises(TypeError, match=f"`{name}` must be a geofmap.Mesh with faces"):
-            fmap.fit(F1, F2, b1, b2, orient_weight=1.0, **meshes)
+            fit_raw(F1, F2, b1, b2, orient_weight=1.0, **meshes)
     for name, meshes in (("mesh1", dict(mesh1=wrong_size, mesh2=mesh2)), ("mesh2", dict(mesh1=mesh1, mesh2=wrong_size))):
         with pytest.raises(ValueError, match=f"`{name}` has 162 vertices but `basis{name[-1]}` has 642"):
-            fmap.fit(F1, F2, b1, b2, orient_weight=1.0, **meshes)
+            fit_raw(F1, F2, b1, b2, orient_weight=1.0, **meshes)
     # without the orientation term the meshes are not used (nor checked)
-    fmap.fit(F1, F2, b1, b2, mesh1=wrong_size, mesh2=point_cloud)
+    fit_raw(F1, F2, b1, b2, mesh1=wrong_size, mesh2=point_cloud)
 
 
 def test_fit_rank_deficient_descriptors_give_minimum_norm_solution(bumpy_copy):
@@ -586,9 +591,43 @@ def test_fit_rank_deficient_descriptors_give_minimum_norm_solution(bumpy_copy):
     b1, b2 = B1.truncate(10), B2.truncate(10)
     F1, F2 = _complete_descriptors(b1, gt, 3, seed=9)  # p = 3 < k1 = 10
     A1, A2 = b1.project(F1), b2.project(F2)
-    C = fmap.fit(F1, F2, b1, b2)
+    C = fit_raw(F1, F2, b1, b2)
     # A1 has condition number ~10 on its range, so A2 A1^+ is computed to ~1e-14
     np.testing.assert_allclose(C, A2 @ np.linalg.pinv(A1), atol=1e-8)
     # masks only (descr_weight=0): every row system is diagonal with a zero entry where the
     # eigenvalues match; the right-hand side is 0, so the minimum-norm minimiser is C = 0
-    np.testing.assert_array_equal(fmap.fit(F1, F2, b1, b2, descr_weight=0.0, lap_weight=1.0), 0.0)
+    np.testing.assert_array_equal(fit_raw(F1, F2, b1, b2, descr_weight=0.0, lap_weight=1.0), 0.0)
+
+
+def test_normalized_weights_are_scale_free(noisy_problem):
+    mesh1, mesh2, b1, b2, F1, F2 = noisy_problem
+    kw = dict(lap_weight=2.0, resolvent_weight=0.5, descr_comm_weight=0.3, orient_weight=0.7, mesh1=mesh1, mesh2=mesh2)
+    C = fmap.fit(F1, F2, b1, b2, **kw)
+    # rescaling the descriptors by 10 multiplies every term by 100 (A, the multiplication and
+    # the orientation operators are linear in d) but the Laplacian masks by 1: the
+    # normalisation divides each term by its own scale, so the minimiser is unchanged
+    C_scaled = fmap.fit(10.0 * F1, 10.0 * F2, b1, b2, **kw)
+    np.testing.assert_allclose(C_scaled, C, atol=1e-8)
+    raw = fit_raw(10.0 * F1, 10.0 * F2, b1, b2, **kw)
+    assert np.abs(raw - fit_raw(F1, F2, b1, b2, **kw)).max() > 1e-3  # the raw energy is not
+
+
+def test_normalized_weights_equal_raw_weights_divided_by_the_scales(noisy_problem):
+    mesh1, mesh2, b1, b2, F1, F2 = noisy_problem
+    A1, A2 = b1.project(F1), b2.project(F2)
+    lap_mask = (b2.evals[:, None] - b1.evals[None, :]) ** 2
+    tau_d = np.sum(A2**2)
+    tau_l = lap_mask.sum() / b1.k
+    C = fmap.fit(F1, F2, b1, b2, lap_weight=3.0)
+    ref = fit_raw(F1, F2, b1, b2, descr_weight=1.0 / tau_d, lap_weight=3.0 / tau_l)
+    np.testing.assert_allclose(C, ref, atol=1e-10)
+
+
+def test_unit_gradient_orientation_operators_ignore_descriptor_scale(bumpy_copy):
+    mesh1, _, _, b1, _ = bumpy_copy
+    d = b1.evecs[:, 1:4]
+    a = fmap.orientation_operators(d, b1, mesh1, normalize=True)
+    b = fmap.orientation_operators(d * np.array([1.0, 5.0, 0.1]), b1, mesh1, normalize=True)
+    np.testing.assert_allclose(a, b, atol=1e-12 * np.abs(a).max())
+    raw = fmap.orientation_operators(d * np.array([1.0, 5.0, 0.1]), b1, mesh1)
+    np.testing.assert_allclose(raw[1], 5.0 * fmap.orientation_operators(d, b1, mesh1)[1], rtol=1e-12, atol=1e-14)
