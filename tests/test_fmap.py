@@ -614,7 +614,7 @@ def test_normalized_weights_are_scale_free(noisy_problem):
 
 def test_normalized_weights_equal_raw_weights_divided_by_the_scales(noisy_problem):
     mesh1, mesh2, b1, b2, F1, F2 = noisy_problem
-    A1, A2 = b1.project(F1), b2.project(F2)
+    A2 = b2.project(F2)
     lap_mask = (b2.evals[:, None] - b1.evals[None, :]) ** 2
     tau_d = np.sum(A2**2)
     tau_l = lap_mask.sum() / b1.k
