@@ -63,7 +63,8 @@ def nearest_neighbors(reference, query, *, block_size: int | None = None) -> np.
     Exact search: a k-d tree in dimension <= 8; above, blocked brute force through BLAS
     in single precision, with every row whose winner is not certain under a rigorous
     rounding-error bound re-decided in double precision. The result equals a float64
-    brute-force argmin (ties go to the lowest index). Memory stays
+    brute-force argmin: above 8 dimensions exact ties go to the lowest index; the k-d
+    tree may return any of several exactly tied rows. Memory stays
     ``O(block_size * n_ref)``, never ``n_query x n_ref``.
 
     Parameters
