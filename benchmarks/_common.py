@@ -130,4 +130,6 @@ def emit(text: str, out: str | None) -> None:
     """Print ``text``; also write it to ``out`` when given."""
     print(text)
     if out:
-        Path(out).write_text(text + "\n")
+        from geofmap.io import atomic_write
+
+        atomic_write(out, lambda fh: fh.write((text + "\n").encode()))

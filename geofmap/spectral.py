@@ -43,6 +43,8 @@ __all__ = [
 #: Bumped whenever a change in the solver could change cached arrays.
 _CACHE_VERSION = "geofmap-basis-v2"
 _SOLVERS = ("auto", "slicing", "arpack", "dense")
+#: ``solver='auto'`` uses slicing from this many eigenpairs on (a lumped mass needed).
+_SLICING_MIN_K = 64
 #: Below this size (or for k close to n) the dense solver is both exact and fastest.
 _DENSE_MAX_N = 400
 
@@ -222,13 +224,13 @@ def eigenpairs(L, M, k: int, *, seed: int = 0, solver: str = "auto"):
 
     Solvers:
 
-    - ``'slicing'`` (the default for a diagonal ``M``): the symmetric standard form
+    - ``'slicing'`` (the default for a diagonal ``M`` and ``k >= 64``): the symmetric standard form
       ``M^{-1/2} L M^{-1/2}``, cut into slices of about 56 eigenpairs, each computed by a
       block shift-invert Lanczos run (sparse Cholesky or symmetric LDL^T factor) and
       verified by Sylvester's law of inertia, so that no eigenvalue is skipped
       (``geofmap._eigsolve``). About 2-2.7x faster than ARPACK at k = 128-200 on 5k
       vertices (``benchmarks/bench_spectral.py``).
-    - ``'arpack'`` (the default for a non-diagonal ``M``): shift-invert ARPACK with a
+    - ``'arpack'`` (the default otherwise): shift-invert ARPACK with a
       Cholesky factor of the shifted matrix as the inverse operator, on the standard form
       when ``M`` is diagonal.
     - ``'dense'``: ``scipy.linalg.eigh``; used automatically for small problems.
@@ -272,7 +274,10 @@ def eigenpairs(L, M, k: int, *, seed: int = 0, solver: str = "auto"):
     if solver == "slicing" and not diag_mass:
         raise ValueError("solver='slicing' needs a diagonal (lumped) `M`")
     if solver == "auto":
-        solver = "dense" if (n <= _DENSE_MAX_N or k >= n - 2) else ("slicing" if diag_mass else "arpack")
+        if n <= _DENSE_MAX_N or k >= n - 2:
+            solver = "dense"
+        else:  # below ~64 pairs slicing has a single slice and ARPACK is faster (bench_spectral.py)
+            solver = "slicing" if diag_mass and k >= _SLICING_MIN_K else "arpack"
     if solver == "slicing":
         from geofmap._eigsolve import fast_eigenpairs
 
