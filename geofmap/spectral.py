@@ -484,6 +484,11 @@ def hks(basis: SpectralBasis, times=None, *, n_times: int = 16) -> np.ndarray:
        signature based on heat diffusion", SGP 2009. doi:10.1111/j.1467-8659.2009.01515.x
     """
     _check_basis(basis)
+    return (basis.evecs**2) @ _hks_weights(basis, times, n_times)
+
+
+def _hks_weights(basis, times, n_times):
+    """(k, p) weights ``exp(-t_j lambda_i)``, with the automatic times of :func:`hks`."""
     if times is None:
         n_times = check_positive_int(n_times, "n_times")
         ev = basis.evals[_positive_evals(basis)]
@@ -491,8 +496,7 @@ def hks(basis: SpectralBasis, times=None, *, n_times: int = 16) -> np.ndarray:
     times = _check_scales(times, "times")
     if np.any(times <= 0):
         raise ValueError(f"`times` must be > 0, got min {times.min()}")
-    coefs = np.exp(-np.outer(np.clip(basis.evals, 0, None), times))  # (k, p)
-    return (basis.evecs**2) @ coefs
+    return np.exp(-np.outer(np.clip(basis.evals, 0, None), times))
 
 
 def hks_landmarks(basis: SpectralBasis, landmarks, times=None, *, n_times: int = 16) -> np.ndarray:
@@ -514,15 +518,7 @@ def hks_landmarks(basis: SpectralBasis, landmarks, times=None, *, n_times: int =
     """
     _check_basis(basis)
     lm = _check_landmarks(landmarks, basis.n_vertices)
-    if times is None:
-        n_times = check_positive_int(n_times, "n_times")
-        ev = basis.evals[_positive_evals(basis)]
-        times = np.geomspace(4 * np.log(10) / ev[-1], 4 * np.log(10) / ev[0], n_times)
-    times = _check_scales(times, "times")
-    if np.any(times <= 0):
-        raise ValueError(f"`times` must be > 0, got min {times.min()}")
-    coefs = np.exp(-np.outer(np.clip(basis.evals, 0, None), times))  # (k, p)
-    return _landmark_descr(basis, lm, coefs)
+    return _landmark_descr(basis, lm, _hks_weights(basis, times, n_times))
 
 
 def _check_landmarks(landmarks, n):
