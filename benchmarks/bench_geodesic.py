@@ -83,7 +83,7 @@ def main(argv=None):
     table = cm.markdown_table(["method", "seconds", "peak traced MiB", "mean error x100"], rows)
     lines = [
         f"# Geodesic evaluation, FAUST_r {a} -> {b} ({m1.n_vertices} vertices, {gt.size} template points)",
-        f"# {cm.thread_summary()}; load {cm.loadavg()}",
+        f"# {cm.thread_summary()}; {cm.loadavg()}",
         "",
         table,
         "",

@@ -34,6 +34,8 @@ _METHODS = ("dijkstra", "exact", "heat")
 DEFAULT_THRESHOLDS = np.linspace(0.0, 0.25, 251)
 #: Sources per Dijkstra batch: memory is ``batch * n`` floats.
 _BATCH = 256
+#: Radius of the first, bounded Dijkstra pass, in units of sqrt(area).
+_FIRST_RADIUS = 0.08
 
 
 def edge_graph(mesh: Mesh) -> sp.csr_matrix:
@@ -65,11 +67,25 @@ def _distance_rows(mesh, method, sources, targets_per_source):
     """Yield ``(source_index, distances to its targets)`` for each source."""
     if method == "dijkstra":
         graph = edge_graph(mesh)
+        # a first pass stops each search at a radius that holds most errors of a decent map;
+        # the sources with a target beyond it are searched again without a limit
+        radius = _FIRST_RADIUS * np.sqrt(mesh.area)
+        again = []
         for start in range(0, sources.size, _BATCH):
             batch = sources[start:start + _BATCH]
-            dist = dijkstra(graph, directed=False, indices=batch)
+            dist = dijkstra(graph, directed=False, indices=batch, limit=radius)
             for local in range(batch.size):
                 i = start + local
+                d = dist[local, targets_per_source[i]]
+                if np.all(np.isfinite(d)):
+                    yield i, d
+                else:
+                    again.append(i)
+        again = np.asarray(again, dtype=np.intp)
+        for start in range(0, again.size, _BATCH):
+            batch = again[start:start + _BATCH]
+            dist = dijkstra(graph, directed=False, indices=sources[batch])
+            for local, i in enumerate(batch):
                 yield i, dist[local, targets_per_source[i]]
     elif method == "exact":
         try:
