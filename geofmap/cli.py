@@ -72,6 +72,15 @@ def _cmd_demo(args) -> int:
     if args.json:
         _write_text(args.json, json.dumps({"accuracy": summary, "diagnostics": report.to_dict(),
                                            "timings": res.timings}, indent=2))
+    if args.render:
+        from geofmap import viz
+
+        out = Path(args.render)
+        viz.render_correspondence(mesh1, mesh2, res.p2p_21, out / "correspondence.png")
+        viz.plot_fmap(res.fmap_12_init, out / "fmap.png")
+        curves = {name: evaluation.error_curve(evaluation.geodesic_errors(mesh1, p2p, p2p_21_gt)) for name, p2p in rows}
+        viz.plot_error_curves(curves, out / "error_curves.png")
+        print(f"wrote correspondence.png, fmap.png and error_curves.png to {out}")
     return 0
 
 
@@ -84,6 +93,10 @@ def _cmd_match(args) -> int:
     _save_array(args.output, res.p2p_21.astype(np.int64))
     if args.fmap_out:
         _save_array(args.fmap_out, res.fmap_12)
+    if args.render:
+        from geofmap import viz
+
+        viz.render_correspondence(mesh1, mesh2, res.p2p_21, args.render)
     if not args.quiet:
         print(f"wrote p2p_21 ({mesh2.n_vertices} lines: for each vertex of {args.target}, a 0-based vertex of "
               f"{args.source}) to {args.output}")
@@ -141,6 +154,12 @@ def _cmd_evaluate(args) -> int:
     _write_text(out / "pairs.csv", res.to_csv())
     _write_text(out / "summary.json", json.dumps(res.summary, indent=2))
     _save_array(out / "curve.txt", res.curve)
+    try:
+        from geofmap import viz
+
+        viz.plot_error_curves({f"{args.dataset} {args.pipeline}": res.curve}, out / "error_curve.png")
+    except ImportError as err:  # matplotlib is optional: say so, keep the numbers
+        print(f"note: no error_curve.png ({err})", file=sys.stderr)
     if not args.quiet:
         print(f"wrote {out / 'pairs.csv'}, {out / 'summary.json'} and {out / 'curve.txt'}")
     return 0
@@ -158,6 +177,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--k", type=int, default=30, help="size of the fitted fmap")
     d.add_argument("--k-final", type=int, default=100, help="size after ZoomOut")
     d.add_argument("--json", help="also write the numbers to this JSON file")
+    d.add_argument("--render", help="folder for pictures: the correspondence, the fmap, the error curves")
     d.add_argument("--quiet", action="store_true", help="no progress bars")
     d.set_defaults(func=_cmd_demo)
 
@@ -170,6 +190,7 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--k-final", type=int, default=100, help="ZoomOut target size (= --k to skip)")
     m.add_argument("--laplacian", choices=("cotan", "robust"), default="cotan")
     m.add_argument("--cache-dir", help="eigenbasis cache folder")
+    m.add_argument("--render", help="PNG of the correspondence (colours of SOURCE carried to TARGET)")
     m.add_argument("--quiet", action="store_true")
     m.set_defaults(func=_cmd_match)
 

@@ -1,3 +1,4 @@
+import importlib.util
 import json
 import subprocess
 import sys
@@ -12,7 +13,11 @@ from geofmap.shapes import demo_pair
 
 def test_demo_runs_and_is_accurate(tmp_path, capsys):
     out = tmp_path / "demo.json"
-    assert main(["demo", "--quiet", "--subdivisions", "3", "--json", str(out)]) == 0
+    render = ["--render", str(tmp_path / "pics")] if importlib.util.find_spec("pyvista") is not None else []
+    assert main(["demo", "--quiet", "--subdivisions", "3", "--json", str(out), *render]) == 0
+    if render:
+        assert sorted(p.name for p in (tmp_path / "pics").iterdir()) == ["correspondence.png", "error_curves.png",
+                                                                      "fmap.png"]
     text = capsys.readouterr().out
     assert "properness" in text and "FM / NN agreement" in text and "ZoomOut" in text
     res = json.loads(out.read_text())
@@ -32,8 +37,13 @@ def mesh_files(tmp_path_factory):
 def test_match_writes_p2p_and_fmap(tmp_path, mesh_files):
     a, b, gt = mesh_files
     out, fm = tmp_path / "map.txt", tmp_path / "fmap.npy"
+    render = []
+    if importlib.util.find_spec("pyvista") is not None:
+        render = ["--render", str(tmp_path / "map.png")]
     assert main(["match", str(a), str(b), "-o", str(out), "--fmap-out", str(fm), "--k", "20", "--k-final", "40",
-                 "--quiet"]) == 0
+                 "--quiet", *render]) == 0
+    if render:
+        assert (tmp_path / "map.png").stat().st_size > 1000
     p2p = np.loadtxt(out, dtype=int)
     assert p2p.shape == (len(gt),)
     assert np.mean(p2p == gt) > 0.9  # an exact copy: almost every vertex recovered

@@ -1,0 +1,64 @@
+import numpy as np
+import pytest
+
+from geofmap import Mesh
+from geofmap.evaluation import error_curve
+from geofmap.shapes import demo_pair
+
+pytest.importorskip("matplotlib")
+from matplotlib.image import imread  # noqa: E402
+
+
+def _not_blank(path, shape=None):
+    img = imread(path)
+    if shape is not None:
+        assert img.shape[:2] == shape
+    assert img[..., :3].std() > 0.02  # a blank (single-colour) picture has zero variance
+    return img
+
+
+@pytest.fixture(scope="module")
+def pair():
+    return demo_pair(2, bend=0.1)
+
+
+def test_render_correspondence_offscreen(tmp_path, pair):
+    pytest.importorskip("pyvista")
+    from geofmap.viz import render_correspondence
+
+    m1, m2, gt = pair
+    out = render_correspondence(m1, m2, gt, tmp_path / "corr.png", window_size=(400, 200))
+    img = _not_blank(out, (200, 400))
+    # the two halves show the same colours when the map is the ground truth of a near-copy
+    left, right = img[:, :200, :3], img[:, 200:, :3]
+    assert abs(left.mean() - right.mean()) < 0.05
+    assert [p.name for p in tmp_path.iterdir()] == ["corr.png"]  # no temporary file left
+
+
+def test_render_point_cloud_and_bad_input(tmp_path, pair):
+    pytest.importorskip("pyvista")
+    from geofmap.viz import render_correspondence
+
+    m1, m2, gt = pair
+    render_correspondence(Mesh(m1.vertices), m2, gt, tmp_path / "cloud.png", window_size=(200, 100))
+    _not_blank(tmp_path / "cloud.png", (100, 200))
+    with pytest.raises(ValueError, match="p2p_21"):
+        render_correspondence(m1, m2, gt[:-1], tmp_path / "x.png")
+    with pytest.raises(ValueError, match="path.*png"):
+        render_correspondence(m1, m2, gt, tmp_path / "x.jpg")
+    with pytest.raises(ValueError, match="colors1"):
+        render_correspondence(m1, m2, gt, tmp_path / "x.png", colors1=np.zeros((3, 3)))
+
+
+def test_plot_fmap_and_curves(tmp_path, rng):
+    from geofmap.viz import plot_error_curves, plot_fmap
+
+    plot_fmap(rng.standard_normal((30, 20)), tmp_path / "fmap.png")
+    _not_blank(tmp_path / "fmap.png")
+    curves = {"a": error_curve(rng.uniform(0, 0.1, 500)), "b": np.stack(error_curve(rng.uniform(0, 0.2, 500)), 1)}
+    plot_error_curves(curves, tmp_path / "curves.png")
+    _not_blank(tmp_path / "curves.png")
+    with pytest.raises(ValueError, match="curves"):
+        plot_error_curves({})
+    with pytest.raises(ValueError, match="fmap_12"):
+        plot_fmap(np.zeros(3))
