@@ -24,7 +24,9 @@ Protocol, per pair (shape 1 = first name of the line, shape 2 = second):
   size s: ``farthest_point_sampling`` of s vertices on each shape (timed, counted in both
   rows), then geofmap ``zoomout(..., samples1, samples2)`` and, as its reference, pyFM
   ``zoomout_refine(..., subsample=(s1, s2))`` on the same samples, each followed by a
-  full-resolution pullback conversion;
+  full-resolution pullback conversion; and geofmap's coarse-to-fine variant
+  ``zoomout(..., samples1, samples2, k_full=80)`` (sampled iterations up to k = 80, then
+  full-resolution ones), compared with pyFM's full-resolution run;
 - the order of the timed blocks rotates from pair to pair so that drift of a noisy machine
   does not favour one method;
 - error: ``geofmap.evaluation.geodesic_errors(mesh1, p2p_21[vts2], vts1)`` (Dijkstra on
@@ -75,7 +77,7 @@ def main(argv=None):
     from geofmap.evaluation import geodesic_errors
     from geofmap.mesh import farthest_point_sampling
 
-    K, K0, NIT = 100, 20, 80
+    K, K0, NIT, K_FULL = 100, 20, 80, 80
     pairs, how = cm.select_pairs(faust, args.pairs)
     samples = sorted(set(args.samples))
 
@@ -91,7 +93,7 @@ def main(argv=None):
     # row keys, in table order
     rows = [("init", None), ("pyfm", None), ("geo_pb", None), ("geo_adj", None)]
     for s in samples:
-        rows += [("pyfm_s", s), ("geo_s", s)]
+        rows += [("pyfm_s", s), ("geo_s", s), ("geo_c2f", s)]
     label = {
         "init": "start: WKS fmap 20x20 + adjoint p2p (not timed)",
         "pyfm": "pyFM zoomout_refine + FM_to_p2p (pullback)",
@@ -99,8 +101,10 @@ def main(argv=None):
         "geo_adj": "geofmap zoomout + fmap_to_p2p adjoint",
         "pyfm_s": "pyFM zoomout_refine(subsample) + FM_to_p2p",
         "geo_s": "geofmap zoomout(samples) + fmap_to_p2p pullback",
+        "geo_c2f": f"geofmap zoomout(samples, k_full={K_FULL}) + fmap_to_p2p pullback",
     }
-    ref_of = {"geo_pb": ("pyfm", None), "geo_adj": ("pyfm", None), "pyfm": ("pyfm", None)}
+    ref_of = {"geo_pb": ("pyfm", None), "geo_adj": ("pyfm", None), "pyfm": ("pyfm", None),
+              "geo_c2f": ("pyfm", None)}
     times = {r: [] for r in rows}
     errs = {r: [] for r in rows}
     fdiff = {r: [] for r in rows}
@@ -165,7 +169,14 @@ def main(argv=None):
                 t[("geo_s", s)] = t_fps + _since(t0)
                 fm[("geo_s", s)], p2p[("geo_s", s)] = C, pp
 
-            for f in ((geo_s, pyfm_s) if flip else (pyfm_s, geo_s)):
+            def geo_c2f():
+                t0 = _now()
+                C = conversion.zoomout(C0, b1, b2, k_final=K, samples1=s1, samples2=s2, k_full=K_FULL)
+                pp = conversion.fmap_to_p2p(C, b1, b2, method="pullback")
+                t[("geo_c2f", s)] = t_fps + _since(t0)
+                fm[("geo_c2f", s)], p2p[("geo_c2f", s)] = C, pp
+
+            for f in ((geo_s, geo_c2f, pyfm_s) if flip else (pyfm_s, geo_s, geo_c2f)):
                 f()
 
         blocks = [run_pyfm, run_geo] + [

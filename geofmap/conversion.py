@@ -389,7 +389,8 @@ def _progress(iterable, total, progress, desc):
 
 
 def zoomout(fmap_12, basis1: SpectralBasis, basis2: SpectralBasis, *, k_final: int, step: int = 1,
-            method: str = "pullback", samples1=None, samples2=None, progress: bool = False) -> np.ndarray:
+            method: str = "pullback", samples1=None, samples2=None, k_full: int | None = None,
+            progress: bool = False) -> np.ndarray:
     """ZoomOut refinement (Melzi et al. 2019): alternately convert to a point-to-point map
     and back, growing the basis by ``step`` each time, from ``fmap_12.shape`` to
     ``(k_final, k_final)``.
@@ -410,6 +411,11 @@ def zoomout(fmap_12, basis1: SpectralBasis, basis2: SpectralBasis, *, k_final: i
         the iterations run, as in the ZoomOut paper: each iteration matches the samples of
         shape 2 to the samples of shape 1 and fits the map by least squares on them.
         Both or neither; the default uses every vertex and the mass matrix (exact).
+    k_full : int, optional
+        With samples: the iterations that reach a basis size above ``k_full`` use every
+        vertex again (coarse-to-fine: cheap sampled iterations, then exact ones; on FAUST_r
+        ``k_full=80`` with 1000 samples gave errors equal to or below the full-resolution
+        run, see ``benchmarks/bench_zoomout.py``). ``None``: sampled all the way.
     progress : bool, default=False
         Show a tqdm progress bar.
 
@@ -432,27 +438,33 @@ def zoomout(fmap_12, basis1: SpectralBasis, basis2: SpectralBasis, *, k_final: i
     if (samples1 is None) != (samples2 is None):
         raise ValueError("`samples1` and `samples2` must be given together (or neither)")
     k2, k1 = c.shape
-    phi1, phi2 = basis1.evecs[:, :k_final], basis2.evecs[:, :k_final]
-    if samples1 is not None:
+    full1, full2 = basis1.evecs[:, :k_final], basis2.evecs[:, :k_final]
+    sampled = samples1 is not None
+    if sampled:
         s1 = check_p2p(samples1, basis1.n_vertices, name="samples1")
         s2 = check_p2p(samples2, basis2.n_vertices, name="samples2")
-        if s2.size < k_final:
-            raise ValueError(f"`samples2` must hold at least k_final={k_final} vertices, got {s2.size}")
-        phi1, phi2 = phi1[s1], phi2[s2]
+        k_switch = k_final if k_full is None else check_positive_int(k_full, "k_full", maximum=k_final)
+        if s2.size < k_switch:
+            raise ValueError(f"`samples2` must hold at least {k_switch} vertices (the sampled basis size), got {s2.size}")
+        sub1, sub2 = full1[s1], full2[s2]
+    elif k_full is not None:
+        raise ValueError("`k_full` only applies with `samples1` and `samples2`")
     sizes = []
     k = max(k1, k2)
     while k < k_final:
         k = min(k + step, k_final)
         sizes.append(k)
     for k in _progress(sizes, len(sizes), progress, "zoomout"):
+        use_samples = sampled and k <= k_switch
+        phi1, phi2 = (sub1, sub2) if use_samples else (full1, full2)
         if method == "adjoint":
             p2p = nearest_neighbors(phi1[:, :k1], phi2[:, :k2] @ c)
         else:
             p2p = nearest_neighbors(phi1[:, :k1] @ c.T, phi2[:, :k2])
-        if samples1 is None:
-            c = phi2[:, :k].T @ (basis2.mass @ phi1[p2p, :k])
-        else:
+        if use_samples:
             c = np.linalg.lstsq(phi2[:, :k], phi1[p2p, :k], rcond=None)[0]
+        else:
+            c = phi2[:, :k].T @ (basis2.mass @ phi1[p2p, :k])
         k1 = k2 = k
     return c
 

@@ -277,3 +277,21 @@ def test_fit_then_convert_on_exact_copy_recovers_ground_truth(pair, rng):
     F1 = b1.evecs @ rng.standard_normal((20, 40))
     C = fmap.fit(F1, F1[gt], b1, b2)
     np.testing.assert_array_equal(conversion.fmap_to_p2p(C, b1, b2), gt)
+
+
+def test_zoomout_coarse_to_fine(bent_pair, rng):
+    mesh1, mesh2, gt, b1, b2 = bent_pair
+    C0 = p2p_to_fmap(gt, b1.truncate(15), b2.truncate(15)) + 0.1 * rng.standard_normal((15, 15))
+    s1 = farthest_point_sampling(mesh1.vertices, 300)
+    s2 = farthest_point_sampling(mesh2.vertices, 300)
+    # k_full = k_final: sampled all the way, as without k_full
+    np.testing.assert_array_equal(zoomout(C0, b1, b2, k_final=50, samples1=s1, samples2=s2, k_full=50),
+                                  zoomout(C0, b1, b2, k_final=50, samples1=s1, samples2=s2))
+    # switching at 40: the last iterations are the exact full-resolution ones from the sampled map at 40
+    C40 = zoomout(C0, b1, b2, k_final=40, samples1=s1, samples2=s2)
+    np.testing.assert_allclose(zoomout(C0, b1, b2, k_final=50, samples1=s1, samples2=s2, k_full=40),
+                               zoomout(C40, b1, b2, k_final=50), atol=1e-12)
+    with pytest.raises(ValueError, match="k_full.*only applies"):
+        zoomout(C0, b1, b2, k_final=50, k_full=40)
+    with pytest.raises(ValueError, match="k_full"):
+        zoomout(C0, b1, b2, k_final=50, samples1=s1, samples2=s2, k_full=51)
