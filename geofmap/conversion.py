@@ -413,9 +413,10 @@ def zoomout(fmap_12, basis1: SpectralBasis, basis2: SpectralBasis, *, k_final: i
         Both or neither; the default uses every vertex and the mass matrix (exact).
     k_full : int, optional
         With samples: the iterations that reach a basis size above ``k_full`` use every
-        vertex again (coarse-to-fine: cheap sampled iterations, then exact ones; on FAUST_r
-        ``k_full=80`` with 1000 samples gave errors equal to or below the full-resolution
-        run, see ``benchmarks/bench_zoomout.py``). ``None``: sampled all the way.
+        vertex again (coarse-to-fine: cheap sampled iterations, then exact ones). On five
+        FAUST_r pairs, 1000 samples and ``k_full=80`` took a fifth of pyFM's full-resolution
+        time with a mean error of 1.72 against 1.64 (``benchmarks/bench_zoomout.py``,
+        ``docs/benchmarks.md``). ``None``: sampled all the way.
     progress : bool, default=False
         Show a tqdm progress bar.
 
