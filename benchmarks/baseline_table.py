@@ -18,6 +18,8 @@ Per pair (shape 1 = first name, shape 2 = second), every map evaluated by
   w_dcomm=1, w_orient=1)``, ``get_p2p()``, then ``zoomout_refine(nit=14, step=5)`` to
   k = 100 and ``get_p2p`` of it; its time includes its own eigenbases (200 per shape).
 
+``--report-only`` prints the table from the CSV files without computing anything.
+
 Pairs: FAUST_r test (080-099) unordered, 190; SMAL_r ``shapes_test`` unordered, 136;
 TOSCA_r ``test_pairs.txt``, 284. Per-pair rows go to ``--out-dir``/DATASET.csv (rewritten
 atomically after each pair); the summary table is printed (and written with ``--out``).
@@ -79,6 +81,7 @@ def main(argv=None):
     p.add_argument("--datasets", nargs="+", default=["FAUST_r", "SMAL_r", "TOSCA_r"])
     p.add_argument("--limit", type=int, default=0, help="only the first N pairs of each dataset (0: all)")
     p.add_argument("--no-pyfm", action="store_true")
+    p.add_argument("--report-only", action="store_true", help="summarise the CSV files, compute no pair")
     p.add_argument("--data", default=str(cm.DEFAULT_DATA))
     p.add_argument("--cache-dir", default=str(Path.home() / ".cache" / "geofmap"))
     p.add_argument("--out-dir", default=str(Path(__file__).resolve().parent / "results" / "baseline"))
@@ -104,7 +107,7 @@ def main(argv=None):
         basis_time = {}
         pipe_fmap, pipe_zo = WKSPipeline(k=30), WKSPipeline(k=30, k_final=100)
         for i, (a, b) in enumerate(pairs):
-            if (a, b) in rows and (args.no_pyfm or rows[(a, b)]["pyfm_s"] != ""):
+            if args.report_only or ((a, b) in rows and (args.no_pyfm or rows[(a, b)]["pyfm_s"] != "")):
                 continue
             m1, m2 = ds.mesh(a), ds.mesh(b)
             bases = {}
@@ -138,8 +141,9 @@ def main(argv=None):
         mean_basis = np.mean(list(basis_time.values())) if basis_time else float("nan")
         gf, gz, gs = col("geofmap_fmap_x100"), col("geofmap_zoomout_x100"), col("geofmap_s")
         pf, pz, ps = col("pyfm_fmap_x100"), col("pyfm_zoomout_x100"), col("pyfm_s")
+        bases = f" (+ {2 * mean_basis:.2f} bases)" if basis_time else " (+ bases)"
         summary.append([name, f"{split}/{protocol}", f"{len(done)} of {n_total}", gf[0], gz[0],
-                        f"{gs[0]} (+ {2 * mean_basis:.2f} bases)" if gs[1] else "not run", pf[0], pz[0], ps[0]])
+                        f"{gs[0]}{bases}" if gs[1] else "not run", pf[0], pz[0], ps[0]])
     table = cm.markdown_table(
         ["dataset", "pairs", "evaluated", "geofmap fmap", "geofmap + ZoomOut", "geofmap s/pair", "pyFM fmap",
          "pyFM + ZoomOut", "pyFM s/pair (incl. its bases)"], summary)
