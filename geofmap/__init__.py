@@ -6,7 +6,8 @@
 - :mod:`geofmap.spectral` (``SpectralBasis``, ``laplacian_basis``, HKS, WKS)
 - :mod:`geofmap.fmap` (``fit``), :mod:`geofmap.conversion` (``p2p_to_fmap``,
   ``fmap_to_p2p``, soft maps, ``proper_fmap``, ``zoomout``, ``icp``)
-- :mod:`geofmap.diagnostics`, :mod:`geofmap.evaluation`, :mod:`geofmap.pipeline`
+- :mod:`geofmap.diagnostics`, :mod:`geofmap.evaluation`, :mod:`geofmap.datasets`,
+  :mod:`geofmap.pipeline`, :mod:`geofmap.viz` (optional pyvista / matplotlib)
 - :mod:`geofmap.shapes` (generated shapes and the demo pair)
 
 Conventions: ``fmap_12`` is ``(k2, k1)`` and maps functions on shape 1 to shape 2;
@@ -14,7 +15,7 @@ Conventions: ``fmap_12`` is ``(k2, k1)`` and maps functions on shape 1 to shape 
 ``fmap_12 = Phi2^T M2 Phi1[p2p_21]``. Laplacians are positive semi-definite.
 """
 
-from geofmap import conversion, diagnostics, evaluation, fmap, io, laplacian, mesh, shapes, spectral
+from geofmap import conversion, datasets, diagnostics, evaluation, fmap, io, laplacian, mesh, pipeline, shapes, spectral
 from geofmap.mesh import Mesh
 from geofmap.spectral import SpectralBasis
 
@@ -24,12 +25,14 @@ __all__ = [
     "Mesh",
     "SpectralBasis",
     "conversion",
+    "datasets",
     "diagnostics",
     "evaluation",
     "fmap",
     "io",
     "laplacian",
     "mesh",
+    "pipeline",
     "shapes",
     "spectral",
     "__version__",
