@@ -228,8 +228,9 @@ def eigenpairs(L, M, k: int, *, seed: int = 0, solver: str = "auto"):
       ``M^{-1/2} L M^{-1/2}``, cut into slices of about 56 eigenpairs, each computed by a
       block shift-invert Lanczos run (sparse Cholesky or symmetric LDL^T factor) and
       verified by Sylvester's law of inertia, so that no eigenvalue is skipped
-      (``geofmap._eigsolve``). About 2-2.7x faster than ARPACK at k = 128-200 on 5k
-      vertices (``benchmarks/bench_spectral.py``).
+      (``geofmap._eigsolve``). On 5k-vertex FAUST_r shapes, 1.9x (k = 128) and 2.7x
+      (k = 200) faster than scipy's shift-invert ``eigsh`` with one BLAS thread, 1.3-2.0x
+      with two (``benchmarks/bench_spectral.py``, ``docs/benchmarks.md``).
     - ``'arpack'`` (the default otherwise): shift-invert ARPACK with a
       Cholesky factor of the shifted matrix as the inverse operator, on the standard form
       when ``M`` is diagonal.
