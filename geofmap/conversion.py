@@ -33,6 +33,7 @@ from geofmap.spectral import SpectralBasis
 __all__ = [
     "nearest_neighbors",
     "p2p_to_fmap",
+    "p2p_12_to_fmap_12",
     "fmap_to_p2p",
     "features_to_p2p",
     "adjoint_embeddings",
@@ -154,6 +155,31 @@ def p2p_to_fmap(p2p_21, basis1: SpectralBasis, basis2: SpectralBasis) -> np.ndar
     _check_basis(basis2, "basis2")
     p2p = check_p2p(p2p_21, basis1.n_vertices, name="p2p_21", n_target=basis2.n_vertices)
     return basis2.project(basis1.evecs[p2p])
+
+
+def p2p_12_to_fmap_12(p2p_12, basis1: SpectralBasis, basis2: SpectralBasis) -> np.ndarray:
+    """Functional map ``fmap_12`` from a map in the *other* direction, ``p2p_12``.
+
+    The pointwise map ``T12`` (``p2p_12``: for each vertex of shape 1 a vertex of shape 2)
+    pushes functions forward from shape 1 to shape 2 by its adjoint:
+    ``fmap_12 = Phi2[p2p_12]^T M1 Phi1``, i.e. ``<fmap_12 a, b>`` is the integral over shape 1
+    of ``(Phi1 a) * (Phi2 b) o T12``. For a bijection between shapes of equal vertex areas it
+    equals ``p2p_to_fmap(p2p_21, basis1, basis2)`` with ``p2p_21`` its inverse.
+
+    Parameters
+    ----------
+    p2p_12 : (n1,) int array
+        For each vertex of shape 1, its vertex on shape 2.
+    basis1, basis2 : SpectralBasis
+
+    Returns
+    -------
+    fmap_12 : (k2, k1) float array
+    """
+    _check_basis(basis1, "basis1")
+    _check_basis(basis2, "basis2")
+    p2p = check_p2p(p2p_12, basis2.n_vertices, name="p2p_12", n_target=basis1.n_vertices)
+    return basis2.evecs[p2p].T @ (basis1.mass @ basis1.evecs)
 
 
 def adjoint_embeddings(fmap_12, basis1: SpectralBasis, basis2: SpectralBasis):

@@ -295,3 +295,22 @@ def test_zoomout_coarse_to_fine(bent_pair, rng):
         zoomout(C0, b1, b2, k_final=50, k_full=40)
     with pytest.raises(ValueError, match="k_full"):
         zoomout(C0, b1, b2, k_final=50, samples1=s1, samples2=s2, k_full=51)
+
+
+def test_p2p_12_to_fmap_12_is_the_adjoint_direction(pair, bent_pair, rng):
+    from geofmap.conversion import p2p_12_to_fmap_12
+
+    _, _, gt, b1, b2 = pair
+    inv = np.argsort(gt)  # p2p_12: vertex i of shape 1 is vertex inv[i] of shape 2
+    # a bijection between equal-area vertices (a rigid copy): both directions give one map
+    np.testing.assert_allclose(p2p_12_to_fmap_12(inv, b1, b2), p2p_to_fmap(gt, b1, b2), atol=1e-10)
+    # against the formula, on a bent pair with a random (non-bijective) map
+    _, _, _, c1, c2 = bent_pair
+    p12 = rng.integers(0, c2.n_vertices, c1.n_vertices)
+    ref = c2.evecs[p12].T @ c1.mass.toarray() @ c1.evecs
+    np.testing.assert_allclose(p2p_12_to_fmap_12(p12, c1, c2), ref, atol=1e-12)
+    assert p2p_12_to_fmap_12(p12, c1.truncate(7), c2.truncate(11)).shape == (11, 7)
+    with pytest.raises(ValueError, match=r"p2p_12.*must have shape"):
+        p2p_12_to_fmap_12(p12[:-1], c1, c2)
+    with pytest.raises(ValueError, match=r"p2p_12.*index"):
+        p2p_12_to_fmap_12(np.full(c1.n_vertices, c2.n_vertices), c1, c2)
