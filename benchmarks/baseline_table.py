@@ -105,7 +105,7 @@ def main(argv=None):
         out_csv = Path(args.out_dir) / f"{name}.csv"
         rows = _read_rows(out_csv)
         basis_time = {}
-        pipe_fmap, pipe_zo = WKSPipeline(k=30), WKSPipeline(k=30, k_final=100)
+        pipe = WKSPipeline(k=30, k_final=100)  # p2p_21_init: fmap + adjoint; p2p_21: + ZoomOut
         for i, (a, b) in enumerate(pairs):
             if args.report_only or ((a, b) in rows and (args.no_pyfm or rows[(a, b)]["pyfm_s"] != "")):
                 continue
@@ -116,12 +116,11 @@ def main(argv=None):
                 bases[s] = spectral.laplacian_basis(m, 100, cache_dir=args.cache_dir)
                 basis_time.setdefault(s, time.perf_counter() - t)
             t = time.perf_counter()
-            r_fmap = pipe_fmap.run(m1, m2, bases[a], bases[b])
-            r_zo = pipe_zo.run(m1, m2, bases[a], bases[b])
-            g_time = time.perf_counter() - t - sum(r_fmap.timings.values())  # the shared fit counted once
+            res = pipe.run(m1, m2, bases[a], bases[b])
+            g_time = time.perf_counter() - t
             row = {"name1": a, "name2": b,
-                   "geofmap_fmap_x100": f"{100 * evaluation.pair_errors(ds, a, b, r_fmap.p2p_21).mean():.4f}",
-                   "geofmap_zoomout_x100": f"{100 * evaluation.pair_errors(ds, a, b, r_zo.p2p_21).mean():.4f}",
+                   "geofmap_fmap_x100": f"{100 * evaluation.pair_errors(ds, a, b, res.p2p_21_init).mean():.4f}",
+                   "geofmap_zoomout_x100": f"{100 * evaluation.pair_errors(ds, a, b, res.p2p_21).mean():.4f}",
                    "geofmap_s": f"{g_time:.3f}", "pyfm_fmap_x100": "", "pyfm_zoomout_x100": "", "pyfm_s": ""}
             if not args.no_pyfm:
                 p_fmap, p_zo, p_time = _pyfm_pair(m1, m2)

@@ -61,9 +61,10 @@ def _cmd_demo(args) -> int:
     rows = [("fmap + adjoint", res.p2p_21_init), (f"+ ZoomOut to {args.k_final}", res.p2p_21)]
     print("\naccuracy against the known ground truth (geodesic error on shape 1 / sqrt(area), x100):")
     print(f"  {'map':<22} {'mean':>8} {'median':>8} {'exact':>8}")
-    summary = {}
+    summary, errors = {}, {}
     for name, p2p in rows:
-        err = 100 * evaluation.geodesic_errors(mesh1, p2p, p2p_21_gt)
+        errors[name] = evaluation.geodesic_errors(mesh1, p2p, p2p_21_gt)
+        err = 100 * errors[name]
         exact = float(np.mean(p2p == p2p_21_gt))
         summary[name] = {"mean": float(err.mean()), "median": float(np.median(err)), "exact": exact}
         print(f"  {name:<22} {err.mean():8.3f} {np.median(err):8.3f} {100 * exact:7.1f}%")
@@ -78,7 +79,7 @@ def _cmd_demo(args) -> int:
         out = Path(args.render)
         viz.render_correspondence(mesh1, mesh2, res.p2p_21, out / "correspondence.png")
         viz.plot_fmap(res.fmap_12_init, out / "fmap.png")
-        curves = {name: evaluation.error_curve(evaluation.geodesic_errors(mesh1, p2p, p2p_21_gt)) for name, p2p in rows}
+        curves = {name: evaluation.error_curve(err) for name, err in errors.items()}
         viz.plot_error_curves(curves, out / "error_curves.png")
         print(f"wrote correspondence.png, fmap.png and error_curves.png to {out}")
     return 0

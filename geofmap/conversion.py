@@ -232,12 +232,13 @@ def fmap_to_p2p(fmap_12, basis1: SpectralBasis, basis2: SpectralBasis, *, method
        doi:10.1109/CVPR46437.2021.01134
     """
     check_choice(method, "method", _P2P_METHODS)
-    emb1, emb2 = adjoint_embeddings(fmap_12, basis1, basis2)
-    if method == "pullback":
-        c = np.asarray(fmap_12, dtype=np.float64)
-        k2, k1 = c.shape
-        emb1, emb2 = basis1.evecs[:, :k1] @ c.T, basis2.evecs[:, :k2]
-    return nearest_neighbors(emb1, emb2)
+    if method == "adjoint":
+        return nearest_neighbors(*adjoint_embeddings(fmap_12, basis1, basis2))
+    _check_basis(basis1, "basis1")
+    _check_basis(basis2, "basis2")
+    c = check_fmap(fmap_12, basis2.k, basis1.k)
+    k2, k1 = c.shape
+    return nearest_neighbors(basis1.evecs[:, :k1] @ c.T, basis2.evecs[:, :k2])
 
 
 _P2P_METHODS = ("adjoint", "pullback")

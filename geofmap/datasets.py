@@ -153,10 +153,10 @@ class ShapeCollection:
         if symmetric:
             if name not in self.sym_paths:
                 raise ValueError(f"{self.name} has no symmetric ground truth (.sym.vts) for {name!r}")
-            return read_vts(self.sym_paths[name], mesh.n_vertices, self.n_template)
+            return _read_vts_cached(self.sym_paths[name], mesh.n_vertices, self.n_template).copy()
         if not self.vts_paths:  # identity ground truth: vertex i is template point i
             return np.arange(mesh.n_vertices)
-        return read_vts(self.vts_paths[name], mesh.n_vertices, self.n_template)
+        return _read_vts_cached(self.vts_paths[name], mesh.n_vertices, self.n_template).copy()
 
     @property
     def has_symmetry(self) -> bool:
@@ -188,6 +188,11 @@ class ShapeCollection:
 @lru_cache(maxsize=64)
 def _load_cached_mesh(path: Path) -> Mesh:
     return load_mesh(path)
+
+
+@lru_cache(maxsize=256)
+def _read_vts_cached(path: Path, n_vertices: int, n_template: int | None) -> np.ndarray:
+    return read_vts(path, n_vertices, n_template)
 
 
 def read_pair_file(path, known) -> list:

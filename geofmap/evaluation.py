@@ -296,12 +296,15 @@ class EvaluationResult:
         return "\n".join(lines) + "\n"
 
 
-def _run_pair(dataset, name1, name2, pipeline, basis_kw, features, method, symmetric, thresholds):
+def _run_pair(dataset, name1, name2, pipeline, basis_kw, features, method, symmetric, thresholds, bases=None):
     from geofmap.spectral import laplacian_basis
 
     mesh1, mesh2 = dataset.mesh(name1), dataset.mesh(name2)
-    b1 = laplacian_basis(mesh1, pipeline.basis_size, **basis_kw)
-    b2 = laplacian_basis(mesh2, pipeline.basis_size, **basis_kw)
+    bases = {} if bases is None else bases  # shape name -> basis, shared by the pairs of one process
+    for name, mesh in ((name1, mesh1), (name2, mesh2)):
+        if name not in bases:
+            bases[name] = laplacian_basis(mesh, pipeline.basis_size, **basis_kw)
+    b1, b2 = bases[name1], bases[name2]
     f1 = f2 = None
     if features is not None:
         f1, f2 = features(name1), features(name2)
@@ -373,7 +376,8 @@ def evaluate_pairs(dataset, pairs, pipeline, *, features=None, laplacian: str = 
             from tqdm.auto import tqdm
 
             it = tqdm(pairs, desc="pairs")
-        records = [_run_pair(dataset, a, b, *args) for a, b in it]
+        bases = {}
+        records = [_run_pair(dataset, a, b, *args, bases=bases) for a, b in it]
     else:
         from joblib import Parallel, delayed
 
