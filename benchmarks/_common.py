@@ -27,6 +27,20 @@ def faust_dir(data_root) -> Path | None:
     return None
 
 
+def add_data_args(parser) -> None:
+    """The ``--data`` and ``--out`` options every benchmark takes."""
+    parser.add_argument("--data", default=str(DEFAULT_DATA), help="folder that holds FAUST_r/")
+    parser.add_argument("--out", default=None, help="also write the report to this file")
+
+
+def faust_or_skip(args) -> Path:
+    """``args.data/FAUST_r``, or print why the benchmark is skipped and exit 0."""
+    faust = faust_dir(args.data)
+    if faust is None:
+        skip_no_data(args.data)
+    return faust
+
+
 def skip_no_data(data_root) -> None:
     """Print why the benchmark is skipped and exit with status 0."""
     print(f"SKIPPED: FAUST_r not found under {data_root} (set GEOFMAP_DATA or --data to the folder "

@@ -42,12 +42,9 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--pair", nargs=2, default=["tr_reg_080", "tr_reg_081"])
     p.add_argument("--exact-points", type=int, default=300)
-    p.add_argument("--data", default=str(cm.DEFAULT_DATA))
-    p.add_argument("--out", default=None)
+    cm.add_data_args(p)
     args = p.parse_args(argv)
-    faust = cm.faust_dir(args.data)
-    if faust is None:
-        cm.skip_no_data(args.data)
+    faust = cm.faust_or_skip(args)
     from geofmap import datasets, evaluation, pipeline
 
     d = datasets.faust_r(faust)

@@ -95,16 +95,13 @@ def _parse(argv):
     p.add_argument("--pair", nargs=2, metavar=("SHAPE1", "SHAPE2"), default=None)
     p.add_argument("--dims", type=int, nargs="+", default=[10, 20, 30, 50, 100])
     p.add_argument("--repeat", type=int, default=5)
-    p.add_argument("--data", default=str(cm.DEFAULT_DATA), help="folder that holds FAUST_r/")
-    p.add_argument("--out", default=None, help="also write the report to this file")
+    cm.add_data_args(p)
     return p.parse_args(argv)
 
 
 def main(argv=None):
     args = _parse(argv)
-    faust = cm.faust_dir(args.data)
-    if faust is None:
-        cm.skip_no_data(args.data)
+    faust = cm.faust_or_skip(args)
 
     from geofmap import io, spectral
     from geofmap.conversion import nearest_neighbors

@@ -94,16 +94,13 @@ def _parse(argv):
     p.add_argument("--no-pyfm", action="store_true", help="skip pyFM's laplacian_spectrum")
     p.add_argument("--no-superlu-variant", action="store_true",
                    help="skip geofmap eigenpairs with cholespy hidden")
-    p.add_argument("--data", default=str(cm.DEFAULT_DATA), help="folder that holds FAUST_r/")
-    p.add_argument("--out", default=None, help="also write the report to this file")
+    cm.add_data_args(p)
     return p.parse_args(argv)
 
 
 def main(argv=None):
     args = _parse(argv)
-    faust = cm.faust_dir(args.data)
-    if faust is None:
-        cm.skip_no_data(args.data)
+    faust = cm.faust_or_skip(args)
     from threadpoolctl import threadpool_limits
 
     from geofmap import io

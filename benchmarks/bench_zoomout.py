@@ -57,16 +57,13 @@ def _parse(argv):
     p.add_argument("--pairs", type=int, default=5, help="number of test pairs (default 5)")
     p.add_argument("--samples", type=int, nargs="*", default=[1000, 2000],
                    help="farthest-point sample sizes per shape (default 1000 2000; none to skip)")
-    p.add_argument("--data", default=str(cm.DEFAULT_DATA), help="folder that holds FAUST_r/")
-    p.add_argument("--out", default=None, help="also write the report to this file")
+    cm.add_data_args(p)
     return p.parse_args(argv)
 
 
 def main(argv=None):
     args = _parse(argv)
-    faust = cm.faust_dir(args.data)
-    if faust is None:
-        cm.skip_no_data(args.data)
+    faust = cm.faust_or_skip(args)
     if args.pairs < 1:
         raise SystemExit("--pairs must be >= 1")
 
