@@ -49,6 +49,32 @@ _SMALL_WIDTH = 40
 
 
 # --------------------------------------------------------------------------- factorisations
+def cholesky_solver(S):
+    """``solve(B) = S^{-1} B`` (``B`` of shape (n,) or (n, m)) from a ``cholespy`` sparse
+    Cholesky factor of the symmetric positive definite ``S``; ``None`` when cholespy is not
+    installed or the factorisation fails (the callers fall back to SuperLU)."""
+    try:
+        import cholespy
+    except ImportError:
+        return None
+    n = S.shape[0]
+    coo = sp.coo_matrix(S)
+    try:
+        chol = cholespy.CholeskySolverD(n, coo.row.astype(np.int32), coo.col.astype(np.int32),
+                                        np.ascontiguousarray(coo.data, dtype=np.float64), cholespy.MatrixType.COO)
+    except Exception:  # not positive definite after all
+        return None
+
+    def solve(B):
+        B = np.asarray(B, dtype=np.float64)
+        rhs = np.ascontiguousarray(B.reshape(n, -1))
+        out = np.empty_like(rhs)
+        chol.solve(rhs, out)
+        return out.reshape(B.shape)
+
+    return solve
+
+
 class _Factor:
     """Factorisation of ``S = A - shift I`` with a blocked ``solve`` and an inertia count.
 
@@ -71,21 +97,10 @@ class _Factor:
         self._lu = None
         self.neg = None
         if spd:
-            try:
-                import cholespy
-            except ImportError:
-                cholespy = None
-            if cholespy is not None:
-                coo = S.tocoo()
-                try:
-                    self._chol = cholespy.CholeskySolverD(
-                        n, coo.row.astype(np.int32), coo.col.astype(np.int32),
-                        np.ascontiguousarray(coo.data, dtype=np.float64), cholespy.MatrixType.COO,
-                    )
-                    self.neg = 0
-                    return
-                except Exception:  # not positive definite after all: use SuperLU below
-                    self._chol = None
+            self._chol = cholesky_solver(S)
+            if self._chol is not None:
+                self.neg = 0
+                return
         self._lu = _ldl_superlu(S)
         if self._lu is None:
             raise RuntimeError(
@@ -97,10 +112,7 @@ class _Factor:
     def solve(self, Bt):
         """``S^{-1} B`` for a block given as rows: ``Bt`` is (b, n), the result (b, n)."""
         if self._chol is not None:
-            B = np.ascontiguousarray(Bt.T)
-            X = np.empty_like(B)
-            self._chol.solve(B, X)
-            return np.ascontiguousarray(X.T)
+            return np.ascontiguousarray(self._chol(Bt.T).T)
         return np.ascontiguousarray(self._lu.solve(np.asfortranarray(Bt.T)).T)
 
 

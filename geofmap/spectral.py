@@ -165,38 +165,22 @@ def _fix_signs(evecs: np.ndarray) -> np.ndarray:
 class _ShiftedInverse:
     """Factorisation of a sparse SPD matrix ``S``; ``solve(X)`` returns ``S^{-1} X``.
 
-    Uses a sparse Cholesky (``cholespy``, a pip wheel) when installed and SuperLU from
-    SciPy otherwise.
+    A sparse Cholesky (``cholespy``, a pip wheel) when installed, SuperLU otherwise.
     """
 
     def __init__(self, S):
+        from geofmap._eigsolve import cholesky_solver
+
         S = sp.csc_matrix(S)
-        self.n = S.shape[0]
-        self.backend = "superlu"
-        try:
-            import cholespy
-        except ImportError:
-            cholespy = None
-        if cholespy is not None:
-            coo = sp.coo_matrix(S)
-            self._chol = cholespy.CholeskySolverD(
-                self.n, coo.row.astype(np.int32), coo.col.astype(np.int32), coo.data.astype(np.float64),
-                cholespy.MatrixType.COO,
-            )
-            self.backend = "cholespy"
-        else:
+        self._solve = cholesky_solver(S)
+        self.backend = "cholespy" if self._solve is not None else "superlu"
+        if self._solve is None:
             from scipy.sparse.linalg import splu
 
-            self._lu = splu(S, permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True})
+            self._solve = splu(S, permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True}).solve
 
     def solve(self, X):
-        X = np.asarray(X, dtype=np.float64)
-        if self.backend == "cholespy":
-            B = np.ascontiguousarray(X.reshape(self.n, -1))
-            out = np.empty_like(B)
-            self._chol.solve(B, out)
-            return out.reshape(X.shape)
-        return self._lu.solve(X)
+        return self._solve(np.asarray(X, dtype=np.float64))
 
 
 def _check_operators(L, M, k):
