@@ -397,3 +397,15 @@ def test_slicing_recovers_multiplicities_above_the_block_size():
     ref = sla.eigh(L.toarray(), M.toarray(), subset_by_index=[0, 59], eigvals_only=True)
     assert np.max(np.abs(ev - ref)) / ref.max() < 1e-8
     np.testing.assert_allclose(vec.T @ (M @ vec), np.eye(60), atol=1e-8)
+
+
+@pytest.mark.parametrize("solver", ["slicing", "arpack"])
+def test_superlu_fallback_without_cholespy(bumpy2562, monkeypatch, solver):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "cholespy", None)  # `import cholespy` now raises ImportError
+    L = cotan_laplacian(bumpy2562.vertices, bumpy2562.faces)
+    M = mass_matrix(bumpy2562.vertices, bumpy2562.faces)
+    ev, _ = eigenpairs(L, M, 70, solver=solver)
+    ref, _ = _dense(bumpy2562, 70)
+    assert np.max(np.abs(ev - ref)) / ref.max() < 1e-8
