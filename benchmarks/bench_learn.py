@@ -69,7 +69,7 @@ def train_table(faust: Path, repeat: int, cache: Path):
         for it in range(repeat + 2):
             t = time.perf_counter()
             out = model(augment(o1.vertices, cfg, gen), augment(o2.vertices, cfg, gen), o1, o2)
-            loss = pair_losses(model, out, cfg)["loss"]
+            loss = pair_losses(out, cfg)["loss"]
             opt.zero_grad()
             loss.backward()
             opt.step()

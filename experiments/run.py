@@ -105,6 +105,7 @@ def do_train(name, iterations=None, threads=0, progress=True):
 def do_eval(name, limit=0, progress=True, split="test", dataset=None, tag=""):
     from geofmap.io import atomic_write
     from geofmap_learn.evaluate import evaluate_model
+    from geofmap_learn.pretrained import portable_config
     from geofmap_learn.training import ShapeStore, load_checkpoint, load_model, open_dataset
 
     cfg = config_for(name)
@@ -124,7 +125,7 @@ def do_eval(name, limit=0, progress=True, split="test", dataset=None, tag=""):
             "train_seconds": float(state.get("metrics", {}).get("elapsed", float("nan"))),
             "seed": saved.seed, "dataset": saved.dataset, "split": split, "n_pairs": len(pairs),
             "n_pairs_total": n_total,
-            "protocol": "file" if dataset == "TOSCA_r" else "unordered", "config": saved.to_dict()}
+            "protocol": "file" if dataset == "TOSCA_r" else "unordered", "config": portable_config(saved.to_dict())}
     res = evaluate_model(model, store, pairs, progress=progress, meta=meta)
     RESULTS.mkdir(parents=True, exist_ok=True)
     out = RESULTS / f"{name}{tag}.json"

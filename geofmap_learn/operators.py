@@ -243,8 +243,9 @@ class Operators:
 
     def project(self, values: torch.Tensor, k: int | None = None) -> torch.Tensor:
         """Spectral coefficients ``Phi_k^T M values``: ``(n, c)`` -> ``(k, c)``."""
-        phi = self.evecs if k is None else self.evecs[:, :k]
-        return phi.T @ (self.mass[:, None] * values)
+        from geofmap_learn.functional import spectral_project
+
+        return spectral_project(values, self.evecs if k is None else self.evecs[:, :k], self.mass)
 
     def __repr__(self) -> str:
         return (f"Operators(n_vertices={self.n_vertices}, n_faces={self.faces.shape[0]}, k={self.k}, "

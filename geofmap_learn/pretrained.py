@@ -71,10 +71,29 @@ def load(name: str) -> Pretrained:
     return Pretrained(name, model, cfg, meta)
 
 
+def portable_config(config: dict) -> dict:
+    """A config dict without this machine's paths: ``root`` keeps only the dataset folder's
+    name, ``cache_dir`` and ``out_dir`` are emptied (a shipped model needs neither)."""
+    out = dict(config)
+    if out.get("root"):
+        out["root"] = Path(str(out["root"])).name
+    for key in ("cache_dir", "out_dir"):
+        if key in out:
+            out[key] = ""
+    return out
+
+
 def export(checkpoint, name: str, metadata: dict, *, directory=None) -> Path:
-    """Write ``NAME.pt`` (weights, config, step; no optimiser) and ``NAME.json`` atomically."""
+    """Write ``NAME.pt`` (weights, config, step; no optimiser) and ``NAME.json`` atomically.
+
+    The configs stored (in the weights file and in ``metadata['config']``) go through
+    :func:`portable_config`: no absolute path of the training machine is shipped.
+    """
     state = load_checkpoint(checkpoint)
-    slim = {"format": CHECKPOINT_FORMAT, "config": state["config"], "step": state["step"], "model": state["model"],
+    metadata = dict(metadata)
+    if isinstance(metadata.get("config"), dict):
+        metadata["config"] = portable_config(metadata["config"])
+    slim = {"format": CHECKPOINT_FORMAT, "config": portable_config(state["config"]), "step": state["step"], "model": state["model"],
             "optimizer": None, "generator": None, "torch_rng": torch.get_rng_state(),
             "metrics": state.get("metrics", {})}
     directory = MODEL_DIR if directory is None else Path(directory)

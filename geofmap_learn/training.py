@@ -139,7 +139,7 @@ def augment(vertices, cfg: TrainConfig, generator: torch.Generator) -> torch.Ten
     return v * scale
 
 
-def pair_losses(model: DeepFmapNet, out: dict, cfg: TrainConfig, gt=None) -> dict:
+def pair_losses(out: dict, cfg: TrainConfig, gt=None) -> dict:
     """The training loss of one pair's forward output (and its parts)."""
     w_p = cfg.effective_proper_weight
     c12, c21, p12, p21 = out["fmap_12"], out["fmap_21"], out["fmap_12_proper"], out["fmap_21_proper"]
@@ -319,7 +319,7 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True, stor
         if cfg.loss == "supervised":
             gt = (store.gt_fmap(n1, n2, cfg.k), store.gt_fmap(n2, n1, cfg.k))
         out = model(x1, x2, ops1, ops2)
-        losses = pair_losses(model, out, cfg, gt)
+        losses = pair_losses(out, cfg, gt)
         optimizer.zero_grad(set_to_none=True)
         losses["loss"].backward()
         optimizer.step()

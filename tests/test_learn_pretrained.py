@@ -23,15 +23,26 @@ def pair():
 
 
 def _tiny_model_dir(tmp_path, extractor="diffusionnet"):
-    cfg = TrainConfig(root="unused", extractor=extractor, width=8, n_blocks=1, n_eig=32, k=10, out_channels=16)
+    cfg = TrainConfig(root=str(tmp_path / "data" / "FAUST_r"), cache_dir=str(tmp_path / "cache"),
+                      out_dir=str(tmp_path / "run"), extractor=extractor, width=8, n_blocks=1, n_eig=32, k=10, out_channels=16)
     torch.manual_seed(0)
     model = build_model(cfg)
     opt = torch.optim.Adam(model.parameters())
     ckpt = save_checkpoint(tmp_path / "ckpt.pt", model, opt, cfg, 7, torch.Generator().manual_seed(0))
     models = tmp_path / "models"
     models.mkdir()
-    pretrained.export(ckpt, "tiny", {"fm_error": 1.0, "nn_error": 2.0, "iterations": 7}, directory=models)
+    pretrained.export(ckpt, "tiny", {"fm_error": 1.0, "nn_error": 2.0, "iterations": 7, "config": cfg.to_dict()},
+                      directory=models)
     return models, model
+
+
+def test_export_ships_no_machine_paths(tmp_path):
+    models, _ = _tiny_model_dir(tmp_path)
+    state = torch.load(models / "tiny.pt", weights_only=True)
+    meta = json.loads((models / "tiny.json").read_text())
+    for cfg in (state["config"], meta["config"]):
+        assert cfg["root"] == "FAUST_r" and cfg["cache_dir"] == "" and cfg["out_dir"] == ""
+    assert str(tmp_path) not in (models / "tiny.json").read_text()
 
 
 def test_export_load_features_match(tmp_path, monkeypatch, pair):

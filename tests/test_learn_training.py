@@ -331,7 +331,7 @@ def test_dgcnn_gradients_are_reproducible_with_two_threads(stores):
     for _ in range(4):
         model.zero_grad(set_to_none=True)
         out = model(o1.vertices, o2.vertices, o1, o2)
-        pair_losses(model, out, store.cfg)["loss"].backward()
+        pair_losses(out, store.cfg)["loss"].backward()
         grads.append(torch.cat([p.grad.flatten() for p in model.parameters() if p.grad is not None]))
     assert all(torch.equal(grads[0], g) for g in grads[1:])
 
@@ -686,7 +686,7 @@ def losses_of(fake, *, properness: bool, **cfg_kw):
     out = {"feat1": None, "feat2": None, "fmap_12": fake["fmap_12"], "fmap_21": fake["fmap_21"],
            "fmap_12_proper": p12, "fmap_21_proper": p21}
     gt = fake["gt"] if cfg.loss == "supervised" else None
-    res = pair_losses(build_model(cfg), out, cfg, gt)
+    res = pair_losses(out, cfg, gt)
     assert set(res) == {"loss", "fmap_loss", "proper_loss"}
     return res
 
