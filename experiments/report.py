@@ -105,6 +105,32 @@ def distribution() -> str:
     return markdown(["row", "FM < 5", "NN < 5", "FM > 20", "NN > 20", "worst shapes (their mean FM)"], rows)
 
 
+#: The supplementary's Table S1 (DGCNN, FAUST_r unsupervised): property, key in the results
+#: files, paper before, paper after.
+TABLE_S1 = [("basis alignment (lower is better)", "basis_alignment", 9.7, 4.8),
+            ("properness (lower is better)", "properness", 9.6, 4.4),
+            ("completeness (higher is better)", "completeness1", 0.69, 0.90)]
+
+
+def table_s1(before="faust_unsup_dgcnn_vanilla", after="faust_unsup_dgcnn_ours") -> str:
+    """Table S1: the theorem's conditions before and after the modifications (DGCNN)."""
+    res = {name: load(name) for name in (before, after)}
+    rows = []
+    for label, key, p_before, p_after in TABLE_S1:
+        pct = key.startswith("completeness")
+
+        def ours(name):
+            if res[name] is None:
+                return "not run"
+            v = res[name]["mean"][key]
+            return f"{100 * v:.0f} %" if pct else f"{v:.2f}"
+
+        paper = (f"{100 * p_before:.0f} %", f"{100 * p_after:.0f} %") if pct else (f"{p_before}", f"{p_after}")
+        rows.append([label, *paper, ours(before), ours(after)])
+    return markdown(["property", "paper before", "paper after", f"ours before (`{before}`)",
+                     f"ours after (`{after}`)"], rows)
+
+
 def report() -> str:
     parts = []
     for title, names in TABLES:
@@ -118,6 +144,11 @@ def report() -> str:
               "", markdown(["row", "paper row", "tested on", "our FM", "our NN", "median FM / NN", "properness",
                             "basis align.",
                             "completeness", "iterations", "budget"], gen), ""]
+    parts += ["### Table S1: the theorem's conditions, DGCNN on FAUST_r unsupervised, before and after the "
+              "modifications", "", table_s1(), "",
+              "Our basis alignment is `||Phi2 C - Pi21 Phi1||_F` summed over all vertices of a unit-area "
+              "shape and our properness `||C - C_proper||_F^2` with the adjoint `C_proper`; the paper does "
+              "not give its normalisation, so compare the before/after ratio, not the absolute values.", ""]
     parts += ["### Distribution of the per-pair errors", "", distribution(), ""]
     return "\n".join(parts)
 

@@ -71,13 +71,14 @@ ROWS = {
     "smal_sup_dgcnn_ours": ("DGCNN - Ours", {**_SMAL, **_DGCNN, **_OURS_DGCNN, "loss": "supervised"}, 3000, (5.0, 4.8)),
     "smal_unsup_dgcnn_vanilla": ("DGCNN", {**_SMAL, **_DGCNN, **_VANILLA, "loss": "unsupervised"}, 3000, (10.9, 19.1)),
     "smal_unsup_dgcnn_ours": ("DGCNN - Ours", {**_SMAL, **_DGCNN, **_OURS_DGCNN, "loss": "unsupervised"}, 3000, (5.3, 5.5)),
-    # ablation (supplementary), DGCNN FAUST_r unsupervised; "none" is faust_unsup_dgcnn_vanilla
-    "abl_dgcnn_adjoint": ("DGCNN - adjoint", {**_FAUST, **_DGCNN, **_ADJ, "loss": "unsupervised"}, 3000, (None, None)),
-    "abl_dgcnn_feature": ("DGCNN - feature", {**_FAUST, **_DGCNN, **_FEAT, "loss": "unsupervised"}, 3000, (None, None)),
+    # ablation (supplementary's table, "FA on FA"), DGCNN FAUST_r unsupervised; "none" is
+    # faust_unsup_dgcnn_vanilla, "feature + smooth" is faust_unsup_dgcnn_ours
+    "abl_dgcnn_adjoint": ("DGCNN - adjoint", {**_FAUST, **_DGCNN, **_ADJ, "loss": "unsupervised"}, 3000, (3.5, 5.6)),
+    "abl_dgcnn_feature": ("DGCNN - feature", {**_FAUST, **_DGCNN, **_FEAT, "loss": "unsupervised"}, 3000, (3.7, 3.5)),
     "abl_dgcnn_smooth": ("DGCNN - smooth", {**_FAUST, **_DGCNN, "properness": "none", "smooth": True,
-                                            "loss": "unsupervised"}, 3000, (None, None)),
+                                            "loss": "unsupervised"}, 3000, (3.9, 4.7)),
     "abl_dgcnn_adjoint_smooth": ("DGCNN - adjoint + smooth", {**_FAUST, **_DGCNN, "properness": "adjoint",
-                                                              "smooth": True, "loss": "unsupervised"}, 3000, (None, None)),
+                                                              "smooth": True, "loss": "unsupervised"}, 3000, (3.5, 3.6)),
 }
 
 
