@@ -10,7 +10,8 @@ Usage (from the repository root, with ``../shared/data`` beside it)::
 Training resumes from ``experiments/runs/ROW/checkpoint.pt`` whenever it exists, so a run
 cut off by the end of a session continues where it stopped; ``--iterations`` raises the
 budget of a finished run. Evaluation writes ``experiments/results/ROW.json`` (per-pair FM
-and NN errors and diagnostics, the training steps, wall time and seed); ``report.py``
+and NN errors and diagnostics, the training steps, wall time and seed) and copies the run's
+training log to ``experiments/results/ROW.metrics.csv``; ``report.py``
 turns those files into the tables of ``docs/results.md``.
 """
 
@@ -131,6 +132,11 @@ def do_eval(name, limit=0, progress=True, split="test", dataset=None, tag=""):
     RESULTS.mkdir(parents=True, exist_ok=True)
     out = RESULTS / f"{name}{tag}.json"
     atomic_write(out, lambda fh: fh.write(res.to_json()), mode="w")
+    metrics = Path(cfg.out_dir) / "metrics.csv"
+    if metrics.is_file() and not tag:  # the training curve behind the row, committed beside it
+        lines = metrics.read_text().splitlines()  # up to the evaluated step (training may go on)
+        text = "\n".join([lines[0]] + [ln for ln in lines[1:] if int(ln.split(",")[0]) <= int(state["step"])]) + "\n"
+        atomic_write(RESULTS / f"{name}.metrics.csv", lambda fh: fh.write(text), mode="w")
     print(name + tag, res.table(), sep="\n")
 
 
