@@ -42,6 +42,7 @@ __all__ = [
     "proper_fmap",
     "soft_proper_fmap",
     "zoomout",
+    "zoomout_bijective",
     "icp",
 ]
 
@@ -494,6 +495,88 @@ def zoomout(fmap_12, basis1: SpectralBasis, basis2: SpectralBasis, *, k_final: i
             c = phi2[:, :k].T @ (basis2.mass @ phi1[p2p, :k])
         k1 = k2 = k
     return c
+
+
+def zoomout_bijective(fmap_12, fmap_21, basis1: SpectralBasis, basis2: SpectralBasis, *, k_final: int,
+                      step: int = 1, bijectivity_weight: float = 1.0, progress: bool = False):
+    """ZoomOut of both directions at once, coupled by a bijectivity term.
+
+    Each iteration minimises, over the two point-to-point maps with the fmaps fixed,
+
+    ``||Pi21 Phi1 C12^T - Phi2||^2 + w ||Pi21 Phi1 C21 - Phi2||^2``
+    ``+ ||Pi12 Phi2 C21^T - Phi1||^2 + w ||Pi12 Phi2 C12 - Phi1||^2``
+
+    (``w`` = ``bijectivity_weight``). The plain terms are ZoomOut's pullback energy of each
+    direction (:func:`zoomout` with ``method='pullback'``; ``C^T`` stands for ``C^-1`` of a
+    near-orthogonal map); the weighted ones ask the maps to invert each other
+    (``Pi21 Pi12 Phi2 = Phi2`` with ``Pi12 Phi2 ~ Phi1 C21``). The energy splits into two exact
+    nearest-neighbour searches in stacked embeddings: vertex ``i`` of shape 2 goes to the
+    row of ``[Phi1 C12^T, sqrt(w) Phi1 C21]`` nearest to ``[Phi2_i, sqrt(w) Phi2_i]``, and
+    symmetrically for shape 1. Then the basis grows by ``step`` and each fmap becomes the
+    functional map of its new point-to-point map, as in :func:`zoomout`. Coupling the two
+    directions through a bijectivity energy on the pointwise maps follows Ren, Melzi, Wonka &
+    Ovsjanikov [1]_; with ``bijectivity_weight=0`` this is exactly two independent
+    :func:`zoomout` runs. What it buys, measured by ``benchmarks/bench_zoomout_bijective.py``
+    (``docs/benchmarks.md``): two maps that invert each other on more vertices.
+
+    Parameters
+    ----------
+    fmap_12 : (k2, k1) float array
+        Initial map from shape 1 to shape 2.
+    fmap_21 : (k1, k2) float array
+        Initial map from shape 2 to shape 1 (same sizes, transposed).
+    basis1, basis2 : SpectralBasis
+        With at least ``k_final`` functions each.
+    k_final : int
+    step : int, default=1
+    bijectivity_weight : float, default=1.0
+        ``w >= 0`` above.
+    progress : bool, default=False
+
+    Returns
+    -------
+    fmap_12 : (k_final, k_final) float array
+    fmap_21 : (k_final, k_final) float array
+        ``fmap_to_p2p(fmap_12, basis1, basis2, method='pullback')`` gives ``p2p_21`` and
+        ``fmap_to_p2p(fmap_21, basis2, basis1, method='pullback')`` gives ``p2p_12``.
+
+    References
+    ----------
+    .. [1] Ren, Melzi, Wonka & Ovsjanikov, "Discrete optimization for shape matching",
+       Computer Graphics Forum 40(5), 2021. doi:10.1111/cgf.14360
+    """
+    _check_basis(basis1, "basis1")
+    _check_basis(basis2, "basis2")
+    k_final = check_positive_int(k_final, "k_final", maximum=min(basis1.k, basis2.k))
+    step = check_positive_int(step, "step")
+    if (isinstance(bijectivity_weight, bool) or not isinstance(bijectivity_weight, (int, float, np.floating))
+            or not np.isfinite(bijectivity_weight) or bijectivity_weight < 0):
+        raise ValueError(f"`bijectivity_weight` must be a finite float >= 0, got {bijectivity_weight!r}")
+    c12 = check_fmap(fmap_12, k_final, k_final, name="fmap_12")
+    c21 = check_fmap(fmap_21, k_final, k_final, name="fmap_21")
+    if c21.shape != c12.shape[::-1]:
+        raise ValueError(f"`fmap_21` must have shape {c12.shape[::-1]} (the transpose of `fmap_12`'s "
+                         f"{c12.shape}), got {c21.shape}")
+    sw = float(np.sqrt(bijectivity_weight))
+    k2, k1 = c12.shape
+    phi1, phi2 = basis1.evecs[:, :k_final], basis2.evecs[:, :k_final]
+    sizes = []
+    k = max(k1, k2)
+    while k < k_final:
+        k = min(k + step, k_final)
+        sizes.append(k)
+    for k in _progress(sizes, len(sizes), progress, "zoomout_bijective"):
+        a1, a2 = phi1[:, :k1], phi2[:, :k2]
+        pull1, pull2 = a1 @ c12.T, a2 @ c21.T  # Phi1 C12^T (n1, k2), Phi2 C21^T (n2, k1)
+        if sw:
+            p2p_21 = nearest_neighbors(np.hstack([pull1, sw * (a1 @ c21)]), np.hstack([a2, sw * a2]))
+            p2p_12 = nearest_neighbors(np.hstack([pull2, sw * (a2 @ c12)]), np.hstack([a1, sw * a1]))
+        else:
+            p2p_21, p2p_12 = nearest_neighbors(pull1, a2), nearest_neighbors(pull2, a1)
+        c12 = phi2[:, :k].T @ (basis2.mass @ phi1[p2p_21, :k])
+        c21 = phi1[:, :k].T @ (basis1.mass @ phi2[p2p_12, :k])
+        k1 = k2 = k
+    return c12, c21
 
 
 def icp(fmap_12, basis1: SpectralBasis, basis2: SpectralBasis, *, n_iter: int = 10, tol: float = 1e-10,

@@ -325,3 +325,83 @@ def test_p2p_12_to_fmap_12_is_the_adjoint_direction(pair, bent_pair, rng):
         p2p_12_to_fmap_12(p12[:-1], c1, c2)
     with pytest.raises(ValueError, match=r"p2p_12.*index"):
         p2p_12_to_fmap_12(np.full(c1.n_vertices, c2.n_vertices), c1, c2)
+
+
+def test_zoomout_bijective_without_coupling_is_two_zoomouts(bent_pair, rng):
+    _, _, gt, b1, b2 = bent_pair
+    inv = np.argsort(gt)
+    C12 = p2p_to_fmap(gt, b1.truncate(12), b2.truncate(12)) + 0.1 * rng.standard_normal((12, 12))
+    C21 = p2p_to_fmap(inv, b2.truncate(12), b1.truncate(12)) + 0.1 * rng.standard_normal((12, 12))
+    got12, got21 = conversion.zoomout_bijective(C12, C21, b1, b2, k_final=40, step=2, bijectivity_weight=0.0)
+    np.testing.assert_array_equal(got12, zoomout(C12, b1, b2, k_final=40, step=2))
+    np.testing.assert_array_equal(got21, zoomout(C21, b2, b1, k_final=40, step=2))
+
+
+def test_zoomout_bijective_exact_pair_stays_exact(pair):
+    _, _, gt, b1, b2 = pair
+    inv = np.argsort(gt)
+    assert np.array_equal(gt[inv], np.arange(gt.size))  # the demo pair's truth is a permutation
+    C12 = p2p_to_fmap(gt, b1.truncate(20), b2.truncate(20))
+    C21 = p2p_to_fmap(inv, b2.truncate(20), b1.truncate(20))
+    c12, c21 = conversion.zoomout_bijective(C12, C21, b1, b2, k_final=60)
+    assert c12.shape == c21.shape == (60, 60)
+    np.testing.assert_allclose(c12, p2p_to_fmap(gt, b1, b2), atol=1e-12)
+    np.testing.assert_array_equal(fmap_to_p2p(c12, b1, b2, method="pullback"), gt)
+    np.testing.assert_array_equal(fmap_to_p2p(c21, b2, b1, method="pullback"), inv)
+
+
+def test_zoomout_bijective_against_reference_loop(bent_pair, rng):
+    _, _, gt, b1, b2 = bent_pair
+    C12 = p2p_to_fmap(gt, b1.truncate(10), b2.truncate(10)) + 0.1 * rng.standard_normal((10, 10))
+    C21 = p2p_to_fmap(np.argsort(gt), b2.truncate(10), b1.truncate(10)) + 0.1 * rng.standard_normal((10, 10))
+    w = 0.5
+    got12, got21 = conversion.zoomout_bijective(C12, C21, b1, b2, k_final=30, step=4, bijectivity_weight=w)
+    M1, M2 = b1.mass.toarray(), b2.mass.toarray()
+    P1, P2 = b1.evecs, b2.evecs
+    c12, c21, k = C12, C21, 10
+    while k < 30:
+        p21 = np.array([np.argmin(np.sum((P1[:, :k] @ c12.T - P2[i, :k]) ** 2, 1)
+                                  + w * np.sum((P1[:, :k] @ c21 - P2[i, :k]) ** 2, 1)) for i in range(P2.shape[0])])
+        p12 = np.array([np.argmin(np.sum((P2[:, :k] @ c21.T - P1[j, :k]) ** 2, 1)
+                                  + w * np.sum((P2[:, :k] @ c12 - P1[j, :k]) ** 2, 1)) for j in range(P1.shape[0])])
+        k = min(k + 4, 30)
+        c12 = P2[:, :k].T @ M2 @ P1[p21, :k]
+        c21 = P1[:, :k].T @ M1 @ P2[p12, :k]
+    np.testing.assert_allclose(got12, c12, atol=1e-10)
+    np.testing.assert_allclose(got21, c21, atol=1e-10)
+
+
+def test_zoomout_bijective_makes_the_two_maps_more_consistent(bent_pair):
+    mesh1, _, gt, b1, b2 = bent_pair
+
+    def measures(c12, c21):
+        p21, p12 = fmap_to_p2p(c12, b1, b2, method="pullback"), fmap_to_p2p(c21, b2, b1, method="pullback")
+        round_trip = np.mean(p12[p21] == np.arange(p21.size))  # vertex of shape 2 -> 1 -> back to itself
+        return round_trip, np.linalg.norm(mesh1.vertices[p21] - mesh1.vertices[gt], axis=1).mean()
+
+    for seed in range(3):
+        rng = np.random.default_rng(seed)
+        C12 = p2p_to_fmap(gt, b1.truncate(15), b2.truncate(15)) + 0.15 * rng.standard_normal((15, 15))
+        C21 = p2p_to_fmap(np.argsort(gt), b2.truncate(15), b1.truncate(15)) + 0.15 * rng.standard_normal((15, 15))
+        trip0, err0 = measures(*conversion.zoomout_bijective(C12, C21, b1, b2, k_final=50, bijectivity_weight=0))
+        trip1, err1 = measures(*conversion.zoomout_bijective(C12, C21, b1, b2, k_final=50))
+        # measured: round trips 0.79 / 0.93 / 0.86 -> 0.94 / 0.96 / 0.94; errors within 0.9x-1.25x
+        assert trip1 > trip0 + 0.02
+        assert err1 < 1.4 * err0
+
+
+def test_zoomout_bijective_bad_input(pair):
+    _, _, _, b1, b2 = pair
+    C = np.eye(10)
+    with pytest.raises(ValueError, match="`fmap_21` must have shape \\(10, 12\\)"):
+        conversion.zoomout_bijective(np.eye(12, 10), np.eye(12, 10), b1, b2, k_final=20)
+    with pytest.raises(ValueError, match="bijectivity_weight"):
+        conversion.zoomout_bijective(C, C, b1, b2, k_final=20, bijectivity_weight=-1.0)
+    with pytest.raises(ValueError, match="bijectivity_weight"):
+        conversion.zoomout_bijective(C, C, b1, b2, k_final=20, bijectivity_weight=float("nan"))
+    with pytest.raises(ValueError, match="k_final.*<= 60"):
+        conversion.zoomout_bijective(C, C, b1, b2, k_final=61)
+    with pytest.raises(ValueError, match="fmap_21"):
+        conversion.zoomout_bijective(C, np.eye(70), b1, b2, k_final=60)
+    with pytest.raises(TypeError, match="basis2"):
+        conversion.zoomout_bijective(C, C, b1, "b2", k_final=20)
