@@ -93,7 +93,8 @@ def export(checkpoint, name: str, metadata: dict, *, directory=None) -> Path:
     metadata = dict(metadata)
     if isinstance(metadata.get("config"), dict):
         metadata["config"] = portable_config(metadata["config"])
-    slim = {"format": CHECKPOINT_FORMAT, "config": portable_config(state["config"]), "step": state["step"], "model": state["model"],
+    slim = {"format": CHECKPOINT_FORMAT, "config": portable_config(state["config"]), "step": state["step"],
+            "model": state["model"],
             "optimizer": None, "generator": None, "torch_rng": torch.get_rng_state(),
             "metrics": state.get("metrics", {})}
     directory = MODEL_DIR if directory is None else Path(directory)
