@@ -51,7 +51,7 @@ def main(argv=None):
             cache[name] = (mesh, spectral.laplacian_basis(mesh, K), cm.load_vts(faust, name))
         return cache[name]
 
-    load_start = cm.loadavg()
+    load_start, env_line = cm.loadavg(), cm.thread_summary()
     for n1, n2 in pairs:
         (m1, b1, v1), (m2, b2, v2) = shape(n1), shape(n2)
         c12 = np.array(pipeline.match(m1, m2, k=K0, k_final=K0)[2].fmap_12_init)  # (basis1, basis2, result)
@@ -78,7 +78,7 @@ def main(argv=None):
         "# bench_zoomout_bijective", "",
         f"command: python benchmarks/bench_zoomout_bijective.py --pairs {args.pairs} --weights "
         + " ".join(f"{w:g}" for w in args.weights),
-        cm.versions("numpy", "scipy"), cm.thread_summary(),
+        cm.versions("numpy", "scipy"), env_line,
         f"FAUST_r, {len(pairs)} pairs ({how}): " + ", ".join(f"{a}-{b}" for a, b in pairs),
         f"at start: {load_start}; at end: {cm.loadavg()}", "",
         "ZoomOut 30 -> 100 (step 1) of both directions from WKS fmaps", "",
