@@ -5,9 +5,10 @@ errors recorded in its metadata (they must be reproduced).
 
 For each model of ``geofmap_learn.pretrained.available()``: its dataset's test pairs under
 the recorded protocol, as many as the record was measured on (``--limit N``: only the first
-N, then the recorded numbers are not expected to match and the table says so), the mean FM and NN errors from
+N, compared with the record's per-pair errors of those pairs when the metadata holds them,
+else marked partial and not compared), the mean FM and NN errors from
 ``geofmap_learn.evaluate.evaluate_model``, the recorded ones, and their difference. Exits
-0 with a message when the data is absent. Exit status 1 if a full re-evaluation differs
+0 with a message when the data is absent. Exit status 1 if a compared re-evaluation differs
 from the record by more than 0.01 (x100 error units: eigenbases recomputed in another
 cache folder can differ in the last bits, which may move a few nearest neighbours).
 """
@@ -59,12 +60,18 @@ def main(argv=None):
                            cache_dir=Path(__file__).resolve().parent / "results" / "cache")
         res = evaluate_model(net.model, store, pairs).mean()
         dt = time.perf_counter() - t
-        d_fm, d_nn = res["fm_error"] - meta["fm_error"], res["nn_error"] - meta["nn_error"]
-        if full and max(abs(d_fm), abs(d_nn)) > 0.01:
+        rec_fm, rec_nn, compared = meta["fm_error"], meta["nn_error"], full
+        recorded = {(a, b): (fm, nn) for a, b, fm, nn in meta.get("pairs", [])}
+        if not full and all(tuple(pr) in recorded for pr in pairs):
+            rec_fm = sum(recorded[tuple(pr)][0] for pr in pairs) / len(pairs)
+            rec_nn = sum(recorded[tuple(pr)][1] for pr in pairs) / len(pairs)
+            compared = True
+        d_fm, d_nn = res["fm_error"] - rec_fm, res["nn_error"] - rec_nn
+        if compared and max(abs(d_fm), abs(d_nn)) > 0.01:
             bad = True
-        rows.append([name, f"{meta['dataset']} ({len(pairs)} pairs{'' if full else ', partial'})",
-                     f"{res['fm_error']:.3f}", f"{meta['fm_error']:.3f}", f"{res['nn_error']:.3f}",
-                     f"{meta['nn_error']:.3f}", f"{max(abs(d_fm), abs(d_nn)):.2e}" if full else "n/a (partial)",
+        rows.append([name, f"{meta['dataset']} ({len(pairs)} pairs{'' if full else ', first of the record'})",
+                     f"{res['fm_error']:.3f}", f"{rec_fm:.3f}", f"{res['nn_error']:.3f}",
+                     f"{rec_nn:.3f}", f"{max(abs(d_fm), abs(d_nn)):.2e}" if compared else "n/a (partial)",
                      f"{dt:.0f}"])
     lines.append(markdown_table(["model", "pairs", "FM now", "FM recorded", "NN now", "NN recorded",
                                  "max |diff|", "seconds"], rows))

@@ -42,6 +42,8 @@ def main(argv=None):
         "fm_error": res["mean"]["fm_error"], "nn_error": res["mean"]["nn_error"],
         "diagnostics": {k: res["mean"][k] for k in ("properness", "basis_alignment", "completeness1")},
         "config": cfg, "evaluated_with": "python experiments/run.py eval " + row,
+        # per pair, so that a partial re-evaluation (bench_pretrained.py --limit N) has a record to match
+        "pairs": [[r["shape1"], r["shape2"], r["fm_error"], r["nn_error"]] for r in res["pairs"]],
     }
     out = pretrained.export(ckpt, name, metadata)
     print(f"wrote {out} and {out.with_suffix('.json')}")
