@@ -39,11 +39,12 @@ def extract_features(model: DeepFmapNet, x, ops: Operators) -> torch.Tensor:
 
 
 def descriptors(model: DeepFmapNet, features: torch.Tensor) -> np.ndarray:
-    """The features used for NN matching: the raw learned features (the paper's
-    ``min ||Pi F1 - F2||``), except for a model trained with feature-based properness on
-    L2-normalised features, whose soft maps compared the normalised ones."""
+    """The features used for NN matching (the paper's ``min ||Pi F1 - F2||``): the model's
+    features, L2-normalised per vertex for a model with ``unit_features`` (feature-based
+    properness on normalised features; :meth:`DeepFmapNet.features` already returns them so,
+    the normalisation here is for raw extractor outputs passed in)."""
     f = features
-    if model.properness == "feature" and model.normalize_features:
+    if model.unit_features:
         f = torch.nn.functional.normalize(f, dim=-1)
     return f.double().cpu().numpy()
 

@@ -129,10 +129,12 @@ class DeepFmapNet(nn.Module):
     temperature : float, default=0.07
     similarity : {'dot', 'euclidean'}, default='dot'
     normalize_features : bool, default=True
-        For feature-based properness, L2-normalise each vertex's feature vector before the
-        soft map (so ``<F2_i, F1_j>`` is a cosine and ``tau = 0.07`` has a fixed meaning;
-        the paper uses the raw features). Evaluation then matches NN on the same normalised
-        features (:func:`geofmap_learn.evaluate.descriptors`); other models use raw ones.
+        For feature-based properness, the network's features are the extractor's outputs
+        L2-normalised per vertex (:meth:`features`), so that ``<F2_i, F1_j>`` in the soft map
+        is a cosine and ``tau = 0.07`` has a fixed meaning (the paper uses raw features).
+        The fmap layer, the soft map and NN matching then all see the same unit features;
+        without it, the fmap layer would weigh vertices by feature norms that no loss of
+        the unsupervised feature-based setting constrains. Other models use raw features.
     chunk_size : int, optional
         Rows per chunk of the soft maps.
     """
@@ -148,9 +150,15 @@ class DeepFmapNet(nn.Module):
         self.proper_layer = SoftProperFmap(temperature=temperature, similarity=similarity, chunk_size=chunk_size)
         self.normalize_features = normalize_features
 
+    @property
+    def unit_features(self) -> bool:
+        """Whether :meth:`features` returns L2-normalised rows (see ``normalize_features``)."""
+        return self.properness == "feature" and self.normalize_features
+
     def features(self, x, ops: Operators):
-        """Per-vertex learned features ``(n, c)``."""
-        return self.extractor(x, ops)
+        """Per-vertex learned features ``(n, c)`` (unit rows when :attr:`unit_features`)."""
+        f = self.extractor(x, ops)
+        return torch.nn.functional.normalize(f, dim=-1) if self.unit_features else f
 
     def fmaps(self, feat1, feat2, ops1: Operators, ops2: Operators):
         """``(C12, C21)`` from features; each ``(k, k)``."""
@@ -172,12 +180,8 @@ class DeepFmapNet(nn.Module):
             h2, h1 = Fm.adjoint_embeddings(c21, phi2, phi1)
             return (self.proper_layer(g1, g2, phi1, phi2, ops2.mass),
                     self.proper_layer(h2, h1, phi2, phi1, ops1.mass))
-        f1, f2 = feat1, feat2
-        if self.normalize_features:
-            f1 = torch.nn.functional.normalize(f1, dim=-1)
-            f2 = torch.nn.functional.normalize(f2, dim=-1)
-        layer = self.proper_layer
-        return Fm.soft_proper_fmaps(f1, f2, phi1, phi2, ops1.mass, ops2.mass, temperature=layer.temperature,
+        layer = self.proper_layer  # feature-based: feat1, feat2 as :meth:`features` returns them
+        return Fm.soft_proper_fmaps(feat1, feat2, phi1, phi2, ops1.mass, ops2.mass, temperature=layer.temperature,
                                     similarity=layer.similarity, chunk_size=layer.chunk_size)
 
     def forward(self, x1, x2, ops1: Operators, ops2: Operators) -> dict:

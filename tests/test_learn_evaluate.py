@@ -34,3 +34,24 @@ def test_core_basis_equals_the_core():
     np.testing.assert_allclose(b.evals, ref.evals, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(b.evecs, ref.evecs, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(b.mass.diagonal(), ref.mass.diagonal(), rtol=1e-12)
+
+
+@pytest.mark.parametrize("properness, normalize", [("feature", True), ("feature", False), ("none", True)])
+def test_fmap_layer_soft_map_and_nn_see_the_same_features(properness, normalize):
+    mesh = icosphere(2)
+    ops = compute_operators(mesh, k=12, dtype=torch.float64, gradients=True)
+    torch.manual_seed(0)
+    net = DeepFmapNet(DiffusionNet(3, 6, width=8, n_blocks=1).double(), k=6, properness=properness,
+                      normalize_features=normalize).eval()
+    x = ops.vertices
+    raw = net.extractor(x, ops)
+    f = net.features(x, ops)
+    unit = properness == "feature" and normalize
+    assert net.unit_features == unit
+    np.testing.assert_allclose(f.detach().numpy(), (torch.nn.functional.normalize(raw, dim=-1) if unit else raw)
+                               .detach().numpy(), atol=1e-12)
+    out = net(x, x, ops, ops)
+    a = ops.project(f, 6)
+    np.testing.assert_allclose(out["fmap_12"].detach().numpy(),
+                               net.fmap_layer(a, a, ops.evals[:6], ops.evals[:6]).detach().numpy(), atol=1e-12)
+    np.testing.assert_allclose(descriptors(net, f.detach()), f.detach().numpy(), atol=1e-12)
