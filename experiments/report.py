@@ -136,11 +136,11 @@ def report() -> str:
     for title, names in TABLES:
         parts += [f"### {title}", "", markdown(HEADER, [row_cells(n) for n in names]), ""]
     gen = []
-    for name in ("faust_unsup_dfn_vanilla", "faust_unsup_dfn_feature", "faust_unsup_dgcnn_vanilla",
-                 "faust_unsup_dgcnn_ours"):
+    for name in ("faust_unsup_dfn_vanilla", "faust_unsup_dfn_feature", "faust_unsup_dfn_wks_vanilla",
+                 "faust_unsup_dfn_wks_feature", "faust_unsup_dgcnn_vanilla", "faust_unsup_dgcnn_ours"):
         for tag in ("_on_SCAPE", "_on_TOSCA_r"):
             gen.append(row_cells(name, tag)[:2] + [tag[4:]] + row_cells(name, tag)[5:])
-    parts += ["### Generalisation: FAUST_r-trained models on SCAPE (original meshes, not SCAPE_r) and TOSCA_r",
+    parts += ["### Generalisation: FAUST_r-trained models on SCAPE (original meshes, not SCAPE_r) and TOSCA_r humans",
               "", markdown(["row", "paper row", "tested on", "our FM", "our NN", "median FM / NN", "properness",
                             "basis align.",
                             "completeness", "iterations", "budget"], gen), ""]

@@ -104,6 +104,20 @@ def do_train(name, iterations=None, threads=0, progress=True):
     train(cfg, resume=resume, progress=progress)
 
 
+#: Generalisation protocols (issue row 6). SCAPE: the original meshes, split ``test``
+#: (``mesh052``-``mesh071``, the usual SCAPE test indices; 190 unordered pairs). TOSCA_r: the
+#: pairs of ``test_pairs.txt`` between two human shapes (david, michael, victoria; 147).
+TOSCA_HUMANS = ("david", "michael", "victoria")
+
+
+def generalisation_pairs(dataset, pairs):
+    """The pairs a FAUST_r-trained model is evaluated on for ``dataset`` (TOSCA_r: humans
+    only; any other dataset: all the pairs given)."""
+    if dataset == "TOSCA_r":
+        return [p for p in pairs if all(n.rstrip("0123456789") in TOSCA_HUMANS for n in p)]
+    return pairs
+
+
 def do_eval(name, limit=0, progress=True, split="test", dataset=None, tag=""):
     from geofmap.io import atomic_write
     from geofmap_learn.evaluate import evaluate_model
@@ -117,7 +131,7 @@ def do_eval(name, limit=0, progress=True, split="test", dataset=None, tag=""):
     if dataset is not None:
         saved = saved.replace(dataset=dataset, root=str(DATA / dataset))
     ds = open_dataset(saved)
-    pairs = ds.pairs(split, "file" if dataset == "TOSCA_r" else "unordered")
+    pairs = generalisation_pairs(dataset, ds.pairs(split, "file" if dataset == "TOSCA_r" else "unordered"))
     n_total = len(pairs)
     if limit:
         pairs = pairs[:limit]
@@ -127,7 +141,7 @@ def do_eval(name, limit=0, progress=True, split="test", dataset=None, tag=""):
             "train_seconds": float(state.get("metrics", {}).get("elapsed", float("nan"))),
             "seed": saved.seed, "dataset": saved.dataset, "split": split, "n_pairs": len(pairs),
             "n_pairs_total": n_total,
-            "protocol": "file" if dataset == "TOSCA_r" else "unordered", "config": portable_config(saved.to_dict())}
+            "protocol": {"TOSCA_r": "file, human pairs", "SCAPE": "unordered, test split"}.get(dataset, "unordered"), "config": portable_config(saved.to_dict())}
     res = evaluate_model(model, store, pairs, progress=progress, meta=meta)
     RESULTS.mkdir(parents=True, exist_ok=True)
     out = RESULTS / f"{name}{tag}.json"
@@ -163,8 +177,7 @@ def main(argv=None):
             do_train(name, a.iterations, a.threads, not a.no_progress)
         if a.command in ("eval", "all"):
             if a.on:
-                do_eval(name, a.limit, not a.no_progress, split="all" if a.on == "SCAPE" else "test",
-                        dataset=a.on, tag=f"_on_{a.on}")
+                do_eval(name, a.limit, not a.no_progress, split="test", dataset=a.on, tag=f"_on_{a.on}")
             else:
                 do_eval(name, a.limit, not a.no_progress)
     return 0
