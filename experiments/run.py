@@ -107,6 +107,9 @@ def do_train(name, iterations=None, threads=0, progress=True):
 #: Generalisation protocols (issue row 6). SCAPE: the original meshes, split ``test``
 #: (``mesh052``-``mesh071``, the usual SCAPE test indices; 190 unordered pairs). TOSCA_r: the
 #: pairs of ``test_pairs.txt`` between two human shapes (david, michael, victoria; 147).
+#: SCAPE's ground truth is the identity on all 12.5k vertices; errors are measured at the
+#: ``SCAPE_TEMPLATE`` farthest-point samples of ``mesh000`` (``geofmap.datasets.scape``).
+SCAPE_TEMPLATE = 1000
 TOSCA_HUMANS = ("david", "michael", "victoria")
 
 
@@ -131,6 +134,10 @@ def do_eval(name, limit=0, progress=True, split="test", dataset=None, tag=""):
     if dataset is not None:
         saved = saved.replace(dataset=dataset, root=str(DATA / dataset))
     ds = open_dataset(saved)
+    if dataset == "SCAPE":  # 12.5k identity template points: evaluate at a fixed subset
+        from geofmap.datasets import scape
+
+        ds = scape(saved.root, n_template=SCAPE_TEMPLATE)
     pairs = generalisation_pairs(dataset, ds.pairs(split, "file" if dataset == "TOSCA_r" else "unordered"))
     n_total = len(pairs)
     if limit:
@@ -141,7 +148,7 @@ def do_eval(name, limit=0, progress=True, split="test", dataset=None, tag=""):
             "train_seconds": float(state.get("metrics", {}).get("elapsed", float("nan"))),
             "seed": saved.seed, "dataset": saved.dataset, "split": split, "n_pairs": len(pairs),
             "n_pairs_total": n_total,
-            "protocol": {"TOSCA_r": "file, human pairs", "SCAPE": "unordered, test split"}.get(dataset, "unordered"), "config": portable_config(saved.to_dict())}
+            "protocol": {"TOSCA_r": "file, human pairs", "SCAPE": f"unordered, test split, {SCAPE_TEMPLATE} FPS template points"}.get(dataset, "unordered"), "config": portable_config(saved.to_dict())}
     res = evaluate_model(model, store, pairs, progress=progress, meta=meta)
     RESULTS.mkdir(parents=True, exist_ok=True)
     out = RESULTS / f"{name}{tag}.json"

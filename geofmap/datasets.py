@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from geofmap._validation import check_positive_int
 from geofmap.io import load_mesh
 from geofmap.mesh import Mesh
 
@@ -112,6 +113,9 @@ class ShapeCollection:
         Lines of every ``.vts`` file.
     classes : dict
         Shape name -> class; pairs are only formed within a class. Empty: one class.
+    identity_template : tuple of int or None
+        With identity ground truth (no ``.vts``), the vertices that serve as template points
+        on every shape; ``None``: every vertex.
     """
 
     name: str
@@ -123,6 +127,7 @@ class ShapeCollection:
     pair_files: dict = field(default_factory=dict)
     n_template: int | None = None
     classes: dict = field(default_factory=dict)
+    identity_template: tuple | None = None
 
     @property
     def names(self) -> tuple:
@@ -154,7 +159,9 @@ class ShapeCollection:
             if name not in self.sym_paths:
                 raise ValueError(f"{self.name} has no symmetric ground truth (.sym.vts) for {name!r}")
             return _read_vts_cached(self.sym_paths[name], mesh.n_vertices, self.n_template).copy()
-        if not self.vts_paths:  # identity ground truth: vertex i is template point i
+        if not self.vts_paths:  # identity ground truth: the same vertices on every shape
+            if self.identity_template is not None:
+                return np.asarray(self.identity_template, dtype=np.int64)
             return np.arange(mesh.n_vertices)
         return _read_vts_cached(self.vts_paths[name], mesh.n_vertices, self.n_template).copy()
 
@@ -320,10 +327,19 @@ def tosca_r(root) -> ShapeCollection:
 _SCAPE_LAYOUT = "ROOT/shapes/mesh000.off .. mesh071.off (vertex i of every mesh is the same body point)"
 
 
-def scape(root) -> ShapeCollection:
+def scape(root, *, n_template: int | None = None) -> ShapeCollection:
     """SCAPE, original meshes (not the remeshed SCAPE_r): identity ground truth.
 
     Train ``mesh000``-``mesh050``, test ``mesh052``-``mesh071`` (there is no ``mesh051``).
+
+    Parameters
+    ----------
+    root : path
+    n_template : int, optional
+        Evaluate at this many template points: the farthest-point sample of ``mesh000``'s
+        vertices (Euclidean, starting at vertex 0; the same vertices on every mesh, since
+        vertex ``i`` is the same body point on all of them). Default: all 12,500 vertices,
+        which makes a geodesic evaluation 12,500 single-source searches per map.
     """
     root = Path(root)
     shapes = _shapes_in(_require_dir(root / "shapes", f"SCAPE (expected {_SCAPE_LAYOUT})"))
@@ -331,8 +347,16 @@ def scape(root) -> ShapeCollection:
     if bad or not shapes:
         raise FileNotFoundError(f"SCAPE at {root}: unexpected files {bad[:3]}; expected {_SCAPE_LAYOUT}")
     names = sorted(shapes)
+    template = None
+    if n_template is not None:
+        from geofmap.mesh import farthest_point_sampling
+
+        first = load_mesh(shapes[names[0]])
+        n_template = check_positive_int(n_template, "n_template", maximum=first.n_vertices)
+        template = tuple(int(i) for i in farthest_point_sampling(first.vertices, n_template))
     return ShapeCollection("SCAPE", root, shapes, splits={
-        "train": tuple(n for n in names if int(n[4:]) <= 50), "test": tuple(n for n in names if int(n[4:]) >= 52)})
+        "train": tuple(n for n in names if int(n[4:]) <= 50), "test": tuple(n for n in names if int(n[4:]) >= 52)},
+        n_template=n_template, identity_template=template)
 
 
 def folder(shapes_dir, corres_dir=None, *, pair_file=None, train=None, test=None, n_template=None,

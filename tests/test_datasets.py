@@ -149,3 +149,19 @@ def test_bad_pair_lists_and_names(user_folder):
         d.vts("a", symmetric=True)
     with pytest.raises(ValueError, match="`test` names shapes not in"):
         datasets.folder(root / "shapes", root / "corres", test=["a", "q"])
+
+
+def test_scape_fixed_template_subset():
+    d = datasets.scape(data_path("SCAPE"), n_template=200)
+    v1, v2 = d.ground_truth("mesh052", "mesh060")
+    assert v1.shape == (200,) and np.unique(v1).size == 200
+    np.testing.assert_array_equal(v1, v2)  # identity: the same vertices on every mesh
+    from geofmap.mesh import farthest_point_sampling
+
+    np.testing.assert_array_equal(v1, farthest_point_sampling(d.mesh("mesh000").vertices, 200))
+    # a map that is right on the template points scores 0
+    from geofmap.evaluation import pair_errors
+
+    assert pair_errors(d, "mesh052", "mesh060", np.arange(12500)).max() == 0.0
+    with pytest.raises(ValueError, match="n_template"):
+        datasets.scape(data_path("SCAPE"), n_template=0)
