@@ -415,6 +415,11 @@ def _progress(iterable, total, progress, desc):
     return tqdm(iterable, total=total, desc=desc, leave=False)
 
 
+def _zoomout_sizes(k_start: int, k_final: int, step: int) -> list:
+    """The basis sizes of the ZoomOut iterations: ``k_start + step, ...``, ending at ``k_final``."""
+    return list(range(k_start + step, k_final, step)) + ([k_final] if k_start < k_final else [])
+
+
 def zoomout(fmap_12, basis1: SpectralBasis, basis2: SpectralBasis, *, k_final: int, step: int = 1,
             method: str = "pullback", samples1=None, samples2=None, k_full: int | None = None,
             progress: bool = False) -> np.ndarray:
@@ -477,11 +482,7 @@ def zoomout(fmap_12, basis1: SpectralBasis, basis2: SpectralBasis, *, k_final: i
         sub1, sub2 = full1[s1], full2[s2]
     elif k_full is not None:
         raise ValueError("`k_full` only applies with `samples1` and `samples2`")
-    sizes = []
-    k = max(k1, k2)
-    while k < k_final:
-        k = min(k + step, k_final)
-        sizes.append(k)
+    sizes = _zoomout_sizes(max(k1, k2), k_final, step)
     for k in _progress(sizes, len(sizes), progress, "zoomout"):
         use_samples = sampled and k <= k_switch
         phi1, phi2 = (sub1, sub2) if use_samples else (full1, full2)
@@ -560,11 +561,7 @@ def zoomout_bijective(fmap_12, fmap_21, basis1: SpectralBasis, basis2: SpectralB
     sw = float(np.sqrt(bijectivity_weight))
     k2, k1 = c12.shape
     phi1, phi2 = basis1.evecs[:, :k_final], basis2.evecs[:, :k_final]
-    sizes = []
-    k = max(k1, k2)
-    while k < k_final:
-        k = min(k + step, k_final)
-        sizes.append(k)
+    sizes = _zoomout_sizes(max(k1, k2), k_final, step)
     for k in _progress(sizes, len(sizes), progress, "zoomout_bijective"):
         a1, a2 = phi1[:, :k1], phi2[:, :k2]
         pull1, pull2 = a1 @ c12.T, a2 @ c21.T  # Phi1 C12^T (n1, k2), Phi2 C21^T (n2, k1)
