@@ -148,7 +148,9 @@ def do_eval(name, limit=0, progress=True, split="test", dataset=None, tag=""):
             "train_seconds": float(state.get("metrics", {}).get("elapsed", float("nan"))),
             "seed": saved.seed, "dataset": saved.dataset, "split": split, "n_pairs": len(pairs),
             "n_pairs_total": n_total,
-            "protocol": {"TOSCA_r": "file, human pairs", "SCAPE": f"unordered, test split, {SCAPE_TEMPLATE} FPS template points"}.get(dataset, "unordered"), "config": portable_config(saved.to_dict())}
+            "protocol": {"TOSCA_r": "file, human pairs",
+                         "SCAPE": f"unordered, test split, {SCAPE_TEMPLATE} FPS template points"}.get(dataset, "unordered"),
+            "config": portable_config(saved.to_dict())}
     res = evaluate_model(model, store, pairs, progress=progress, meta=meta)
     RESULTS.mkdir(parents=True, exist_ok=True)
     out = RESULTS / f"{name}{tag}.json"

@@ -351,7 +351,7 @@ def scape(root, *, n_template: int | None = None) -> ShapeCollection:
     if n_template is not None:
         from geofmap.mesh import farthest_point_sampling
 
-        first = load_mesh(shapes[names[0]])
+        first = _load_cached_mesh(shapes[names[0]])
         n_template = check_positive_int(n_template, "n_template", maximum=first.n_vertices)
         template = tuple(int(i) for i in farthest_point_sampling(first.vertices, n_template))
     return ShapeCollection("SCAPE", root, shapes, splits={

@@ -40,9 +40,9 @@ def extract_features(model: DeepFmapNet, x, ops: Operators) -> torch.Tensor:
 
 def descriptors(model: DeepFmapNet, features: torch.Tensor) -> np.ndarray:
     """The features used for NN matching (the paper's ``min ||Pi F1 - F2||``): the model's
-    features, L2-normalised per vertex for a model with ``unit_features`` (feature-based
-    properness on normalised features; :meth:`DeepFmapNet.features` already returns them so,
-    the normalisation here is for raw extractor outputs passed in)."""
+    features as float64, L2-normalised per vertex for a model with ``unit_features``.
+    :meth:`DeepFmapNet.features` already returns unit rows for those models; the
+    normalisation here only matters for raw extractor outputs passed in."""
     f = features
     if model.unit_features:
         f = torch.nn.functional.normalize(f, dim=-1)
@@ -119,8 +119,7 @@ def evaluate_model(model: DeepFmapNet, store, pairs, *, geodesic: str = "dijkstr
                 bases[n] = core_basis(store.ops[n], k)
                 descr[n] = descriptors(model, feats[n])
         with torch.no_grad():
-            o1, o2 = store.ops[n1], store.ops[n2]
-            c12 = model.fmap_layer(o1.project(feats[n1], k), o2.project(feats[n2], k), o1.evals[:k], o2.evals[:k])
+            c12 = model.fmap_12(feats[n1], feats[n2], store.ops[n1], store.ops[n2])
         c12 = c12.double().cpu().numpy()
         b1, b2 = bases[n1], bases[n2]
         p2p_fm = conversion.fmap_to_p2p(c12, b1, b2)

@@ -160,14 +160,19 @@ class DeepFmapNet(nn.Module):
         f = self.extractor(x, ops)
         return torch.nn.functional.normalize(f, dim=-1) if self.unit_features else f
 
+    def _coefficients(self, feat, ops: Operators, name: str):
+        if ops.k < self.k:
+            raise ValueError(f"`{name}` holds {ops.k} eigenpairs, the fmap needs k={self.k}")
+        return ops.project(feat, self.k), ops.evals[:self.k]
+
+    def fmap_12(self, feat1, feat2, ops1: Operators, ops2: Operators):
+        """``C12`` ``(k, k)`` from features (one direction of :meth:`fmaps`)."""
+        (a1, e1), (a2, e2) = self._coefficients(feat1, ops1, "ops1"), self._coefficients(feat2, ops2, "ops2")
+        return self.fmap_layer(a1, a2, e1, e2)
+
     def fmaps(self, feat1, feat2, ops1: Operators, ops2: Operators):
         """``(C12, C21)`` from features; each ``(k, k)``."""
-        for name, ops in (("ops1", ops1), ("ops2", ops2)):
-            if ops.k < self.k:
-                raise ValueError(f"`{name}` holds {ops.k} eigenpairs, the fmap needs k={self.k}")
-        a1 = ops1.project(feat1, self.k)
-        a2 = ops2.project(feat2, self.k)
-        e1, e2 = ops1.evals[:self.k], ops2.evals[:self.k]
+        (a1, e1), (a2, e2) = self._coefficients(feat1, ops1, "ops1"), self._coefficients(feat2, ops2, "ops2")
         return self.fmap_layer(a1, a2, e1, e2), self.fmap_layer(a2, a1, e2, e1)
 
     def proper_fmaps(self, feat1, feat2, c12, c21, ops1: Operators, ops2: Operators):

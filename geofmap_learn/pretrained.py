@@ -131,7 +131,7 @@ def match(net: Pretrained, mesh1: Mesh, mesh2: Mesh, *, method: str = "fm", cach
     f1 = torch.as_tensor(net.features(mesh1, ops=ops1), dtype=ops1.evecs.dtype)
     f2 = torch.as_tensor(net.features(mesh2, ops=ops2), dtype=ops2.evecs.dtype)
     with torch.no_grad():
-        c12 = net.model.fmaps(f1, f2, ops1, ops2)[0].double().numpy()
+        c12 = net.model.fmap_12(f1, f2, ops1, ops2).double().numpy()
     if method == "fm":
         p2p = conversion.fmap_to_p2p(c12, core_basis(ops1, net.model.k), core_basis(ops2, net.model.k))
     else:
