@@ -351,11 +351,16 @@ class _CoverGoal:
         return sigma - radius < self.lo and sigma + radius > self.hi
 
 
+def _diag_scale(A) -> float:
+    """Typical size of ``A``'s diagonal: the median, so that a few sliver triangles (whose
+    cotan weights reach 1e8 and more) do not push the bottom shift far below zero."""
+    return float(np.median(np.abs(A.diagonal())))
+
+
 def _solve_slices(A, k, seed):
     n = A.shape[0]
     rng = np.random.default_rng(seed)
-    diag = A.diagonal()
-    scale = float(np.abs(diag).mean())
+    scale = _diag_scale(A)
     nslices = max(1, int(round(k / _SLICE_TARGET)))
     per = int(np.ceil(k / nslices))
     b = _BLOCK
@@ -441,6 +446,22 @@ def _solve_slices(A, k, seed):
     return lam, Y
 
 
+def _residuals(A, lam, Y):
+    """``||A y_i - lam_i y_i||`` for the rows ``y_i`` of ``Y``."""
+    return np.linalg.norm(A @ Y.T - Y.T * lam, axis=0)
+
+
+def _refine(A, Y, scale: float):
+    """One step of inverse subspace iteration (``(A + s I)^{-1}``, ``s`` just above 0) on
+    the rows of ``Y``, then Rayleigh-Ritz: the ascending eigenvalues and (k, n) orthonormal
+    rows of the refined subspace."""
+    fac = _Factor(A, -1e-5 * scale, spd=True)
+    Q, _ = np.linalg.qr(fac.solve(Y).T)
+    H = Q.T @ (A @ Q)
+    mu, W = np.linalg.eigh(0.5 * (H + H.T))
+    return mu, np.ascontiguousarray((Q @ W).T)
+
+
 def fast_eigenpairs(L, M, k: int, *, seed: int = 0):
     """The ``k`` smallest eigenpairs of ``L v = lambda M v`` by verified spectrum slicing.
 
@@ -503,11 +524,18 @@ def fast_eigenpairs(L, M, k: int, *, seed: int = 0):
         return lam, U * s[:, None]
 
     lam, Y = _solve_slices(A, k, seed)
-    evecs = Y.T * s[:, None]
     # explicit residual check: catches a bad factorisation or a wrong count
-    R = A @ Y.T - Y.T * lam
-    rn = np.linalg.norm(R, axis=0)
     lim = 1e-6 * max(abs(lam).max(), 1.0)
+    rn = _residuals(A, lam, Y)
+    if not np.all(rn <= lim):
+        # Lanczos converges on the shift-inverted operator, so an error component of a
+        # tiny size along the top of the spectrum can remain; it is harmless for the
+        # eigenvalues but multiplied by lambda_max (1e8 and more on meshes with sliver
+        # triangles) in the residual. One inverse-iteration step damps it by about
+        # lambda_k / lambda_max; a Rayleigh-Ritz step restores the eigen-decomposition.
+        lam, Y = _refine(A, Y, scale=_diag_scale(A))
+        rn = _residuals(A, lam, Y)
+    evecs = Y.T * s[:, None]
     if not np.all(rn <= lim):
         i = int(np.argmax(rn))
         raise RuntimeError(

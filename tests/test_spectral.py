@@ -1,4 +1,6 @@
 
+import warnings
+
 import numpy as np
 import pytest
 import scipy.linalg as sla
@@ -409,3 +411,46 @@ def test_superlu_fallback_without_cholespy(bumpy2562, monkeypatch, solver):
     ev, _ = eigenpairs(L, M, 70, solver=solver)
     ref, _ = _dense(bumpy2562, 70)
     assert np.max(np.abs(ev - ref)) / ref.max() < 1e-8
+
+
+def _sliver_sphere(eps: float, frac: float = 0.05, seed: int = 0) -> Mesh:
+    """icosphere(4) with 5 % of its faces split 1-to-3 at a point ``eps`` off an edge's
+    midpoint: sliver triangles whose cotan weights reach ~1e10 (a raw scan has such)."""
+    m = icosphere(4)
+    v, f = np.array(m.vertices), np.array(m.faces)
+    rng = np.random.default_rng(seed)
+    pick = set(rng.choice(len(f), int(frac * len(f)), replace=False).tolist())
+    faces = [fi for i, fi in enumerate(f) if i not in pick]
+    for i in sorted(pick):
+        a, b, c = f[i]
+        mid = 0.5 * (v[a] + v[b])
+        v = np.vstack([v, mid + eps * (v[c] - mid)])
+        q = len(v) - 1
+        faces += [[a, b, q], [b, c, q], [c, a, q]]
+    return Mesh(v, np.array(faces))
+
+
+def test_slicing_on_sliver_triangles_equals_dense():
+    import geofmap._eigsolve as fast
+
+    m = _sliver_sphere(1e-7)
+    L = cotan_laplacian(m.vertices, m.faces)
+    M = mass_matrix(m.vertices, m.faces)
+    s = 1.0 / np.sqrt(M.diagonal())
+    A = (sp.diags(s) @ L @ sp.diags(s)).tocsc()
+    A = (0.5 * (A + A.T)).tocsc()
+    assert A.diagonal().max() > 1e9  # lambda_max ~ 1e10: the case this test is about
+    # the Lanczos slices alone leave residuals above the final check (x ~200 here) ...
+    lam, Y = fast._solve_slices(A, 128, 0)
+    assert fast._residuals(A, lam, Y).max() > 1e-6 * lam.max()
+    # ... which the refinement step removes: no fallback, the dense solver's eigenpairs
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        ev, vec = fast.fast_eigenpairs(L, M, 128)
+    ref_vals, ref_vecs = sla.eigh(L.toarray(), M.toarray(), subset_by_index=[0, 127])
+    # the dense solver is itself only accurate to ~eps * lambda_max ~ 1e-6 here
+    assert np.max(np.abs(ev - ref_vals)) / ref_vals.max() < 1e-7
+    np.testing.assert_allclose(vec.T @ (M @ vec), np.eye(128), atol=1e-10)
+    res = np.linalg.norm(L @ vec - (M @ vec) * ev, axis=0) / np.linalg.norm(M @ vec, axis=0)
+    assert res.max() < 1e-6 * ev.max()
+    _assert_same_subspaces(ev, vec, ref_vals, ref_vecs, M.toarray(), rel_gap=1e-4)
