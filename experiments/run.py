@@ -6,6 +6,7 @@ Usage (from the repository root, with ``../shared/data`` beside it)::
     python experiments/run.py train  faust_unsup_dfn_feature [--iterations N] [--threads T]
     python experiments/run.py eval   faust_unsup_dfn_feature [--limit N]
     python experiments/run.py all    faust_unsup_dfn_feature          # train (resuming) then eval
+    python experiments/run.py all    ROW --warm-start pretrained:NAME # a new run from shipped weights
 
 Training resumes from ``experiments/runs/ROW/checkpoint.pt`` whenever it exists, so a run
 cut off by the end of a session continues where it stopped; ``--iterations`` raises the
@@ -83,8 +84,8 @@ ROWS = {
 }
 
 
-def config_for(name: str, iterations: int | None = None, threads: int = 0):
-    """The TrainConfig of a row."""
+def config_for(name: str, iterations: int | None = None, threads: int = 0, warm_start: str = ""):
+    """The TrainConfig of a row (``warm_start``: see ``TrainConfig.warm_start``)."""
     from geofmap_learn.config import TrainConfig
 
     if name not in ROWS:
@@ -92,16 +93,37 @@ def config_for(name: str, iterations: int | None = None, threads: int = 0):
     _, over, iters, _ = ROWS[name]
     run_dir = RUNS / name
     cfg = {**COMMON, **over, "iterations": iterations or iters, "out_dir": str(run_dir),
-           "cache_dir": str(RUNS / "cache"), "threads": threads}
+           "cache_dir": str(RUNS / "cache"), "threads": threads, "warm_start": warm_start}
     return TrainConfig.from_dict(cfg)
 
 
-def do_train(name, iterations=None, threads=0, progress=True):
-    from geofmap_learn.training import train
+def _shipped_row(spec: str) -> str:
+    """The row a shipped model (``pretrained:NAME``) was trained as ('' if unknown)."""
+    import json
 
-    cfg = config_for(name, iterations, threads)
-    resume = (Path(cfg.out_dir) / "checkpoint.pt").is_file()
-    train(cfg, resume=resume, progress=progress)
+    from geofmap_learn import pretrained
+
+    meta = pretrained.MODEL_DIR / f"{spec.split(':', 1)[1]}.json"
+    return json.loads(meta.read_text()).get("row", "") if meta.is_file() else ""
+
+
+def do_train(name, iterations=None, threads=0, progress=True, warm_start=""):
+    from geofmap_learn.training import load_checkpoint, train
+
+    ckpt = RUNS / name / "checkpoint.pt"
+    if ckpt.is_file():  # resume; a warm-started run keeps its origin
+        saved = load_checkpoint(ckpt)["config"].get("warm_start", "")
+        if warm_start and warm_start != saved:
+            raise SystemExit(f"{name} already has a checkpoint ({ckpt}); --warm-start applies to a new run only")
+        warm_start = saved
+    elif warm_start.startswith("pretrained:") and _shipped_row(warm_start) == name:
+        # continuing this row from its own shipped model: its committed log continues too
+        log = RESULTS / f"{name}.metrics.csv"
+        if log.is_file() and not (RUNS / name / "metrics.csv").is_file():
+            (RUNS / name).mkdir(parents=True, exist_ok=True)
+            (RUNS / name / "metrics.csv").write_text(log.read_text())
+    cfg = config_for(name, iterations, threads, warm_start)
+    train(cfg, resume=ckpt.is_file(), progress=progress)
 
 
 #: Generalisation protocols (issue row 6). SCAPE: the original meshes, split ``test``
@@ -172,6 +194,9 @@ def main(argv=None):
     p.add_argument("--limit", type=int, default=0, help="evaluate only the first N test pairs")
     p.add_argument("--on", choices=("SCAPE", "TOSCA_r"), help="evaluate a FAUST_r model on another dataset")
     p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--warm-start", default="", metavar="SPEC",
+                   help="a new run starts from these weights (a checkpoint path or pretrained:NAME; the "
+                        "optimiser starts afresh, the step count continues); a resumed run keeps its own")
     a = p.parse_args(argv)
     if a.command == "list":
         for name, (row, over, iters, paper) in ROWS.items():
@@ -183,7 +208,7 @@ def main(argv=None):
         torch.set_num_threads(a.threads)
     for name in a.rows:
         if a.command in ("train", "all"):
-            do_train(name, a.iterations, a.threads, not a.no_progress)
+            do_train(name, a.iterations, a.threads, not a.no_progress, a.warm_start)
         if a.command in ("eval", "all"):
             if a.on:
                 do_eval(name, a.limit, not a.no_progress, split="test", dataset=a.on, tag=f"_on_{a.on}")

@@ -74,6 +74,12 @@ class TrainConfig:
         Use only the first ``max_shapes`` shapes of the split (0: all).
     threads : int
         torch threads (0: torch's default).
+    warm_start : str
+        Start from the weights of another geofmap_learn checkpoint (a path, or
+        ``pretrained:NAME`` for a shipped model) instead of a random initialisation: same
+        architecture required; the optimiser starts afresh; the step counter, the training
+        wall time and the log continue from that checkpoint's (so ``iterations`` stays the
+        total). Empty (default): a fresh network.
     """
 
     dataset: str = "FAUST_r"
@@ -111,6 +117,7 @@ class TrainConfig:
     snapshot_every: int = 0
     max_shapes: int = 0
     threads: int = 0
+    warm_start: str = ""
     extra: dict = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self):

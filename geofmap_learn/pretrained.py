@@ -73,10 +73,12 @@ def load(name: str) -> Pretrained:
 
 def portable_config(config: dict) -> dict:
     """A config dict without this machine's paths: ``root`` keeps only the dataset folder's
-    name, ``cache_dir`` and ``out_dir`` are emptied (a shipped model needs neither)."""
+    name (``warm_start`` its file's name), ``cache_dir`` and ``out_dir`` are emptied (a shipped model needs neither)."""
     out = dict(config)
     if out.get("root"):
         out["root"] = Path(str(out["root"])).name
+    if out.get("warm_start") and not str(out["warm_start"]).startswith("pretrained:"):
+        out["warm_start"] = Path(str(out["warm_start"])).name
     for key in ("cache_dir", "out_dir"):
         if key in out:
             out[key] = ""

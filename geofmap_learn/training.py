@@ -28,6 +28,7 @@ from geofmap_learn.modules import DeepFmapNet
 from geofmap_learn.operators import compute_operators
 
 __all__ = ["ShapeStore", "operators_for", "build_model", "train", "save_checkpoint", "load_checkpoint", "load_model",
+           "resolve_checkpoint",
            "random_rotation", "augment", "CHECKPOINT_FORMAT"]
 
 CHECKPOINT_FORMAT = "geofmap_learn-checkpoint-v1"
@@ -204,6 +205,29 @@ def load_checkpoint(path) -> dict:
     return state
 
 
+def resolve_checkpoint(spec, argument: str = "checkpoint") -> Path:
+    """The file behind a checkpoint spec: a path, or ``pretrained:NAME`` for a shipped model.
+
+    Raises
+    ------
+    FileNotFoundError
+        Naming ``argument`` when the file (or the shipped model) does not exist.
+    """
+    spec = str(spec)
+    if spec.startswith("pretrained:"):
+        from geofmap_learn import pretrained
+
+        name = spec.split(":", 1)[1]
+        if name not in pretrained.available():
+            raise FileNotFoundError(f"`{argument}`: no shipped model {name!r}; available: "
+                                    f"{pretrained.available() or 'none'}")
+        return pretrained.MODEL_DIR / f"{name}.pt"
+    path = Path(spec)
+    if not path.is_file():
+        raise FileNotFoundError(f"`{argument}`: checkpoint not found: {path}")
+    return path
+
+
 def load_model(path_or_state, *, cfg: TrainConfig | None = None) -> tuple[DeepFmapNet, TrainConfig]:
     """The model of a checkpoint, in eval mode, and its config.
 
@@ -276,6 +300,13 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True, stor
         if diff:
             raise ValueError("--resume: the config differs from the checkpoint's in: " + ", ".join(
                 f"{k} ({saved.to_dict()[k]!r} vs {cfg.to_dict()[k]!r})" for k in diff))
+    warm = None
+    if cfg.warm_start and state is None:
+        warm = load_checkpoint(resolve_checkpoint(cfg.warm_start, "warm_start"))
+        load_model(warm, cfg=cfg)  # same architecture, or a ValueError naming the options
+        if int(warm["step"]) >= cfg.iterations:
+            raise ValueError(f"config `warm_start` is at step {int(warm['step'])}, which already reaches "
+                             f"`iterations` ({cfg.iterations}); raise `iterations` (the total step count)")
     torch.manual_seed(cfg.seed)
     generator = torch.Generator().manual_seed(cfg.seed)
     if store is None:
@@ -295,8 +326,15 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True, stor
         generator.set_state(state["generator"])
         torch.set_rng_state(state["torch_rng"])
         step = int(state["step"])
-    elapsed0 = float(state.get("metrics", {}).get("elapsed", 0.0)) if state is not None else 0.0
-    rows = _read_metrics(metrics_path, step) if resume else []
+    elif warm is not None:
+        # weights only: a fresh optimiser, and random streams seeded apart from the first run's
+        model.load_state_dict(warm["model"])
+        step = int(warm["step"])
+        torch.manual_seed(cfg.seed + step)
+        generator.manual_seed(cfg.seed + step)
+    origin = state if state is not None else warm
+    elapsed0 = float((origin.get("metrics") or {}).get("elapsed", 0.0)) if origin is not None else 0.0
+    rows = _read_metrics(metrics_path, step) if (resume or warm is not None) else []
     out_dir.mkdir(parents=True, exist_ok=True)
     atomic_write(out_dir / "config.toml", lambda fh: fh.write(cfg.to_toml()), mode="w")
     model.train()

@@ -24,7 +24,7 @@ def pair():
 
 def _tiny_model_dir(tmp_path, extractor="diffusionnet"):
     cfg = TrainConfig(root=str(tmp_path / "data" / "FAUST_r"), cache_dir=str(tmp_path / "cache"),
-                      out_dir=str(tmp_path / "run"), extractor=extractor, width=8, n_blocks=1, n_eig=32, k=10, out_channels=16)
+                      out_dir=str(tmp_path / "run"), warm_start=str(tmp_path / "runs" / "first.pt"), extractor=extractor, width=8, n_blocks=1, n_eig=32, k=10, out_channels=16)
     torch.manual_seed(0)
     model = build_model(cfg)
     opt = torch.optim.Adam(model.parameters())
@@ -42,6 +42,8 @@ def test_export_ships_no_machine_paths(tmp_path):
     meta = json.loads((models / "tiny.json").read_text())
     for cfg in (state["config"], meta["config"]):
         assert cfg["root"] == "FAUST_r" and cfg["cache_dir"] == "" and cfg["out_dir"] == ""
+        assert cfg["warm_start"] == "first.pt"
+    assert pretrained.portable_config({"warm_start": "pretrained:x"})["warm_start"] == "pretrained:x"
     assert str(tmp_path) not in (models / "tiny.json").read_text()
 
 

@@ -797,3 +797,83 @@ def test_snapshots_keep_intermediate_weights(tiny_ds, tmp_path):
     model, saved = load_model(tmp_path / "s" / "snapshots" / "step_000004.pt")
     assert same_weights(model.state_dict(), weights(res))
     assert load_checkpoint(tmp_path / "s" / "snapshots" / "step_000002.pt")["optimizer"] is None
+
+
+# --------------------------------------------------------------------------- warm start
+
+
+@pytest.fixture(scope="module")
+def warm_source(tiny_ds, tmp_path_factory):
+    """A 4-step run whose checkpoint (and snapshot) a second run starts from."""
+    out = tmp_path_factory.mktemp("warm_source")
+    cfg = tiny_cfg(tiny_ds, out, iterations=4, snapshot_every=4)
+    res, _ = run(cfg)
+    return cfg, weights(res), out / "checkpoint.pt"
+
+
+def test_warm_start_loads_the_weights_and_continues_the_step_count(warm_source, tmp_path):
+    src_cfg, src_weights, ckpt = warm_source
+    # with a vanishing learning rate one Adam step cannot move a weight by more than ~lr
+    cfg = src_cfg.replace(out_dir=str(tmp_path / "w"), iterations=5, lr=1e-12, warm_start=str(ckpt))
+    res, losses = run(cfg)
+    assert [s for s, _ in losses] == [5] and res["step"] == 5
+    got = weights(res)
+    assert got.keys() == src_weights.keys()
+    assert all(torch.allclose(got[k].double(), src_weights[k].double(), atol=1e-9, rtol=0) for k in got)
+    fresh, _ = run(cfg.replace(out_dir=str(tmp_path / "f"), warm_start=""))
+    assert not same_weights(weights(fresh), src_weights)  # a fresh network is elsewhere
+    state = load_checkpoint(tmp_path / "w" / "checkpoint.pt")
+    assert state["step"] == 5 and state["optimizer"] is not None
+    src_elapsed = load_checkpoint(ckpt)["metrics"]["elapsed"]
+    assert state["metrics"]["elapsed"] >= src_elapsed  # training time counts the first run's
+    assert [int(r["step"]) for r in read_metrics(tmp_path / "w")] == [5]
+    assert TrainConfig.from_dict(state["config"]).warm_start == str(ckpt)
+
+
+def test_warm_start_from_a_snapshot_keeps_the_earlier_log(warm_source, tmp_path):
+    src_cfg, _, ckpt = warm_source
+    snap = Path(src_cfg.out_dir) / "snapshots" / "step_000004.pt"
+    out = tmp_path / "w"
+    out.mkdir()
+    (out / "metrics.csv").write_text((Path(src_cfg.out_dir) / "metrics.csv").read_text())
+    res, losses = run(src_cfg.replace(out_dir=str(out), iterations=6, warm_start=str(snap)))
+    assert [s for s, _ in losses] == [5, 6]
+    assert [int(r["step"]) for r in read_metrics(out)] == [1, 2, 3, 4, 5, 6]
+    assert not same_weights(weights(res), load_model(snap)[0].state_dict())  # it did train
+
+
+def test_resumed_warm_start_equals_an_uninterrupted_one(warm_source, tmp_path):
+    src_cfg, _, ckpt = warm_source
+    cfg = src_cfg.replace(iterations=8, warm_start=str(ckpt), checkpoint_every=2)
+    whole, whole_losses = run(cfg.replace(out_dir=str(tmp_path / "a")))
+    run(cfg.replace(out_dir=str(tmp_path / "b"), iterations=6))
+    rest, rest_losses = run(cfg.replace(out_dir=str(tmp_path / "b")), resume=True)
+    assert [s for s, _ in whole_losses] == [5, 6, 7, 8] and [s for s, _ in rest_losses] == [7, 8]
+    assert rest_losses == whole_losses[2:]
+    assert same_weights(weights(rest), weights(whole))
+
+
+def test_warm_start_errors_name_the_argument(warm_source, tmp_path):
+    src_cfg, _, ckpt = warm_source
+    with pytest.raises(FileNotFoundError, match="warm_start.*not found"):
+        train(src_cfg.replace(out_dir=str(tmp_path / "a"), iterations=6, warm_start=str(tmp_path / "nope.pt")),
+              progress=False)
+    with pytest.raises(FileNotFoundError, match="warm_start.*no shipped model 'nope'"):
+        train(src_cfg.replace(out_dir=str(tmp_path / "a"), iterations=6, warm_start="pretrained:nope"),
+              progress=False)
+    with pytest.raises(ValueError, match="warm_start.*step 4.*iterations"):
+        train(src_cfg.replace(out_dir=str(tmp_path / "a"), iterations=4, warm_start=str(ckpt)), progress=False)
+    with pytest.raises(ValueError, match="architecture differs.*out_channels"):
+        train(src_cfg.replace(out_dir=str(tmp_path / "a"), iterations=6, out_channels=8, warm_start=str(ckpt)),
+              progress=False)
+    assert not (tmp_path / "a" / "checkpoint.pt").exists()  # nothing written by a refused start
+
+
+def test_resolve_checkpoint_of_a_shipped_model():
+    from geofmap_learn import pretrained
+    from geofmap_learn.training import resolve_checkpoint
+
+    for name in pretrained.available():
+        path = resolve_checkpoint(f"pretrained:{name}", "warm_start")
+        assert path == pretrained.MODEL_DIR / f"{name}.pt" and path.is_file()
+        assert load_checkpoint(path)["step"] > 0
