@@ -22,6 +22,8 @@ pair fits in well under 2 GB, see ``benchmarks/bench_learn.py``).
 
 from __future__ import annotations
 
+import math
+
 import torch
 
 from geofmap_learn._checks import (
@@ -372,6 +374,72 @@ def soft_proper_fmap(emb1, emb2, evecs1, evecs2, mass2, *, temperature: float = 
     return spectral_project(pulled, evecs2, mass2)
 
 
+#: Largest score range the shared-exponential path accepts per dtype: every entry of
+#: ``exp(S - B)`` stays a normal number (float32: exp(-80) ~ 2e-35 > 1.2e-38).
+_SHARED_EXP_RANGE = {torch.float32: 80.0, torch.float64: 700.0}
+
+
+class _SharedSoftPull(torch.autograd.Function):
+    """Both soft pull-backs of a pair from one exponential: ``(Pi21 @ Phi1, Pi12 @ Phi2)``.
+
+    ``S = F2 F1^T / tau``, ``E = exp(S - B)`` with ``B >= max S`` a bound from the row norms;
+    ``Pi21 = E / rowsum(E)`` and ``Pi12 = E^T / colsum(E)``. Two softmaxes would take two
+    exponentials, two normalisations and two softmax backward passes over ``n2 x n1``
+    entries; here the backward pass is one product of inner size ``2 k + 2`` and one
+    elementwise multiply:
+    ``dS = E o [(dA21 / r) Phi1^T + Phi2 (dA12 / c)^T - (a / r) 1^T - 1 (b / c)^T]`` with
+    ``a_i = <dA21_i, A21_i>`` and ``b_j = <dA12_j, A12_j>``.
+    """
+
+    @staticmethod
+    def forward(ctx, feat1, feat2, evecs1, evecs2, temperature, shift):
+        e = torch.mm(feat2 / temperature, feat1.T)
+        e.sub_(shift).exp_()
+        rs, cs = e.sum(1), e.sum(0)
+        a21 = torch.mm(e, evecs1).div_(rs[:, None])
+        a12 = torch.mm(e.T, evecs2).div_(cs[:, None])
+        ctx.save_for_backward(feat1, feat2, evecs1, evecs2, e, rs, cs, a21, a12)
+        ctx.temperature = temperature
+        return a21, a12
+
+    @staticmethod
+    def backward(ctx, g21, g12):
+        feat1, feat2, evecs1, evecs2, e, rs, cs, a21, a12 = ctx.saved_tensors
+        tau = ctx.temperature
+        need_f1, need_f2, need_p1, need_p2 = ctx.needs_input_grad[:4]
+        g21 = torch.zeros_like(a21) if g21 is None else g21
+        g12 = torch.zeros_like(a12) if g12 is None else g12
+        u21, u12 = g21 / rs[:, None], g12 / cs[:, None]
+        a = (g21 * a21).sum(1, keepdim=True) / rs[:, None]
+        b = (g12 * a12).sum(1, keepdim=True) / cs[:, None]
+        d_f1 = d_f2 = d_p1 = d_p2 = None
+        if need_p1:
+            d_p1 = torch.mm(e.T, u21)  # Pi21^T dA21
+        if need_p2:
+            d_p2 = torch.mm(e, u12)    # Pi12^T dA12
+        if need_f1 or need_f2:
+            one2, one1 = torch.ones_like(a), torch.ones_like(b)
+            left = torch.cat([u21, evecs2, -a, one2], 1)
+            right = torch.cat([evecs1, u12, one1, -b], 1)
+            ds = torch.mm(left, right.T).mul_(e)
+            if need_f2:
+                d_f2 = torch.mm(ds, feat1).div_(tau)
+            if need_f1:
+                d_f1 = torch.mm(ds.T, feat2).div_(tau)
+        return d_f1, d_f2, d_p1, d_p2, None, None
+
+
+def _shared_exp_shift(feat1, feat2, temperature):
+    """``B = max|f1| max|f2| / tau`` (so ``S <= B``), or None when the score range ``2 B``
+    could underflow ``exp(S - B)`` in this dtype."""
+    limit = _SHARED_EXP_RANGE.get(feat1.dtype)
+    if limit is None or feat1.dtype != feat2.dtype:
+        return None
+    with torch.no_grad():
+        bound = float(feat1.norm(dim=1).max() * feat2.norm(dim=1).max()) / temperature
+    return bound if math.isfinite(bound) and 2 * bound <= limit else None
+
+
 def soft_proper_fmaps(feat1, feat2, evecs1, evecs2, mass1, mass2, *, temperature: float = 0.07,
                       similarity: str = "dot", chunk_size: int | None = None, dense: bool | None = None):
     """Both feature-based proper fmaps ``(C12_proper, C21_proper)`` of a pair at once.
@@ -379,7 +447,9 @@ def soft_proper_fmaps(feat1, feat2, evecs1, evecs2, mass1, mass2, *, temperature
     ``Pi21 = softmax_rows(S / tau)`` and ``Pi12 = softmax_rows(S^T / tau)`` share the score
     matrix ``S[i, j] = s(f2_i, f1_j)``; in the dense path it is computed once for both
     directions (about half the work of two :func:`soft_proper_fmap` calls, which is what
-    the chunked path does). Equal to
+    the chunked path does). With the dot score and features whose norms bound the score
+    range (unit features always), one exponential ``exp(S - B)`` serves both softmaxes and
+    a fused backward pass replaces the two softmax backward passes. Equal to
     ``(soft_proper_fmap(F1, F2, Phi1, Phi2, M2), soft_proper_fmap(F2, F1, Phi2, Phi1, M1))``.
 
     Parameters
@@ -414,6 +484,10 @@ def soft_proper_fmaps(feat1, feat2, evecs1, evecs2, mass1, mass2, *, temperature
         kw = {"temperature": temperature, "similarity": similarity, "chunk_size": chunk_size, "dense": False}
         return (soft_proper_fmap(feat1, feat2, evecs1, evecs2, mass2, **kw),
                 soft_proper_fmap(feat2, feat1, evecs2, evecs1, mass1, **kw))
+    shift = _shared_exp_shift(feat1, feat2, temperature) if similarity == "dot" else None
+    if shift is not None:  # one exponential for both directions (unit features: always)
+        pull_21, pull_12 = _SharedSoftPull.apply(feat1, feat2, evecs1, evecs2, float(temperature), shift)
+        return spectral_project(pull_21, evecs2, mass2), spectral_project(pull_12, evecs1, mass1)
     s = (feat2 / temperature) @ feat1.T  # 1/tau folded into the small factor
     if similarity == "euclidean":  # -|f2 - f1|^2 / 2; each softmax drops its own constant
         s = s - (0.5 / temperature) * ((feat1 * feat1).sum(-1)[None, :] + (feat2 * feat2).sum(-1)[:, None])

@@ -241,6 +241,45 @@ def test_soft_proper_fmaps_equals_two_calls(pair, gen, similarity):
         torch.testing.assert_close(c21, ref21, atol=1e-12, rtol=0)
 
 
+def test_shared_exponential_path_equals_two_softmaxes(gen, monkeypatch):
+    """The fused dot-score path (one exp, fused backward) against the plain softmax path."""
+    n1, n2 = 40, 33
+    f1, f2 = rand(gen, n1, 6), rand(gen, n2, 6)
+    f1, f2 = f1 / f1.norm(dim=1, keepdim=True), f2 / f2.norm(dim=1, keepdim=True)  # unit rows
+    phi1, phi2 = rand(gen, n1, 5), rand(gen, n2, 4)
+    m1, m2 = torch.rand(n1, dtype=DT, generator=gen) + 0.1, torch.rand(n2, dtype=DT, generator=gen) + 0.1
+    calls = []
+    orig = F._SharedSoftPull.apply
+    monkeypatch.setattr(F._SharedSoftPull, "apply", lambda *a: calls.append(1) or orig(*a))
+
+    def maps(*x):
+        return F.soft_proper_fmaps(*x, temperature=0.07, dense=True)
+
+    out_f, grad_f = _grads(maps, [f1, f2, phi1, phi2, m1, m2])
+    assert calls, "unit features at tau = 0.07 must take the shared-exponential path"
+    monkeypatch.setattr(F, "_SHARED_EXP_RANGE", {})  # force the two-softmax path
+    calls.clear()
+    out_s, grad_s = _grads(maps, [f1, f2, phi1, phi2, m1, m2])
+    assert not calls
+    for a, b in zip(out_f + list(grad_f), out_s + list(grad_s)):
+        torch.testing.assert_close(a, b, atol=1e-12, rtol=1e-10)
+    # float32 (training's dtype) stays close to the float64 result
+    out32, grad32 = _grads(maps, [t.float() for t in (f1, f2, phi1, phi2, m1, m2)])
+    for a, b in zip(out32 + list(grad32), out_s + list(grad_s)):
+        torch.testing.assert_close(a.double(), b, atol=2e-5, rtol=1e-4)
+
+
+def test_shared_exponential_path_falls_back_on_a_large_score_range(gen, monkeypatch):
+    f1, f2 = 30 * rand(gen, 20, 4), 30 * rand(gen, 18, 4)  # |S| up to ~1e4 / tau: exp(S - B) would underflow
+    phi1, phi2 = rand(gen, 20, 3), rand(gen, 18, 3)
+    m1, m2 = torch.ones(20, dtype=DT), torch.ones(18, dtype=DT)
+    assert F._shared_exp_shift(f1, f2, 0.07) is None
+    monkeypatch.setattr(F._SharedSoftPull, "apply", lambda *a: pytest.fail("fused path taken"))
+    c12, c21 = F.soft_proper_fmaps(f1, f2, phi1, phi2, m1, m2, temperature=0.07, dense=True)
+    assert torch.isfinite(c12).all() and torch.isfinite(c21).all()
+    torch.testing.assert_close(c12, F.soft_proper_fmap(f1, f2, phi1, phi2, m2, temperature=0.07, dense=True))
+
+
 def _grads(fn, inputs):
     inputs = [x.detach().clone().requires_grad_(True) for x in inputs]
     out = fn(*inputs)
