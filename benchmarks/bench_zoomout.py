@@ -14,7 +14,7 @@ Protocol, per pair (shape 1 = first name of the line, shape 2 = second):
 
 - one ``laplacian_basis(mesh, 100)`` per shape, computed once and shared by every method
   (not timed);
-- ``C0 = geofmap.pipeline.match(mesh1, mesh2, k=20, k_final=20).fmap_12_init`` (WKS fit,
+- ``C0``: the ``fmap_12_init`` of ``geofmap.pipeline.match(mesh1, mesh2, k=20, k_final=20)`` (WKS fit,
   not timed); the script checks that ``match``'s own 20-function bases equal the leading
   20 columns of the 100-function ones, so ``C0`` is valid in them;
 - timed on those arrays: pyFM ``zoomout_refine(C0, Phi1, Phi2, nit=80, step=1, A2=M2)`` then
@@ -113,11 +113,7 @@ def main(argv=None):
     for ip, (n1, n2) in enumerate(pairs):
         m1, b1, v1 = shape(n1)
         m2, b2, v2 = shape(n2)
-        out = pipeline.match(m1, m2, k=K0, k_final=K0)
-        if isinstance(out, tuple):  # newer API: (basis1, basis2, result)
-            mb1, mb2, res = out
-        else:  # older API: a MatchResult that holds the bases
-            res, mb1, mb2 = out, out.basis1, out.basis2
+        mb1, mb2, res = pipeline.match(m1, m2, k=K0, k_final=K0)
         basis_check = max(basis_check,
                           float(np.abs(mb1.evecs[:, :K0] - b1.evecs[:, :K0]).max()),
                           float(np.abs(mb2.evecs[:, :K0] - b2.evecs[:, :K0]).max()))
