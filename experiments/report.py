@@ -65,6 +65,10 @@ def row_cells(name, tag=""):
     med_nn = statistics.median(r["nn_error"] for r in res["pairs"])
     step = meta["step"]
     note = f"{step}" + ("" if step >= iters else f" (of {iters} planned)")
+    warm = meta.get("config", {}).get("warm_start")
+    if warm:  # a run continued from weights only: Adam's state was reset there
+        at = meta.get("warm_start_step")
+        note += f" (warm start from `{warm}`" + (f" at {at}" if at is not None else "") + ", optimiser reset)"
     return head + [_fmt(paper[0]), _fmt(paper[1]), _fmt(m["fm_error"], 2), _fmt(m["nn_error"], 2),
                    f"{med_fm:.2f} / {med_nn:.2f}",
                    _fmt(m["properness"], 2), _fmt(m["basis_alignment"], 1), _fmt(m["completeness1"], 3),

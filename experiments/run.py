@@ -168,6 +168,7 @@ def do_eval(name, limit=0, progress=True, split="test", dataset=None, tag=""):
                        cache_dir=RUNS / "cache")
     meta = {"row": name, "paper_row": ROWS[name][0], "paper_fm_nn": ROWS[name][3], "step": int(state["step"]),
             "train_seconds": float(state.get("metrics", {}).get("elapsed", float("nan"))),
+            "warm_start_step": state.get("metrics", {}).get("warm_start_step"),
             "seed": saved.seed, "dataset": saved.dataset, "split": split, "n_pairs": len(pairs),
             "n_pairs_total": n_total,
             "protocol": {"TOSCA_r": "file, human pairs",

@@ -333,6 +333,14 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True, stor
         torch.manual_seed(cfg.seed + step)
         generator.manual_seed(cfg.seed + step)
     origin = state if state is not None else warm
+    # the step a warm-started run took its weights at (kept across resumes; None otherwise)
+    if warm is not None:
+        warm_step = int(warm["step"])
+    elif state is not None:
+        warm_step = (state.get("metrics") or {}).get("warm_start_step")
+    else:
+        warm_step = None
+    extra = {} if warm_step is None else {"warm_start_step": int(warm_step)}
     elapsed0 = float((origin.get("metrics") or {}).get("elapsed", 0.0)) if origin is not None else 0.0
     rows = _read_metrics(metrics_path, step) if (resume or warm is not None) else []
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -378,10 +386,10 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True, stor
         if step % cfg.checkpoint_every == 0 or step == cfg.iterations:
             _write_metrics(metrics_path, rows)
             save_checkpoint(ckpt_path, model, optimizer, cfg, step, generator,
-                            metrics={**last, "elapsed": elapsed0 + time.perf_counter() - t0})
+                            metrics={**last, **extra, "elapsed": elapsed0 + time.perf_counter() - t0})
         if cfg.snapshot_every and step % cfg.snapshot_every == 0:
             save_checkpoint(out_dir / "snapshots" / f"step_{step:06d}.pt", model, None, cfg, step, None,
-                            metrics={**last, "elapsed": elapsed0 + time.perf_counter() - t0})
+                            metrics={**last, **extra, "elapsed": elapsed0 + time.perf_counter() - t0})
     if bar is not None:
         bar.close()
     model.eval()

@@ -828,6 +828,7 @@ def test_warm_start_loads_the_weights_and_continues_the_step_count(warm_source, 
     assert state["metrics"]["elapsed"] >= src_elapsed  # training time counts the first run's
     assert [int(r["step"]) for r in read_metrics(tmp_path / "w")] == [5]
     assert TrainConfig.from_dict(state["config"]).warm_start == str(ckpt)
+    assert state["metrics"]["warm_start_step"] == 4
 
 
 def test_warm_start_from_a_snapshot_keeps_the_earlier_log(warm_source, tmp_path):
@@ -851,6 +852,7 @@ def test_resumed_warm_start_equals_an_uninterrupted_one(warm_source, tmp_path):
     assert [s for s, _ in whole_losses] == [5, 6, 7, 8] and [s for s, _ in rest_losses] == [7, 8]
     assert rest_losses == whole_losses[2:]
     assert same_weights(weights(rest), weights(whole))
+    assert load_checkpoint(tmp_path / "b" / "checkpoint.pt")["metrics"]["warm_start_step"] == 4  # kept on resume
 
 
 def test_warm_start_errors_name_the_argument(warm_source, tmp_path):
