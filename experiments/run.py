@@ -4,7 +4,7 @@ Usage (from the repository root, with ``../shared/data`` beside it)::
 
     python experiments/run.py list
     python experiments/run.py train  faust_unsup_dfn_feature [--iterations N] [--threads T]
-    python experiments/run.py eval   faust_unsup_dfn_feature [--limit N]
+    python experiments/run.py eval   faust_unsup_dfn_feature [--limit N] [--snapshot STEP]
     python experiments/run.py all    faust_unsup_dfn_feature          # train (resuming) then eval
     python experiments/run.py all    ROW --warm-start pretrained:NAME # a new run from shipped weights
 
@@ -143,7 +143,7 @@ def generalisation_pairs(dataset, pairs):
     return pairs
 
 
-def do_eval(name, limit=0, progress=True, split="test", dataset=None, tag=""):
+def do_eval(name, limit=0, progress=True, split="test", dataset=None, tag="", snapshot=0):
     from geofmap.io import atomic_write
     from geofmap_learn.evaluate import evaluate_model
     from geofmap_learn.pretrained import portable_config
@@ -151,6 +151,9 @@ def do_eval(name, limit=0, progress=True, split="test", dataset=None, tag=""):
 
     cfg = config_for(name)
     ckpt = Path(cfg.out_dir) / "checkpoint.pt"
+    if snapshot:  # an intermediate step of the run (``snapshot_every``), results tagged _stepN
+        ckpt = Path(cfg.out_dir) / "snapshots" / f"step_{snapshot:06d}.pt"
+        tag += f"_step{snapshot}"
     state = load_checkpoint(ckpt)
     model, saved = load_model(state)
     if dataset is not None:
@@ -194,6 +197,8 @@ def main(argv=None):
     p.add_argument("--threads", type=int, default=0)
     p.add_argument("--limit", type=int, default=0, help="evaluate only the first N test pairs")
     p.add_argument("--on", choices=("SCAPE", "TOSCA_r"), help="evaluate a FAUST_r model on another dataset")
+    p.add_argument("--snapshot", type=int, default=0, metavar="STEP",
+                   help="evaluate the run's snapshot of this step (writes ROW_stepSTEP.json) instead of its checkpoint")
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--warm-start", default="", metavar="SPEC",
                    help="a new run starts from these weights (a checkpoint path or pretrained:NAME; the "
@@ -212,9 +217,10 @@ def main(argv=None):
             do_train(name, a.iterations, a.threads, not a.no_progress, a.warm_start)
         if a.command in ("eval", "all"):
             if a.on:
-                do_eval(name, a.limit, not a.no_progress, split="test", dataset=a.on, tag=f"_on_{a.on}")
+                do_eval(name, a.limit, not a.no_progress, split="test", dataset=a.on, tag=f"_on_{a.on}",
+                        snapshot=a.snapshot)
             else:
-                do_eval(name, a.limit, not a.no_progress)
+                do_eval(name, a.limit, not a.no_progress, snapshot=a.snapshot)
     return 0
 
 
