@@ -93,7 +93,7 @@ def main(argv=None):
     from geofmap import datasets, evaluation, spectral
     from geofmap.pipeline import WKSPipeline
 
-    summary = []
+    summary, details = [], []
     for name in args.datasets:
         root = Path(args.data) / name
         if not root.is_dir():
@@ -146,13 +146,39 @@ def main(argv=None):
         bases = f" (+ {2 * mean_basis:.2f} bases)" if basis_time else " (+ bases)"
         summary.append([name, f"{split}/{protocol}", f"{len(done)} of {n_total}", gf[0], gz[0],
                         f"{gs[0]}{bases}" if gs[1] else "not run", pf[0], pz[0], ps[0]])
+        both = [r for r in done if r["pyfm_zoomout_x100"] != ""]
+        if both:
+            details.append(_details(name, both))
     table = cm.markdown_table(
         ["dataset", "pairs", "evaluated", "geofmap fmap", "geofmap + ZoomOut", "geofmap s/pair", "pyFM fmap",
          "pyFM + ZoomOut", "pyFM s/pair (incl. its bases)"], summary)
     header = ["# Axiomatic baseline: mean geodesic error x100 (Dijkstra, / sqrt(area)), same pairs for both",
               f"# {cm.thread_summary()}; {cm.loadavg()}", ""]
-    cm.emit("\n".join(header) + table, args.out)
+    detail_table = cm.markdown_table(
+        ["dataset", "pairs (both run)", "median fmap (geofmap / pyFM)", "median + ZoomOut (geofmap / pyFM)",
+         "+ ZoomOut: geofmap lower / pyFM lower", "+ ZoomOut above 15 (geofmap / pyFM)",
+         "mean + ZoomOut by class of shape 1 (geofmap / pyFM)"], details) if details else ""
+    cm.emit("\n".join(header) + table + ("\n\n# Per pair\n" + detail_table if detail_table else ""), args.out)
     return 0
+
+
+def _details(name: str, rows: list) -> list:
+    """Per-pair comparison of the two pipelines on one dataset (medians, wins, failures)."""
+    g = np.array([float(r["geofmap_zoomout_x100"]) for r in rows])
+    p = np.array([float(r["pyfm_zoomout_x100"]) for r in rows])
+    gf = np.array([float(r["geofmap_fmap_x100"]) for r in rows])
+    pf = np.array([float(r["pyfm_fmap_x100"]) for r in rows])
+    by_class = ""
+    if name == "TOSCA_r":  # shapes are named class + index
+        classes = sorted({r["name1"].rstrip("0123456789") for r in rows})
+        parts = []
+        for c in classes:
+            sel = np.array([r["name1"].rstrip("0123456789") == c for r in rows])
+            parts.append(f"{c} ({sel.sum()}): {g[sel].mean():.2f} / {p[sel].mean():.2f}")
+        by_class = "; ".join(parts)
+    return [name, str(len(rows)), f"{np.median(gf):.2f} / {np.median(pf):.2f}",
+            f"{np.median(g):.2f} / {np.median(p):.2f}", f"{int((g < p).sum())} / {int((p < g).sum())}",
+            f"{int((g > 15).sum())} / {int((p > 15).sum())}", by_class]
 
 
 if __name__ == "__main__":
