@@ -99,12 +99,10 @@ def config_for(name: str, iterations: int | None = None, threads: int = 0, warm_
 
 def _shipped_row(spec: str) -> str:
     """The row a shipped model (``pretrained:NAME``) was trained as ('' if unknown)."""
-    import json
-
     from geofmap_learn import pretrained
 
-    meta = pretrained.MODEL_DIR / f"{spec.split(':', 1)[1]}.json"
-    return json.loads(meta.read_text()).get("row", "") if meta.is_file() else ""
+    name = spec[len(pretrained.PREFIX):]
+    return pretrained.metadata(name).get("row", "") if name in pretrained.available() else ""
 
 
 def do_train(name, iterations=None, threads=0, progress=True, warm_start=""):

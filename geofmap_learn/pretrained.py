@@ -27,9 +27,11 @@ from geofmap_learn.config import TrainConfig
 from geofmap_learn.modules import DeepFmapNet
 from geofmap_learn.training import CHECKPOINT_FORMAT, load_checkpoint, load_model, operators_for
 
-__all__ = ["available", "load", "export", "Pretrained", "MODEL_DIR", "match"]
+__all__ = ["available", "load", "metadata", "weights_path", "export", "Pretrained", "MODEL_DIR", "PREFIX", "match"]
 
 MODEL_DIR = Path(__file__).resolve().parent / "pretrained_models"
+#: How a shipped model is named where a checkpoint path is also accepted (``pretrained:NAME``).
+PREFIX = "pretrained:"
 
 
 def available() -> list:
@@ -61,14 +63,23 @@ class Pretrained:
         return extract_features(self.model, input_features(ops, self.config.input), ops).double().numpy()
 
 
-def load(name: str) -> Pretrained:
-    """Load a shipped model by name (see :func:`available`)."""
+def weights_path(name: str) -> Path:
+    """``NAME.pt`` of a shipped model; a ``ValueError`` listing the available ones otherwise."""
     names = available()
     if name not in names:
         raise ValueError(f"unknown pretrained model {name!r}; available: {names or 'none'}")
-    meta = json.loads((MODEL_DIR / f"{name}.json").read_text())
-    model, cfg = load_model(MODEL_DIR / f"{name}.pt")
-    return Pretrained(name, model, cfg, meta)
+    return MODEL_DIR / f"{name}.pt"
+
+
+def metadata(name: str) -> dict:
+    """The metadata (``NAME.json``) of a shipped model, without loading its weights."""
+    return json.loads(weights_path(name).with_suffix(".json").read_text())
+
+
+def load(name: str) -> Pretrained:
+    """Load a shipped model by name (see :func:`available`)."""
+    model, cfg = load_model(weights_path(name))
+    return Pretrained(name, model, cfg, metadata(name))
 
 
 def portable_config(config: dict) -> dict:
@@ -77,7 +88,7 @@ def portable_config(config: dict) -> dict:
     out = dict(config)
     if out.get("root"):
         out["root"] = Path(str(out["root"])).name
-    if out.get("warm_start") and not str(out["warm_start"]).startswith("pretrained:"):
+    if out.get("warm_start") and not str(out["warm_start"]).startswith(PREFIX):
         out["warm_start"] = Path(str(out["warm_start"])).name
     for key in ("cache_dir", "out_dir"):
         if key in out:

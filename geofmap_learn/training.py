@@ -213,15 +213,16 @@ def resolve_checkpoint(spec, argument: str = "checkpoint") -> Path:
     FileNotFoundError
         Naming ``argument`` when the file (or the shipped model) does not exist.
     """
-    spec = str(spec)
-    if spec.startswith("pretrained:"):
-        from geofmap_learn import pretrained
+    from geofmap_learn import pretrained  # imports this module: resolved at call time
 
-        name = spec.split(":", 1)[1]
-        if name not in pretrained.available():
+    spec = str(spec)
+    if spec.startswith(pretrained.PREFIX):
+        name = spec[len(pretrained.PREFIX):]
+        try:
+            return pretrained.weights_path(name)
+        except ValueError:
             raise FileNotFoundError(f"`{argument}`: no shipped model {name!r}; available: "
-                                    f"{pretrained.available() or 'none'}")
-        return pretrained.MODEL_DIR / f"{name}.pt"
+                                    f"{pretrained.available() or 'none'}") from None
     path = Path(spec)
     if not path.is_file():
         raise FileNotFoundError(f"`{argument}`: checkpoint not found: {path}")

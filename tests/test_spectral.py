@@ -454,3 +454,21 @@ def test_slicing_on_sliver_triangles_equals_dense():
     res = np.linalg.norm(L @ vec - (M @ vec) * ev, axis=0) / np.linalg.norm(M @ vec, axis=0)
     assert res.max() < 1e-6 * ev.max()
     _assert_same_subspaces(ev, vec, ref_vals, ref_vecs, M.toarray(), rel_gap=1e-4)
+
+
+def test_slicing_on_the_smal_r_lion_needs_no_fallback():
+    """The real mesh behind the sliver refinement (docs/conventions.md): lambda_max ~ 3.5e8."""
+    from tests.conftest import data_path
+
+    import geofmap._eigsolve as fast
+    from geofmap.io import load_mesh
+
+    m = load_mesh(data_path("SMAL_r", "shapes_train", "450-122410176-lions-natural-habitat.off"))
+    L = cotan_laplacian(m.vertices, m.faces)
+    M = mass_matrix(m.vertices, m.faces)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        ev, vec = fast.fast_eigenpairs(L, M, 128)
+    ref, _ = eigenpairs(L, M, 128, solver="arpack")
+    assert np.max(np.abs(ev - ref)) / ref.max() < 1e-10
+    np.testing.assert_allclose(vec.T @ (M @ vec), np.eye(128), atol=1e-10)
