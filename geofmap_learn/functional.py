@@ -378,6 +378,9 @@ def soft_proper_fmap(emb1, emb2, evecs1, evecs2, mass2, *, temperature: float = 
 #: ``exp(S - B)`` stays a normal number (float32: exp(-80) ~ 2e-35 > 1.2e-38).
 _SHARED_EXP_RANGE = {torch.float32: 80.0, torch.float64: 700.0}
 
+#: Entries of one block of ``dS`` in :class:`_SharedSoftPull`'s backward pass (8 MiB in float32).
+_BACKWARD_BLOCK_ENTRIES = 2_000_000
+
 
 class _SharedSoftPull(torch.autograd.Function):
     """Both soft pull-backs of a pair from one exponential: ``(Pi21 @ Phi1, Pi12 @ Phi2)``.
@@ -393,11 +396,15 @@ class _SharedSoftPull(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx, feat1, feat2, evecs1, evecs2, temperature, shift):
-        e = torch.mm(feat2 / temperature, feat1.T)
-        e.sub_(shift).exp_()
-        rs, cs = e.sum(1), e.sum(0)
-        a21 = torch.mm(e, evecs1).div_(rs[:, None])
-        a12 = torch.mm(e.T, evecs2).div_(cs[:, None])
+        # E = exp(S - B), the shift folded into the product; each row and column sum comes
+        # from a column of ones appended to the basis it is multiplied with (no extra pass).
+        e = torch.addmm(torch.tensor(-shift, dtype=feat1.dtype, device=feat1.device),
+                        feat2, feat1.T, alpha=1.0 / temperature).exp_()
+        k1, k2 = evecs1.shape[1], evecs2.shape[1]
+        p21 = torch.mm(e, torch.cat([evecs1, evecs1.new_ones(evecs1.shape[0], 1)], 1))
+        p12 = torch.mm(e.T, torch.cat([evecs2, evecs2.new_ones(evecs2.shape[0], 1)], 1))
+        rs, cs = p21[:, k1].contiguous(), p12[:, k2].contiguous()
+        a21, a12 = p21[:, :k1] / rs[:, None], p12[:, :k2] / cs[:, None]
         ctx.save_for_backward(feat1, feat2, evecs1, evecs2, e, rs, cs, a21, a12)
         ctx.temperature = temperature
         return a21, a12
@@ -418,14 +425,26 @@ class _SharedSoftPull(torch.autograd.Function):
         if need_p2:
             d_p2 = torch.mm(e, u12)    # Pi12^T dA12
         if need_f1 or need_f2:
-            one2, one1 = torch.ones_like(a), torch.ones_like(b)
-            left = torch.cat([u21, evecs2, -a, one2], 1)
-            right = torch.cat([evecs1, u12, one1, -b], 1)
-            ds = torch.mm(left, right.T).mul_(e)
+            # dS by blocks of rows: never a second n2 x n1 matrix (a fresh one costs a page
+            # fault per 4 KiB, as much as the product that fills it); a block stays in cache
+            # for the two products that use it.
+            left = torch.cat([u21, evecs2, -a, torch.ones_like(a)], 1)
+            right = torch.cat([evecs1, u12, torch.ones_like(b), -b], 1)
+            n2, n1 = e.shape
+            rows = max(1, _BACKWARD_BLOCK_ENTRIES // max(1, n1))
+            d_f2 = torch.empty_like(feat2) if need_f2 else None
+            d_f1 = torch.zeros_like(feat1) if need_f1 else None
+            for lo in range(0, n2, rows):
+                hi = min(n2, lo + rows)
+                ds = torch.mm(left[lo:hi], right.T).mul_(e[lo:hi])
+                if need_f2:
+                    torch.mm(ds, feat1, out=d_f2[lo:hi])
+                if need_f1:
+                    d_f1.addmm_(ds.T, feat2[lo:hi])
             if need_f2:
-                d_f2 = torch.mm(ds, feat1).div_(tau)
+                d_f2.div_(tau)
             if need_f1:
-                d_f1 = torch.mm(ds.T, feat2).div_(tau)
+                d_f1.div_(tau)
         return d_f1, d_f2, d_p1, d_p2, None, None
 
 

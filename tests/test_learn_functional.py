@@ -241,9 +241,13 @@ def test_soft_proper_fmaps_equals_two_calls(pair, gen, similarity):
         torch.testing.assert_close(c21, ref21, atol=1e-12, rtol=0)
 
 
-def test_shared_exponential_path_equals_two_softmaxes(gen, monkeypatch):
-    """The fused dot-score path (one exp, fused backward) against the plain softmax path."""
+@pytest.mark.parametrize("block_entries", [None, 7 * 40])
+def test_shared_exponential_path_equals_two_softmaxes(gen, monkeypatch, block_entries):
+    """The fused dot-score path (one exp, fused backward) against the plain softmax path;
+    the backward pass in one block of rows, and in blocks of 7 rows (the last one short)."""
     n1, n2 = 40, 33
+    if block_entries is not None:
+        monkeypatch.setattr(F, "_BACKWARD_BLOCK_ENTRIES", block_entries)
     f1, f2 = rand(gen, n1, 6), rand(gen, n2, 6)
     f1, f2 = f1 / f1.norm(dim=1, keepdim=True), f2 / f2.norm(dim=1, keepdim=True)  # unit rows
     phi1, phi2 = rand(gen, n1, 5), rand(gen, n2, 4)
@@ -376,6 +380,15 @@ def test_gradcheck_soft_proper_fmap(gen, similarity, dense):
     kw = {"temperature": 0.7, "similarity": similarity, "dense": dense, "chunk_size": 2}
     _gradcheck(lambda a, b, p, q, m: F.soft_proper_fmap(a, b, p, q, m, **kw), g1, g2, phi1, phi2, m2)
     _gradcheck(lambda a, b, p, q, m, n: F.soft_proper_fmaps(a, b, p, q, m, n, **kw), g1, g2, phi1, phi2, m1, m2)
+
+
+def test_gradcheck_shared_soft_pull_in_blocks(gen, monkeypatch):
+    """The fused backward pass by blocks of 2 rows of dS (5 rows: blocks 2, 2, 1)."""
+    monkeypatch.setattr(F, "_BACKWARD_BLOCK_ENTRIES", 2 * 6)
+    g1, g2, phi1, phi2 = rand(gen, 6, 3), rand(gen, 5, 3), rand(gen, 6, 3), rand(gen, 5, 2)
+    shift = F._shared_exp_shift(g1, g2, 0.7)
+    assert shift is not None
+    _gradcheck(lambda a, b, p, q: F._SharedSoftPull.apply(a, b, p, q, 0.7, shift), g1, g2, phi1, phi2)
 
 
 # ---------------------------------------------------------------- properness, losses, gt
