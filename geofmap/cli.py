@@ -16,6 +16,10 @@ import numpy as np
 
 __all__ = ["main"]
 
+#: How ``--features`` names a shipped network; the same string as
+#: ``geofmap_learn.pretrained.PREFIX`` (spelled here: geofmap never imports torch at import).
+PRETRAINED_PREFIX = "pretrained:"
+
 
 def _write_text(path, text: str):
     from geofmap.io import atomic_write
@@ -108,7 +112,7 @@ def _cmd_match(args) -> int:
 
 def _match_learned(args, mesh1, mesh2) -> int:
     """``--features pretrained:NAME``: a geofmap_learn network (imported only here, on demand)."""
-    prefix = "pretrained:"
+    prefix = PRETRAINED_PREFIX
     if not args.features.startswith(prefix):
         raise SystemExit(f"error: --features must be pretrained:NAME, got {args.features!r}")
     try:

@@ -111,3 +111,9 @@ def test_core_does_not_import_torch():
     code = "import sys, geofmap, geofmap.cli, geofmap.pipeline; print('torch' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_cli_spells_the_pretrained_prefix_as_the_package():
+    from geofmap import cli
+
+    assert cli.PRETRAINED_PREFIX == pretrained.PREFIX
