@@ -22,9 +22,11 @@ anything, and with feature-based properness + smoothing (j=128). Median and min 
 Table 2, soft proper fmaps of both directions (``soft_proper_fmaps``, 128-d unit features,
 k=30) forward + backward: peak resident memory above the process's baseline (measured in a
 fresh subprocess per row with ``resource.getrusage``), and time, for geofmap_learn's
-default path (dense below ``DENSE_MAX_ENTRIES``, chunked with recomputation above) and the
-naive dense autograd formula ``softmax(F2 F1^T / tau) @ Phi1`` (both directions); the naive
-rows whose matrices would not fit in memory are not run and say so.
+default path (unit features: one shared exponential for both directions, by blocks of rows,
+recomputed in the backward pass), its ``dense=False`` path (two chunked soft maps with
+recomputation, the path of scores without the shared exponential) and the naive dense
+autograd formula ``softmax(F2 F1^T / tau) @ Phi1`` (both directions); the naive rows whose
+matrices would not fit in memory are not run and say so.
 """
 
 from __future__ import annotations
@@ -98,6 +100,7 @@ if mode == "naive":
     c12 = phi2.T @ (m2[:, None] * (p21 @ phi1))
     c21 = phi1.T @ (m1[:, None] * (p12 @ phi2))
 else:
+    assert mode != "default" or Fm._shared_exp_shift(f1, f2, 0.07) is not None  # the shared-exp. path
     c12, c21 = Fm.soft_proper_fmaps(f1, f2, phi1, phi2, m1, m2, dense=None if mode == "default" else False)
 (c12.square().sum() + c21.square().sum()).backward()
 dt = time.perf_counter() - t
@@ -107,13 +110,12 @@ print(json.dumps({"seconds": dt, "peak_mib": (peak - base) / 1024}))
 
 
 def memory_table(sizes, threads, budget_gib=20.0):
-    from geofmap_learn.functional import DENSE_MAX_ENTRIES
-
+    labels = {"default": "geofmap_learn (shared exp., blocks)", "chunked": "geofmap_learn, dense=False (chunked)",
+              "naive": "naive dense"}
     rows = []
     for n in sizes:
-        for mode in ("default", "naive"):
-            dense = n * n <= DENSE_MAX_ENTRIES
-            label = "geofmap_learn " + ("(dense)" if dense else "(chunked)") if mode == "default" else "naive dense"
+        for mode in ("default", "chunked", "naive"):
+            label = labels[mode]
             need_gib = 5 * n * n * 4 / 2**30  # scores + two softmaxes + their saved outputs, float32
             if mode == "naive" and need_gib > budget_gib:
                 rows.append([n, label, "not run", f"needs ~{need_gib:.0f} GiB", ""])

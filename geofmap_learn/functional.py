@@ -378,8 +378,8 @@ def soft_proper_fmap(emb1, emb2, evecs1, evecs2, mass2, *, temperature: float = 
 #: ``exp(S - B)`` stays a normal number (float32: exp(-80) ~ 2e-35 > 1.2e-38).
 _SHARED_EXP_RANGE = {torch.float32: 80.0, torch.float64: 700.0}
 
-#: Entries of one block of ``dS`` in :class:`_SharedSoftPull`'s backward pass (8 MiB in float32).
-_BACKWARD_BLOCK_ENTRIES = 2_000_000
+#: Entries of one block of rows of ``E`` (and ``dS``) in :class:`_SharedSoftPull` (8 MiB in float32).
+_SHARED_BLOCK_ENTRIES = 2_000_000
 
 
 class _SharedSoftPull(torch.autograd.Function):
@@ -388,30 +388,47 @@ class _SharedSoftPull(torch.autograd.Function):
     ``S = F2 F1^T / tau``, ``E = exp(S - B)`` with ``B >= max S`` a bound from the row norms;
     ``Pi21 = E / rowsum(E)`` and ``Pi12 = E^T / colsum(E)``. Two softmaxes would take two
     exponentials, two normalisations and two softmax backward passes over ``n2 x n1``
-    entries; here the backward pass is one product of inner size ``2 k + 2`` and one
-    elementwise multiply:
+    entries; here ``E`` is formed by blocks of rows, used at once for both directions and
+    dropped (recomputed block by block in the backward pass), so memory is
+    ``O(block * n1)`` whatever the size, and no ``n2 x n1`` matrix is ever allocated (on
+    CPU a fresh large matrix costs a page fault per 4 KiB, about as much as the product that
+    fills it; a block is reused from the heap and stays in cache). The backward pass of a
+    block is one product of inner size ``2 k + 2`` and one elementwise multiply:
     ``dS = E o [(dA21 / r) Phi1^T + Phi2 (dA12 / c)^T - (a / r) 1^T - 1 (b / c)^T]`` with
     ``a_i = <dA21_i, A21_i>`` and ``b_j = <dA12_j, A12_j>``.
     """
 
     @staticmethod
-    def forward(ctx, feat1, feat2, evecs1, evecs2, temperature, shift):
-        # E = exp(S - B), the shift folded into the product; each row and column sum comes
-        # from a column of ones appended to the basis it is multiplied with (no extra pass).
-        e = torch.addmm(torch.tensor(-shift, dtype=feat1.dtype, device=feat1.device),
-                        feat2, feat1.T, alpha=1.0 / temperature).exp_()
-        k1, k2 = evecs1.shape[1], evecs2.shape[1]
-        p21 = torch.mm(e, torch.cat([evecs1, evecs1.new_ones(evecs1.shape[0], 1)], 1))
-        p12 = torch.mm(e.T, torch.cat([evecs2, evecs2.new_ones(evecs2.shape[0], 1)], 1))
+    def _blocks(n2, rows):
+        return [(lo, min(n2, lo + rows)) for lo in range(0, n2, rows)]
+
+    @staticmethod
+    def _exp_block(feat1, feat2, lo, hi, temperature, neg_shift):
+        # E[lo:hi] = exp(F2[lo:hi] F1^T / tau - B), the shift folded into the product
+        return torch.addmm(neg_shift, feat2[lo:hi], feat1.T, alpha=1.0 / temperature).exp_()
+
+    @staticmethod
+    def forward(ctx, feat1, feat2, evecs1, evecs2, temperature, shift, rows):
+        n1, n2, k1, k2 = feat1.shape[0], feat2.shape[0], evecs1.shape[1], evecs2.shape[1]
+        neg_shift = torch.tensor(-shift, dtype=feat1.dtype, device=feat1.device)
+        # a column of ones gives each row sum (and column sum) from the product itself
+        ext1 = torch.cat([evecs1, evecs1.new_ones(n1, 1)], 1)
+        ext2 = torch.cat([evecs2, evecs2.new_ones(n2, 1)], 1)
+        p21 = feat1.new_empty(n2, k1 + 1)
+        p12 = feat1.new_zeros(n1, k2 + 1)
+        for lo, hi in _SharedSoftPull._blocks(n2, rows):
+            e = _SharedSoftPull._exp_block(feat1, feat2, lo, hi, temperature, neg_shift)
+            torch.mm(e, ext1, out=p21[lo:hi])
+            p12.addmm_(e.T, ext2[lo:hi])
         rs, cs = p21[:, k1].contiguous(), p12[:, k2].contiguous()
         a21, a12 = p21[:, :k1] / rs[:, None], p12[:, :k2] / cs[:, None]
-        ctx.save_for_backward(feat1, feat2, evecs1, evecs2, e, rs, cs, a21, a12)
-        ctx.temperature = temperature
+        ctx.save_for_backward(feat1, feat2, evecs1, evecs2, rs, cs, a21, a12, neg_shift)
+        ctx.temperature, ctx.rows = temperature, rows
         return a21, a12
 
     @staticmethod
     def backward(ctx, g21, g12):
-        feat1, feat2, evecs1, evecs2, e, rs, cs, a21, a12 = ctx.saved_tensors
+        feat1, feat2, evecs1, evecs2, rs, cs, a21, a12, neg_shift = ctx.saved_tensors
         tau = ctx.temperature
         need_f1, need_f2, need_p1, need_p2 = ctx.needs_input_grad[:4]
         g21 = torch.zeros_like(a21) if g21 is None else g21
@@ -419,33 +436,30 @@ class _SharedSoftPull(torch.autograd.Function):
         u21, u12 = g21 / rs[:, None], g12 / cs[:, None]
         a = (g21 * a21).sum(1, keepdim=True) / rs[:, None]
         b = (g12 * a12).sum(1, keepdim=True) / cs[:, None]
-        d_f1 = d_f2 = d_p1 = d_p2 = None
-        if need_p1:
-            d_p1 = torch.mm(e.T, u21)  # Pi21^T dA21
-        if need_p2:
-            d_p2 = torch.mm(e, u12)    # Pi12^T dA12
-        if need_f1 or need_f2:
-            # dS by blocks of rows: never a second n2 x n1 matrix (a fresh one costs a page
-            # fault per 4 KiB, as much as the product that fills it); a block stays in cache
-            # for the two products that use it.
-            left = torch.cat([u21, evecs2, -a, torch.ones_like(a)], 1)
-            right = torch.cat([evecs1, u12, torch.ones_like(b), -b], 1)
-            n2, n1 = e.shape
-            rows = max(1, _BACKWARD_BLOCK_ENTRIES // max(1, n1))
-            d_f2 = torch.empty_like(feat2) if need_f2 else None
-            d_f1 = torch.zeros_like(feat1) if need_f1 else None
-            for lo in range(0, n2, rows):
-                hi = min(n2, lo + rows)
-                ds = torch.mm(left[lo:hi], right.T).mul_(e[lo:hi])
+        need_f = need_f1 or need_f2
+        left = torch.cat([u21, evecs2, -a, torch.ones_like(a)], 1)
+        right = torch.cat([evecs1, u12, torch.ones_like(b), -b], 1)
+        d_f2 = torch.empty_like(feat2) if need_f2 else None
+        d_f1 = torch.zeros_like(feat1) if need_f1 else None
+        d_p1 = torch.zeros_like(evecs1) if need_p1 else None
+        d_p2 = torch.empty_like(evecs2) if need_p2 else None
+        for lo, hi in _SharedSoftPull._blocks(feat2.shape[0], ctx.rows):
+            e = _SharedSoftPull._exp_block(feat1, feat2, lo, hi, tau, neg_shift)
+            if need_p1:
+                d_p1.addmm_(e.T, u21[lo:hi])  # Pi21^T dA21
+            if need_p2:
+                torch.mm(e, u12, out=d_p2[lo:hi])  # Pi12^T dA12
+            if need_f:
+                ds = torch.mm(left[lo:hi], right.T).mul_(e)
                 if need_f2:
                     torch.mm(ds, feat1, out=d_f2[lo:hi])
                 if need_f1:
                     d_f1.addmm_(ds.T, feat2[lo:hi])
-            if need_f2:
-                d_f2.div_(tau)
-            if need_f1:
-                d_f1.div_(tau)
-        return d_f1, d_f2, d_p1, d_p2, None, None
+        if need_f2:
+            d_f2.div_(tau)
+        if need_f1:
+            d_f1.div_(tau)
+        return d_f1, d_f2, d_p1, d_p2, None, None, None
 
 
 def _shared_exp_shift(feat1, feat2, temperature):
@@ -464,11 +478,15 @@ def soft_proper_fmaps(feat1, feat2, evecs1, evecs2, mass1, mass2, *, temperature
     """Both feature-based proper fmaps ``(C12_proper, C21_proper)`` of a pair at once.
 
     ``Pi21 = softmax_rows(S / tau)`` and ``Pi12 = softmax_rows(S^T / tau)`` share the score
-    matrix ``S[i, j] = s(f2_i, f1_j)``; in the dense path it is computed once for both
-    directions (about half the work of two :func:`soft_proper_fmap` calls, which is what
-    the chunked path does). With the dot score and features whose norms bound the score
-    range (unit features always), one exponential ``exp(S - B)`` serves both softmaxes and
-    a fused backward pass replaces the two softmax backward passes. Equal to
+    matrix ``S[i, j] = s(f2_i, f1_j)``, computed once for both directions. With the dot
+    score and features whose norms bound the score range (unit features always), one
+    exponential ``exp(S - B)`` serves both softmaxes, formed block by block of rows for both
+    directions at once and recomputed in a fused backward pass: memory
+    ``O(chunk_size * n1)`` at any size, and about half the work of two
+    :func:`soft_proper_fmap` calls (``dense=False`` forces those two chunked calls).
+    Otherwise (euclidean score, or a score range whose exponential could underflow) the
+    dense path below ``DENSE_MAX_ENTRIES`` forms ``S`` once and takes two softmaxes, and the
+    chunked path above makes the two calls. Equal to
     ``(soft_proper_fmap(F1, F2, Phi1, Phi2, M2), soft_proper_fmap(F2, F1, Phi2, Phi1, M1))``.
 
     Parameters
@@ -479,8 +497,14 @@ def soft_proper_fmaps(feat1, feat2, evecs1, evecs2, mass1, mass2, *, temperature
     evecs2 : (n2, k2) float tensor
     mass1 : (n1,) float tensor
     mass2 : (n2,) float tensor
-    temperature, similarity, chunk_size, dense
+    temperature, similarity
         As :func:`soft_proper_fmap`.
+    chunk_size : int, optional
+        Rows of ``S`` per block or chunk (default: about 2M entries a block in the shared
+        exponential path, 4M a chunk in the chunked one).
+    dense : bool, optional
+        ``False`` forces the two chunked calls; ``True`` forbids them (a dense ``S`` when the
+        shared exponential path does not apply); default: by size.
 
     Returns
     -------
@@ -497,16 +521,21 @@ def soft_proper_fmaps(feat1, feat2, evecs1, evecs2, mass1, mass2, *, temperature
     check_mass(mass1, "mass1", evecs1.shape[0])
     check_mass(mass2, "mass2", evecs2.shape[0])
     n1, n2 = feat1.shape[0], feat2.shape[0]
+    if chunk_size is not None:
+        chunk_size = check_positive(chunk_size, "chunk_size", integer=True)
+    shift = None
+    if similarity == "dot" and dense is not False:
+        shift = _shared_exp_shift(feat1, feat2, temperature)
+    if shift is not None:  # one exponential for both directions, by blocks (unit features: always)
+        rows = chunk_size or max(1, _SHARED_BLOCK_ENTRIES // max(1, n1))
+        pull_21, pull_12 = _SharedSoftPull.apply(feat1, feat2, evecs1, evecs2, float(temperature), shift, rows)
+        return spectral_project(pull_21, evecs2, mass2), spectral_project(pull_12, evecs1, mass1)
     if dense is None:
         dense = n1 * n2 <= DENSE_MAX_ENTRIES
     if not dense:
         kw = {"temperature": temperature, "similarity": similarity, "chunk_size": chunk_size, "dense": False}
         return (soft_proper_fmap(feat1, feat2, evecs1, evecs2, mass2, **kw),
                 soft_proper_fmap(feat2, feat1, evecs2, evecs1, mass1, **kw))
-    shift = _shared_exp_shift(feat1, feat2, temperature) if similarity == "dot" else None
-    if shift is not None:  # one exponential for both directions (unit features: always)
-        pull_21, pull_12 = _SharedSoftPull.apply(feat1, feat2, evecs1, evecs2, float(temperature), shift)
-        return spectral_project(pull_21, evecs2, mass2), spectral_project(pull_12, evecs1, mass1)
     s = (feat2 / temperature) @ feat1.T  # 1/tau folded into the small factor
     if similarity == "euclidean":  # -|f2 - f1|^2 / 2; each softmax drops its own constant
         s = s - (0.5 / temperature) * ((feat1 * feat1).sum(-1)[None, :] + (feat2 * feat2).sum(-1)[:, None])

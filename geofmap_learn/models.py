@@ -21,6 +21,8 @@ public DiffusionNet, which breaks on torch >= 1.13).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import torch
 from torch import nn
@@ -76,9 +78,23 @@ def spectral_diffusion(x, ops: Operators, times, k: int | None = None):
     return phi @ (decay * coeffs)
 
 
+_BIT_SHIFTS = torch.arange(32, dtype=torch.int32)
+
+
+def _fair_bits(shape, device):
+    """Independent fair coin flips, a bool tensor of ``shape``: the 32 bits of uniformly
+    random 32-bit words (torch's global generator), one word per 32 entries."""
+    n = math.prod(shape)
+    words = torch.randint(-2 ** 31, 2 ** 31, ((n + 31) // 32,), dtype=torch.int64, device=device)
+    bits = (words.to(torch.int32)[:, None] >> _BIT_SHIFTS.to(device)) & 1
+    return bits.view(-1)[:n].view(shape).bool()
+
+
 class _Dropout(nn.Module):
-    """Dropout from a uniform draw (``rand >= p``): the same distribution as ``nn.Dropout``,
-    about twice as fast on CPU, where torch's ``bernoulli_`` is slow."""
+    """Dropout, the same distribution as ``nn.Dropout`` and faster on CPU, where torch's
+    ``bernoulli_`` and even ``rand`` are slow: with ``p = 0.5`` (DiffusionNet's) the mask
+    takes the bits of random 32-bit words (32 entries a draw, about 6x faster than
+    ``rand_like``); any other ``p`` compares a uniform draw with ``p``."""
 
     def __init__(self, p: float = 0.5):
         super().__init__()
@@ -87,8 +103,11 @@ class _Dropout(nn.Module):
     def forward(self, x):
         if not self.training or self.p == 0:
             return x
-        keep = torch.rand_like(x) >= self.p
-        return x * keep * (1.0 / (1.0 - self.p))
+        if self.p == 0.5:
+            keep = _fair_bits(x.shape, x.device)
+        else:
+            keep = torch.rand_like(x) >= self.p
+        return x * keep.to(x.dtype).mul_(1.0 / (1.0 - self.p))
 
 
 class _MLP(nn.Sequential):

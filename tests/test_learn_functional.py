@@ -244,10 +244,10 @@ def test_soft_proper_fmaps_equals_two_calls(pair, gen, similarity):
 @pytest.mark.parametrize("block_entries", [None, 7 * 40])
 def test_shared_exponential_path_equals_two_softmaxes(gen, monkeypatch, block_entries):
     """The fused dot-score path (one exp, fused backward) against the plain softmax path;
-    the backward pass in one block of rows, and in blocks of 7 rows (the last one short)."""
+    in one block of rows, and in blocks of 7 rows (the last one short)."""
     n1, n2 = 40, 33
     if block_entries is not None:
-        monkeypatch.setattr(F, "_BACKWARD_BLOCK_ENTRIES", block_entries)
+        monkeypatch.setattr(F, "_SHARED_BLOCK_ENTRIES", block_entries)
     f1, f2 = rand(gen, n1, 6), rand(gen, n2, 6)
     f1, f2 = f1 / f1.norm(dim=1, keepdim=True), f2 / f2.norm(dim=1, keepdim=True)  # unit rows
     phi1, phi2 = rand(gen, n1, 5), rand(gen, n2, 4)
@@ -382,13 +382,35 @@ def test_gradcheck_soft_proper_fmap(gen, similarity, dense):
     _gradcheck(lambda a, b, p, q, m, n: F.soft_proper_fmaps(a, b, p, q, m, n, **kw), g1, g2, phi1, phi2, m1, m2)
 
 
-def test_gradcheck_shared_soft_pull_in_blocks(gen, monkeypatch):
-    """The fused backward pass by blocks of 2 rows of dS (5 rows: blocks 2, 2, 1)."""
-    monkeypatch.setattr(F, "_BACKWARD_BLOCK_ENTRIES", 2 * 6)
+def test_gradcheck_shared_soft_pull_in_blocks(gen):
+    """The fused path by blocks of 2 rows of E and dS (5 rows: blocks 2, 2, 1)."""
     g1, g2, phi1, phi2 = rand(gen, 6, 3), rand(gen, 5, 3), rand(gen, 6, 3), rand(gen, 5, 2)
     shift = F._shared_exp_shift(g1, g2, 0.7)
     assert shift is not None
-    _gradcheck(lambda a, b, p, q: F._SharedSoftPull.apply(a, b, p, q, 0.7, shift), g1, g2, phi1, phi2)
+    _gradcheck(lambda a, b, p, q: F._SharedSoftPull.apply(a, b, p, q, 0.7, shift, 2), g1, g2, phi1, phi2)
+
+
+def test_shared_exponential_path_serves_large_pairs(gen, monkeypatch):
+    """Above DENSE_MAX_ENTRIES unit features still take the fused path (memory by blocks),
+    equal in value and gradient to the two chunked calls of ``dense=False``."""
+    monkeypatch.setattr(F, "DENSE_MAX_ENTRIES", 10)
+    n1, n2 = 30, 26
+    f1, f2 = rand(gen, n1, 5), rand(gen, n2, 5)
+    f1, f2 = f1 / f1.norm(dim=1, keepdim=True), f2 / f2.norm(dim=1, keepdim=True)
+    phi1, phi2 = rand(gen, n1, 4), rand(gen, n2, 3)
+    m1, m2 = torch.rand(n1, dtype=DT, generator=gen) + 0.1, torch.rand(n2, dtype=DT, generator=gen) + 0.1
+    calls = []
+    orig = F._SharedSoftPull.apply
+    monkeypatch.setattr(F._SharedSoftPull, "apply", lambda *a: calls.append(a[-1]) or orig(*a))
+    inputs = [f1, f2, phi1, phi2, m1, m2]
+    out_f, grad_f = _grads(lambda *x: F.soft_proper_fmaps(*x, temperature=0.07, chunk_size=4), inputs)
+    assert calls == [4]  # blocks of chunk_size rows
+    out_c, grad_c = _grads(lambda *x: F.soft_proper_fmaps(*x, temperature=0.07, dense=False, chunk_size=4), inputs)
+    assert calls == [4]  # dense=False: the chunked calls
+    for a, b in zip(out_f + list(grad_f), out_c + list(grad_c)):
+        torch.testing.assert_close(a, b, atol=1e-12, rtol=1e-10)
+    with pytest.raises(ValueError, match="chunk_size"):
+        F.soft_proper_fmaps(*inputs, chunk_size=0)
 
 
 # ---------------------------------------------------------------- properness, losses, gt

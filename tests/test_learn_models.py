@@ -321,15 +321,29 @@ def test_diffusionnet_k_diffusion_larger_than_ops_rejected():
         net(ops.vertices, ops)
 
 
-def test_fast_dropout_statistics():
+@pytest.mark.parametrize("p", [0.5, 0.3])
+def test_fast_dropout_statistics(p):
+    """Both mask paths (the bits of random words for p = 0.5, a uniform draw otherwise):
+    the drop rate, unbiasedness, no correlation between neighbouring entries or between
+    entries 32 apart (the same bit of consecutive words), the gradient is the mask."""
     from geofmap_learn.models import _Dropout
 
     torch.manual_seed(0)
-    d = _Dropout(0.5)
-    x = torch.ones(200_000)
+    d = _Dropout(p)
+    x = torch.ones(400, 1000, requires_grad=True)  # 400k entries: 3 sigma of a rate ~ 0.0023
     y = d(x)
-    assert set(torch.unique(y).tolist()) == {0.0, 2.0}
-    assert abs(float((y == 0).float().mean()) - 0.5) < 0.01  # 200k draws: 3 sigma ~ 0.0034
-    assert abs(float(y.mean()) - 1.0) < 0.02  # unbiased
+    scale = 1.0 / (1.0 - p)
+    vals = torch.unique(y.detach())
+    assert torch.allclose(vals, torch.tensor([0.0, scale]))
+    kept = (y != 0).float()
+    assert abs(float(1 - kept.mean()) - p) < 0.0025
+    assert abs(float(y.detach().mean()) - 1.0) < 0.005 * scale  # unbiased
+    flat = kept.reshape(-1)
+    q = 1 - p
+    for lag in (1, 31, 32, 33, 1000):  # P(both kept) = q^2 for independent entries
+        assert abs(float((flat[:-lag] * flat[lag:]).mean()) - q * q) < 0.004, lag
+    y.sum().backward()
+    torch.testing.assert_close(x.grad, (y != 0).float() * scale)
     d.eval()
     assert torch.equal(d(x), x)
+    assert torch.equal(_Dropout(0.0).train()(x), x)
