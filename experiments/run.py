@@ -7,10 +7,14 @@ Usage (from the repository root, with ``../shared/data`` beside it)::
     python experiments/run.py eval   faust_unsup_dfn_feature [--limit N] [--snapshot STEP]
     python experiments/run.py all    faust_unsup_dfn_feature          # train (resuming) then eval
     python experiments/run.py all    ROW --warm-start pretrained:NAME # a new run from shipped weights
+    python experiments/run.py park   ROW    # copy the run's checkpoint + log to experiments/checkpoints/
 
 Training resumes from ``experiments/runs/ROW/checkpoint.pt`` whenever it exists, so a run
 cut off by the end of a session continues where it stopped; ``--iterations`` raises the
-budget of a finished run. Evaluation writes ``experiments/results/ROW.json`` (per-pair FM
+budget of a finished run. ``experiments/runs`` is not committed: a run that must go on in
+another checkout is parked (``park``: its checkpoint, optimiser included, and its log
+go to ``experiments/checkpoints/``, to commit), and ``train``/``eval`` of a row whose run
+folder is missing start from the parked copy. Evaluation writes ``experiments/results/ROW.json`` (per-pair FM
 and NN errors and diagnostics, the training steps, wall time and seed) and copies the run's
 training log to ``experiments/results/ROW.metrics.csv``; ``report.py``
 turns those files into the tables of ``docs/results.md``.
@@ -27,6 +31,9 @@ REPO = HERE.parent
 DATA = REPO.parent / "shared" / "data"
 RUNS = HERE / "runs"
 RESULTS = HERE / "results"
+#: Runs parked in git (``run.py park ROW``): the checkpoint with its optimiser and the log
+#: of a run that must go on in a later session (experiments/runs is not committed).
+PARKED = HERE / "checkpoints"
 
 #: Protocol shared by every row (the paper's: k=30, 128 features, Adam 1e-3, tau=0.07, j=128).
 #: Augmentation: random rotation about the vertical (y) axis, as DiffusionNet's code does
@@ -105,9 +112,46 @@ def _shipped_row(spec: str) -> str:
     return pretrained.metadata(name).get("row", "") if name in pretrained.available() else ""
 
 
+def do_park(name):
+    """Copy the run's checkpoint (model, optimiser, random states) and its log to
+    ``experiments/checkpoints/ROW.pt`` and ``ROW.metrics.csv`` (atomically), to commit."""
+    from geofmap.io import atomic_write
+
+    src = RUNS / name / "checkpoint.pt"
+    if not src.is_file():
+        raise SystemExit(f"park: {name} has no checkpoint at {src}")
+    atomic_write(PARKED / f"{name}.pt", lambda fh: fh.write(src.read_bytes()))
+    log = RUNS / name / "metrics.csv"
+    if log.is_file():
+        atomic_write(PARKED / f"{name}.metrics.csv", lambda fh: fh.write(log.read_bytes()))
+    print(f"parked {name} at step {_step_of(src)} in {PARKED}; commit it, and a later "
+          f"`run.py train {name}` resumes from it")
+
+
+def _step_of(path):
+    from geofmap_learn.training import load_checkpoint
+
+    return int(load_checkpoint(path)["step"])
+
+
+def _unpark(name):
+    """A parked run whose folder is absent (a new checkout) goes back to ``runs/ROW``."""
+    parked, ckpt = PARKED / f"{name}.pt", RUNS / name / "checkpoint.pt"
+    if ckpt.is_file() or not parked.is_file():
+        return
+    from geofmap.io import atomic_write
+
+    log = PARKED / f"{name}.metrics.csv"
+    if log.is_file():
+        atomic_write(RUNS / name / "metrics.csv", lambda fh: fh.write(log.read_bytes()))
+    atomic_write(ckpt, lambda fh: fh.write(parked.read_bytes()))
+    print(f"{name}: resuming the parked run ({parked}, step {_step_of(ckpt)})")
+
+
 def do_train(name, iterations=None, threads=0, progress=True, warm_start=""):
     from geofmap_learn.training import load_checkpoint, train
 
+    _unpark(name)
     ckpt = RUNS / name / "checkpoint.pt"
     if ckpt.is_file():  # resume; a warm-started run keeps its origin
         saved = load_checkpoint(ckpt)["config"].get("warm_start", "")
@@ -147,6 +191,7 @@ def do_eval(name, limit=0, progress=True, split="test", dataset=None, tag="", sn
     from geofmap_learn.pretrained import portable_config
     from geofmap_learn.training import ShapeStore, load_checkpoint, load_model, open_dataset
 
+    _unpark(name)
     cfg = config_for(name)
     ckpt = Path(cfg.out_dir) / "checkpoint.pt"
     if snapshot:  # an intermediate step of the run (``snapshot_every``), results tagged _stepN
@@ -189,7 +234,7 @@ def do_eval(name, limit=0, progress=True, split="test", dataset=None, tag="", sn
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("command", choices=("list", "train", "eval", "all"))
+    p.add_argument("command", choices=("list", "train", "eval", "all", "park"))
     p.add_argument("rows", nargs="*")
     p.add_argument("--iterations", type=int)
     p.add_argument("--threads", type=int, default=0)
@@ -211,6 +256,8 @@ def main(argv=None):
 
         torch.set_num_threads(a.threads)
     for name in a.rows:
+        if a.command == "park":
+            do_park(name)
         if a.command in ("train", "all"):
             do_train(name, a.iterations, a.threads, not a.no_progress, a.warm_start)
         if a.command in ("eval", "all"):

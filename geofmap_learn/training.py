@@ -268,6 +268,27 @@ def _write_metrics(path: Path, rows: list) -> None:
     atomic_write(path, lambda fh: fh.write(buf.getvalue()), mode="w")
 
 
+#: Options a resumed run may change (its length, logging, threads).
+_RESUME_FREE = ("iterations", "checkpoint_every", "log_every", "threads", "snapshot_every")
+
+
+def _resume_conflicts(saved: dict, cfg: dict) -> list:
+    """The options in which ``cfg`` differs from a checkpoint's ``saved`` config, beyond what
+    a resumed run may change. A run may move: the output and cache folders are not compared,
+    and the dataset and ground-truth folders and a warm start's file only by their names
+    (``FAUST_r``), so a run copied to another machine or checkout resumes."""
+    out = []
+    for key, value in saved.items():
+        if key in _RESUME_FREE or key in ("out_dir", "cache_dir"):
+            continue
+        mine = cfg.get(key)
+        if key in ("root", "corres_dir", "warm_start") and value and mine:
+            value, mine = Path(str(value)).name, Path(str(mine)).name
+        if value != mine:
+            out.append(key)
+    return out
+
+
 def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True, store: ShapeStore | None = None,
           callback=None) -> dict:
     """Train a network; returns ``{"model", "config", "step", "metrics_path", "checkpoint"}``.
@@ -296,8 +317,7 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True, stor
             raise FileNotFoundError(f"--resume: no checkpoint at {ckpt_path}")
         state = load_checkpoint(ckpt_path)
         saved = TrainConfig.from_dict(dict(state["config"]))
-        free = ("iterations", "checkpoint_every", "log_every", "threads", "snapshot_every")
-        diff = [k for k in saved.to_dict() if k not in free and saved.to_dict()[k] != cfg.to_dict()[k]]
+        diff = _resume_conflicts(saved.to_dict(), cfg.to_dict())
         if diff:
             raise ValueError("--resume: the config differs from the checkpoint's in: " + ", ".join(
                 f"{k} ({saved.to_dict()[k]!r} vs {cfg.to_dict()[k]!r})" for k in diff))

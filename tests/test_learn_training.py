@@ -368,6 +368,31 @@ def test_resume_gives_the_uninterrupted_weights(reference_run, tmp_path):
     check_resumed_metrics(tmp_path, ref_metrics, 8)
 
 
+def test_a_moved_run_resumes(reference_run, tmp_path):
+    """A run folder copied elsewhere, with the dataset reached by another path to a folder
+    of the same name, resumes to the uninterrupted weights (paths are locations, not
+    options); a dataset folder of another name is a conflict."""
+    import shutil
+
+    ref_cfg, ref_weights, _, ref_metrics = reference_run
+    first = ref_cfg.replace(out_dir=str(tmp_path / "here"), iterations=4, checkpoint_every=2)
+    run(first)
+    shutil.copytree(tmp_path / "here", tmp_path / "there")
+    shutil.rmtree(tmp_path / "here")
+    data = Path(ref_cfg.root).parent
+    (tmp_path / "mirror").mkdir()
+    (tmp_path / "mirror" / data.name).symlink_to(data, target_is_directory=True)
+    moved = first.replace(out_dir=str(tmp_path / "there"), iterations=8,
+                          root=str(tmp_path / "mirror" / data.name / Path(ref_cfg.root).name),
+                          corres_dir=str(tmp_path / "mirror" / data.name / Path(ref_cfg.corres_dir).name))
+    res, _ = run(moved, resume=True)
+    assert same_weights(weights(res), ref_weights)
+    check_resumed_metrics(tmp_path / "there", ref_metrics, 8)
+    (tmp_path / "mirror" / "other").symlink_to(Path(ref_cfg.root), target_is_directory=True)
+    with pytest.raises(ValueError, match="root"):
+        train(moved.replace(root=str(tmp_path / "mirror" / "other"), iterations=9), resume=True, progress=False)
+
+
 def test_resume_after_a_crash_between_checkpoints(reference_run, tmp_path):
     ref_cfg, ref_weights, _, ref_metrics = reference_run
     cfg = ref_cfg.replace(out_dir=str(tmp_path), checkpoint_every=3)

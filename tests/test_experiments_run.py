@@ -1,0 +1,63 @@
+"""experiments/run.py: parking a run in git and resuming it in a fresh checkout."""
+
+import sys
+from pathlib import Path
+
+import pytest
+
+torch = pytest.importorskip("torch")
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "experiments"))
+
+import run as runpy_mod  # noqa: E402
+
+from geofmap_learn.config import TrainConfig  # noqa: E402
+from geofmap_learn.training import build_model, load_checkpoint, save_checkpoint  # noqa: E402
+
+
+@pytest.fixture
+def dirs(tmp_path, monkeypatch):
+    runs, parked = tmp_path / "runs", tmp_path / "checkpoints"
+    monkeypatch.setattr(runpy_mod, "RUNS", runs)
+    monkeypatch.setattr(runpy_mod, "PARKED", parked)
+    return runs, parked
+
+
+def _fake_run(runs, name, step):
+    cfg = TrainConfig(width=8, n_blocks=1, out_channels=8, iterations=10)
+    model = build_model(cfg)
+    opt = torch.optim.Adam(model.parameters(), lr=1e-3)
+    save_checkpoint(runs / name / "checkpoint.pt", model, opt, cfg, step, torch.Generator().manual_seed(0))
+    (runs / name / "metrics.csv").write_text("step,loss\n1,2.0\n")
+
+
+def test_park_then_unpark_in_a_fresh_checkout(dirs, capsys):
+    runs, parked = dirs
+    _fake_run(runs, "row_a", 7)
+    runpy_mod.do_park("row_a")
+    assert (parked / "row_a.pt").read_bytes() == (runs / "row_a" / "checkpoint.pt").read_bytes()
+    assert (parked / "row_a.metrics.csv").read_text() == "step,loss\n1,2.0\n"
+    assert "step 7" in capsys.readouterr().out
+    # a fresh checkout: no runs folder; the parked run comes back, optimiser state included
+    import shutil
+
+    shutil.rmtree(runs)
+    runpy_mod._unpark("row_a")
+    state = load_checkpoint(runs / "row_a" / "checkpoint.pt")
+    assert int(state["step"]) == 7 and state["optimizer"] is not None
+    assert (runs / "row_a" / "metrics.csv").read_text() == "step,loss\n1,2.0\n"
+
+
+def test_unpark_never_replaces_a_live_run(dirs):
+    runs, parked = dirs
+    _fake_run(runs, "row_b", 3)
+    runpy_mod.do_park("row_b")
+    _fake_run(runs, "row_b", 9)  # the run went on after parking
+    runpy_mod._unpark("row_b")
+    assert int(load_checkpoint(runs / "row_b" / "checkpoint.pt")["step"]) == 9
+
+
+def test_park_without_a_run_says_so(dirs):
+    with pytest.raises(SystemExit, match="row_c has no checkpoint"):
+        runpy_mod.do_park("row_c")
