@@ -437,8 +437,9 @@ class _SharedSoftPull(torch.autograd.Function):
         a = (g21 * a21).sum(1, keepdim=True) / rs[:, None]
         b = (g12 * a12).sum(1, keepdim=True) / cs[:, None]
         need_f = need_f1 or need_f2
-        left = torch.cat([u21, evecs2, -a, torch.ones_like(a)], 1)
-        right = torch.cat([evecs1, u12, torch.ones_like(b), -b], 1)
+        if need_f:  # dS = E o (left right^T), rank 2 k + 2
+            left = torch.cat([u21, evecs2, -a, torch.ones_like(a)], 1)
+            right = torch.cat([evecs1, u12, torch.ones_like(b), -b], 1)
         d_f2 = torch.empty_like(feat2) if need_f2 else None
         d_f1 = torch.zeros_like(feat1) if need_f1 else None
         d_p1 = torch.zeros_like(evecs1) if need_p1 else None
