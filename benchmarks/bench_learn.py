@@ -8,7 +8,8 @@ Run from the repository root (needs torch):
 
 Options: ``--repeat 5`` (timed iterations per row, after 2 untimed warm-up ones),
 ``--sizes 2000 5000 10000 50000`` (soft-map table), ``--skip-train`` / ``--skip-memory``,
-``--data DIR`` (the folder holding ``FAUST_r/``), ``--out FILE`` (also write the report).
+``--skip-dropout``, ``--data DIR`` (the folder holding ``FAUST_r/``), ``--out FILE`` (also
+write the report).
 Exits 0 with a message when FAUST_r is absent (the memory table still runs: it needs no data).
 
 Table 1, one training iteration = forward of both shapes + fmap layer (k=30, resolvent
@@ -109,6 +110,27 @@ print(json.dumps({"seconds": dt, "peak_mib": (peak - base) / 1024}))
 """
 
 
+def dropout_table(repeat=50):
+    """DiffusionNet's dropout mask (p = 0.5) on one 5000 x 128 activation: the bits of random
+    words (``models._fair_bits``, what ``_Dropout`` uses) against ``rand_like(x) >= 0.5``."""
+    import torch
+
+    from geofmap_learn.models import _fair_bits
+
+    x = torch.randn(5000, 128)
+    rows = []
+    for label, fn in (("rand_like(x) >= 0.5", lambda: torch.rand_like(x) >= 0.5),
+                      ("models._fair_bits (32 bits a draw)", lambda: _fair_bits(x.shape, x.device))):
+        fn()
+        times = []
+        for _ in range(repeat):
+            t = time.perf_counter()
+            fn()
+            times.append(time.perf_counter() - t)
+        rows.append([label, f"{1e3 * statistics.median(times):.2f}", f"{1e3 * min(times):.2f}", repeat])
+    return rows
+
+
 def memory_table(sizes, threads, budget_gib=20.0):
     labels = {"default": "geofmap_learn (shared exp., blocks)", "chunked": "geofmap_learn, dense=False (chunked)",
               "naive": "naive dense"}
@@ -138,6 +160,7 @@ def main(argv=None):
     p.add_argument("--sizes", type=int, nargs="+", default=[2000, 5000, 10000, 50000])
     p.add_argument("--skip-train", action="store_true")
     p.add_argument("--skip-memory", action="store_true")
+    p.add_argument("--skip-dropout", action="store_true")
     args = p.parse_args(argv)
     import torch
 
@@ -154,6 +177,9 @@ def main(argv=None):
             lines += ["## Training iteration (forward + backward + Adam), FAUST_r tr_reg_000 / tr_reg_001", "",
                       markdown_table(["config", "vertices", "median s", "min s", "iterations"], rows),
                       "", f"after: {loadavg()}", ""]
+    if not args.skip_dropout:
+        lines += ["## Dropout mask, p = 0.5, one 5000 x 128 activation (16 a DiffusionNet training step)", "",
+                  markdown_table(["mask", "median ms", "min ms", "repeats"], dropout_table()), ""]
     if not args.skip_memory:
         rows = memory_table(args.sizes, args.threads)
         lines += ["## Soft proper fmaps, both directions, forward + backward (128-d features, k=30)", "",
