@@ -39,8 +39,15 @@ __all__ = ["fast_eigenpairs"]
 _DENSE_MAX_N = 500
 #: Relative Lanczos tolerance on ``||(A - tau)^{-1} y - theta y|| / |theta|``.
 _TOL = 1e-10
-#: Target number of eigenpairs per slice.
-_SLICE_TARGET = 56
+#: Target number of eigenpairs per slice (``k / _SLICE_TARGET`` rounded is the number of
+#: slices).  Fewer, wider slices win on 5k-vertex meshes: every interior slice costs an
+#: ``L D L^T`` factorisation, which outweighs the larger Krylov basis
+#: (``benchmarks/tune_slices.py``, output in ``benchmarks/results/tune_slices.md``: at
+#: k = 128 one slice is 15-20 % faster than two, at k = 200 two are faster than four).
+_SLICE_TARGET = 100
+#: Memory bound of one slice's Krylov basis (bytes, about ``2.6 * width * n * 8``): very
+#: large meshes get narrower slices so the basis stays below it.
+_KRYLOV_BYTES = 256 * 2**20
 #: Block size of the block Lanczos runs (>= the largest expected multiplicity).
 _BLOCK = 8
 #: Smaller block for small windows (less start-up overhead).
@@ -361,7 +368,8 @@ def _solve_slices(A, k, seed):
     n = A.shape[0]
     rng = np.random.default_rng(seed)
     scale = _diag_scale(A)
-    nslices = max(1, int(round(k / _SLICE_TARGET)))
+    width_max = max(16, int(_KRYLOV_BYTES / (2.6 * 8 * n)))
+    nslices = max(1, int(round(k / _SLICE_TARGET)), int(np.ceil(k / width_max)))
     per = int(np.ceil(k / nslices))
     b = _BLOCK
     ncand = 4

@@ -209,12 +209,13 @@ def eigenpairs(L, M, k: int, *, seed: int = 0, solver: str = "auto"):
     Solvers:
 
     - ``'slicing'`` (the default for a diagonal ``M`` and ``k >= 64``): the symmetric standard form
-      ``M^{-1/2} L M^{-1/2}``, cut into slices of about 56 eigenpairs, each computed by a
-      block shift-invert Lanczos run (sparse Cholesky or symmetric LDL^T factor) and
-      verified by Sylvester's law of inertia, so that no eigenvalue is skipped
-      (``geofmap._eigsolve``). On 5k-vertex FAUST_r shapes, 1.9x (k = 128) and 2.7x
-      (k = 200) faster than scipy's shift-invert ``eigsh`` with one BLAS thread, 1.3-2.0x
-      with two (``benchmarks/bench_spectral.py``, ``docs/benchmarks.md``).
+      ``M^{-1/2} L M^{-1/2}``, cut into slices of about 100 eigenpairs (narrower when a
+      slice's Krylov basis would pass 256 MiB), each computed by a block shift-invert
+      Lanczos run (sparse Cholesky or symmetric LDL^T factor) and verified by Sylvester's
+      law of inertia, so that no eigenvalue is skipped (``geofmap._eigsolve``). On
+      5k-vertex FAUST_r shapes, 2.1-2.4x (k = 128) and 2.9x (k = 200) faster than scipy's
+      shift-invert ``eigsh`` with one BLAS thread, 1.6-2.3x with two
+      (``benchmarks/bench_spectral.py``, ``docs/benchmarks.md``).
     - ``'arpack'`` (the default otherwise): shift-invert ARPACK with a
       Cholesky factor of the shifted matrix as the inverse operator, on the standard form
       when ``M`` is diagonal.

@@ -329,8 +329,11 @@ def test_every_solver_matches_dense(bumpy2562, solver):
     _assert_same_subspaces(ev, vec, ref_vals, ref_vecs, M.toarray())
 
 
-def test_slicing_across_several_slices_and_clusters():
+def test_slicing_across_several_slices_and_clusters(monkeypatch):
+    import geofmap._eigsolve as fast
+
     # k = 120 on the sphere: two slices, eigenvalues with multiplicities 2l + 1 (up to 21)
+    monkeypatch.setattr(fast, "_SLICE_TARGET", 56)
     m = icosphere(4)
     L = cotan_laplacian(m.vertices, m.faces)
     M = mass_matrix(m.vertices, m.faces)
@@ -384,6 +387,30 @@ def test_slicing_with_narrow_slices_cut_at_clusters(monkeypatch):
     ref = sla.eigh(L.toarray(), M.toarray(), subset_by_index=[0, 63], eigvals_only=True)
     assert np.max(np.abs(ev - ref)) / ref.max() < 1e-8
     np.testing.assert_allclose(vec.T @ (M @ vec), np.eye(64), atol=1e-8)
+
+
+def test_slicing_narrows_slices_under_the_krylov_memory_bound(monkeypatch):
+    import geofmap._eigsolve as fast
+
+    m = icosphere(4)
+    L = cotan_laplacian(m.vertices, m.faces)
+    M = mass_matrix(m.vertices, m.faces)
+    n = m.n_vertices
+    # a bound that holds a basis of 30-wide slices only: k = 90 needs 3 slices, not 1
+    monkeypatch.setattr(fast, "_KRYLOV_BYTES", int(2.6 * 8 * n * 30))
+    widths = []
+    real_goal = fast._Goal
+
+    def spy(x_lo, lam_below, need, *args):
+        widths.append(need)
+        return real_goal(x_lo, lam_below, need, *args)
+
+    monkeypatch.setattr(fast, "_Goal", spy)
+    ev, vec = fast.fast_eigenpairs(L, M, 90)
+    assert len(widths) >= 3 and max(widths) <= 30
+    ref = sla.eigh(L.toarray(), M.toarray(), subset_by_index=[0, 89], eigvals_only=True)
+    assert np.max(np.abs(ev - ref)) / ref.max() < 1e-8
+    np.testing.assert_allclose(vec.T @ (M @ vec), np.eye(90), atol=1e-8)
 
 
 def test_slicing_recovers_multiplicities_above_the_block_size():
