@@ -14,9 +14,13 @@ Protocol, per pair (shape 1 = first name of the line, shape 2 = second):
 
 - one ``laplacian_basis(mesh, 100)`` per shape, computed once and shared by every method
   (not timed);
-- ``C0``: the ``fmap_12_init`` of ``geofmap.pipeline.match(mesh1, mesh2, k=20, k_final=20)`` (WKS fit,
-  not timed); the script checks that ``match``'s own 20-function bases equal the leading
-  20 columns of the 100-function ones, so ``C0`` is valid in them;
+- ``C0``: the leading 20 x 20 block of the ``fmap_12_init`` of
+  ``geofmap.pipeline.match(mesh1, mesh2, k=30, k_final=30)`` (the default WKS fit, not
+  timed); the script checks that ``match``'s own 30-function bases equal the leading 30
+  columns of the 100-function ones, so ``C0`` is valid in them. (A WKS fit at k = 20
+  itself, this script's start before, flips left and right on three of the five pairs
+  with the current fit defaults, and ZoomOut keeps such a flip: both libraries then
+  end near 16 instead of below 2, which says nothing about ZoomOut);
 - timed on those arrays: pyFM ``zoomout_refine(C0, Phi1, Phi2, nit=80, step=1, A2=M2)`` then
   ``FM_to_p2p`` (its default, pullback conversion); geofmap ``zoomout(C0, b1, b2,
   k_final=100)`` then ``fmap_to_p2p`` with ``method='pullback'`` and ``'adjoint'`` (the
@@ -74,7 +78,7 @@ def main(argv=None):
     from geofmap.evaluation import geodesic_errors
     from geofmap.mesh import farthest_point_sampling
 
-    K, K0, NIT, K_FULL = 100, 20, 80, 80
+    K, K0, K_FIT, NIT, K_FULL = 100, 20, 30, 80, 80
     pairs, how = cm.select_pairs(faust, args.pairs)
     samples = sorted(set(args.samples))
 
@@ -92,7 +96,7 @@ def main(argv=None):
     for s in samples:
         rows += [("pyfm_s", s), ("geo_s", s), ("geo_c2f", s)]
     label = {
-        "init": "start: WKS fmap 20x20 + adjoint p2p (not timed)",
+        "init": "start: 20x20 block of the WKS fmap (k=30 fit) + adjoint p2p (not timed)",
         "pyfm": "pyFM zoomout_refine + FM_to_p2p (pullback)",
         "geo_pb": "geofmap zoomout + fmap_to_p2p pullback",
         "geo_adj": "geofmap zoomout + fmap_to_p2p adjoint",
@@ -113,11 +117,11 @@ def main(argv=None):
     for ip, (n1, n2) in enumerate(pairs):
         m1, b1, v1 = shape(n1)
         m2, b2, v2 = shape(n2)
-        mb1, mb2, res = pipeline.match(m1, m2, k=K0, k_final=K0)
+        mb1, mb2, res = pipeline.match(m1, m2, k=K_FIT, k_final=K_FIT)
         basis_check = max(basis_check,
-                          float(np.abs(mb1.evecs[:, :K0] - b1.evecs[:, :K0]).max()),
-                          float(np.abs(mb2.evecs[:, :K0] - b2.evecs[:, :K0]).max()))
-        C0 = np.array(res.fmap_12_init)
+                          float(np.abs(mb1.evecs[:, :K_FIT] - b1.evecs[:, :K_FIT]).max()),
+                          float(np.abs(mb2.evecs[:, :K_FIT] - b2.evecs[:, :K_FIT]).max()))
+        C0 = np.array(res.fmap_12_init)[:K0, :K0]
         e1, e2, mass2 = b1.evecs, b2.evecs, b2.mass
         fm, p2p, t = {}, {}, {}
         p2p[("init", None)] = conversion.fmap_to_p2p(C0, b1.truncate(K0), b2.truncate(K0), method="adjoint")
@@ -216,7 +220,7 @@ def main(argv=None):
         ag = f"{100 * min(agree[key]):.2f}" if agree[key] else "-"
         if name in ("pyfm", "pyfm_s"):
             fd, ag = "(reference)", "(reference)"
-        table.append([label[name], "all" if s is None else s, *cells, f"{np.mean(errs[key]):.2f}", fd, ag])
+        table.append([label[name], "all" if s is None else s, *cells, f"{np.mean(errs[key]):.3f}", fd, ag])
 
     lines = [
         "## ZoomOut 20 -> 100 (step 1, 80 iterations), FAUST_r",
@@ -226,7 +230,7 @@ def main(argv=None):
         f"- {cm.versions('numpy', 'scipy', 'pyFM', 'sklearn', 'geofmap')}",
         f"- pairs ({how}): " + ", ".join(f"{a}->{b}" for a, b in pairs),
         f"- bases: geofmap.spectral.laplacian_basis(mesh, {K}), shared by all methods; match()'s own "
-        f"{K0}-function bases differ from their leading {K0} columns by at most {basis_check:.1e}",
+        f"{K_FIT}-function bases differ from their leading {K_FIT} columns by at most {basis_check:.1e}",
         "- times are wall-clock; CPU s = process CPU time (all threads); time / pyFM full = ratio of the "
         "summed times over the pairs; median ratio = median over pairs of the per-pair ratio (more robust "
         "on a shared, noisy machine); sampled rows include the farthest-point sampling of both shapes; "

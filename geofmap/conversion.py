@@ -446,9 +446,9 @@ def zoomout(fmap_12, basis1: SpectralBasis, basis2: SpectralBasis, *, k_final: i
     k_full : int, optional
         With samples: the iterations that reach a basis size above ``k_full`` use every
         vertex again (coarse-to-fine: cheap sampled iterations, then exact ones). On five
-        FAUST_r pairs, 1000 samples and ``k_full=80`` took a fifth of pyFM's full-resolution
-        time with a mean error of 1.72 against 1.64 (``benchmarks/bench_zoomout.py``,
-        ``docs/benchmarks.md``). ``None``: sampled all the way.
+        FAUST_r pairs (ZoomOut 20 -> 100), 1000 samples and ``k_full=80`` took 0.27 of
+        pyFM's full-resolution time at the same mean error, 1.54
+        (``benchmarks/bench_zoomout.py``, ``docs/benchmarks.md``). ``None``: sampled all the way.
     progress : bool, default=False
         Show a tqdm progress bar.
 
