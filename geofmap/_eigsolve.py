@@ -462,7 +462,9 @@ def _residuals(A, lam, Y):
 def _refine(A, Y, scale: float):
     """One step of inverse subspace iteration (``(A + s I)^{-1}``, ``s`` just above 0) on
     the rows of ``Y``, then Rayleigh-Ritz: the ascending eigenvalues and (k, n) orthonormal
-    rows of the refined subspace."""
+    rows of the refined subspace. It factorises ``A`` again rather than keeping the bottom
+    slice's factor alive through every slice: the step is rare (meshes with sliver
+    triangles, see `fast_eigenpairs`), the factor's memory is not."""
     fac = _Factor(A, -1e-5 * scale, spd=True)
     Q, _ = np.linalg.qr(fac.solve(Y).T)
     H = Q.T @ (A @ Q)
