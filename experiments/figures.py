@@ -1,6 +1,6 @@
 """Figures of docs/results.md from the experiments' results and checkpoints.
 
-    python experiments/figures.py curves   [--rows A B ...]   # FM vs NN error curves
+    python experiments/figures.py curves   [--rows A B ...] [--out NAME.png] [--title T]   # FM vs NN error curves
     python experiments/figures.py features [--rows A B ...]   # one learned feature on 4 shapes (Fig. S3 idea)
 
 Curves are read from ``experiments/results/ROW.json`` (``curves``); feature pictures
@@ -25,7 +25,7 @@ DEFAULT_CURVES = ["faust_unsup_dfn_vanilla", "faust_unsup_dfn_feature", "faust_u
 DEFAULT_FEATURES = ["faust_unsup_dgcnn_vanilla", "faust_unsup_dgcnn_ours"]
 
 
-def curves(rows):
+def curves(rows, out_name="curves_fm_nn.png", title="FAUST_r test: FM vs NN"):
     from geofmap import viz
 
     data = {}
@@ -40,12 +40,16 @@ def curves(rows):
             print(f"skip {name}: no curves in {path}")
             continue
         label = ROWS[name][0]
+        if f"{label} FM" in data:  # two rows of one paper row (e.g. unsupervised and supervised)
+            label = name
         data[f"{label} FM"] = (c["thresholds"], c["fm"])
         data[f"{label} NN"] = (c["thresholds"], c["nn"])
     if not data:
         raise SystemExit("no results with curves yet")
-    out = IMG / "curves_fm_nn.png"
-    viz.plot_error_curves(data, out, title="FAUST_r test: FM vs NN")
+    if Path(out_name).name != out_name or not out_name.endswith(".png"):
+        raise SystemExit(f"--out takes a file name ending in .png (written to {IMG}), got {out_name!r}")
+    out = IMG / out_name
+    viz.plot_error_curves(data, out, title=title)
     print(f"wrote {out}")
 
 
@@ -77,9 +81,11 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("what", choices=("curves", "features"))
     p.add_argument("--rows", nargs="+")
+    p.add_argument("--out", default="curves_fm_nn.png", help="curves: the file name under docs/img")
+    p.add_argument("--title", default="FAUST_r test: FM vs NN", help="curves: the plot title")
     a = p.parse_args(argv)
     if a.what == "curves":
-        curves(a.rows or DEFAULT_CURVES)
+        curves(a.rows or DEFAULT_CURVES, a.out, a.title)
     else:
         features(a.rows or DEFAULT_FEATURES)
 

@@ -61,3 +61,30 @@ def test_unpark_never_replaces_a_live_run(dirs):
 def test_park_without_a_run_says_so(dirs):
     with pytest.raises(SystemExit, match="row_c has no checkpoint"):
         runpy_mod.do_park("row_c")
+
+
+def test_figures_curves_labels_writes_and_rejects_a_path(tmp_path, monkeypatch):
+    pytest.importorskip("matplotlib")
+    import json
+
+    import figures
+
+    results, img = tmp_path / "results", tmp_path / "img"
+    results.mkdir()
+    img.mkdir()
+    monkeypatch.setattr(figures, "RESULTS", results)
+    monkeypatch.setattr(figures, "IMG", img)
+    curve = {"thresholds": [0.0, 0.1, 0.2], "fm": [0.1, 0.8, 1.0], "nn": [0.0, 0.5, 0.9]}
+    for name in ("faust_unsup_dfn_vanilla", "faust_sup_dfn_vanilla"):  # the same paper row name
+        (results / f"{name}.json").write_text(json.dumps({"curves": curve}))
+    seen = {}
+    monkeypatch.setattr("geofmap.viz.plot_error_curves", lambda data, out, title: seen.update(
+        labels=sorted(data), out=out, title=title))
+    figures.curves(["faust_unsup_dfn_vanilla", "faust_sup_dfn_vanilla"], "sup.png", "T")
+    assert seen["out"] == img / "sup.png" and seen["title"] == "T"
+    assert seen["labels"] == ["DiffusionNet FM", "DiffusionNet NN", "faust_sup_dfn_vanilla FM",
+                              "faust_sup_dfn_vanilla NN"]
+    with pytest.raises(SystemExit, match="--out takes a file name"):
+        figures.curves(["faust_sup_dfn_vanilla"], "../elsewhere.png", "T")
+    with pytest.raises(SystemExit, match="no results with curves"):
+        figures.curves(["faust_sup_dfn_feature"], "x.png", "T")
