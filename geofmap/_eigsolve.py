@@ -43,7 +43,8 @@ _TOL = 1e-10
 #: slices).  Fewer, wider slices win on 5k-vertex meshes: every interior slice costs an
 #: ``L D L^T`` factorisation, which outweighs the larger Krylov basis
 #: (``benchmarks/tune_slices.py``, output in ``benchmarks/results/tune_slices.md``: at
-#: k = 128 one slice is 15-20 % faster than two, at k = 200 two are faster than four).
+#: k = 128 one slice is 11-15 % faster than two single-threaded, at k = 200 two are faster
+#: than four).
 _SLICE_TARGET = 100
 #: Memory bound of one slice's Krylov basis (bytes, about ``2.6 * width * n * 8``): very
 #: large meshes get narrower slices so the basis stays below it.
