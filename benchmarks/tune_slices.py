@@ -68,7 +68,7 @@ def main(argv=None):
                             err = float(np.abs(np.sort(lam) - lam_ref).max() / abs(lam_ref).max())
                             mark = " (default)" if target == default_target else ""
                             rows.append([setting, f"{name} (n={n})", k, f"{target}{mark}",
-                                         max(1, int(round(k / target))), f"{t_ref:.3f}", f"{t:.3f}",
+                                         _eigsolve._n_slices(n, k), f"{t_ref:.3f}", f"{t:.3f}",
                                          f"{t / t_ref:.2f}", f"{err:.1e}"])
                         print(f"# threads={setting} {name} k={k} done", file=sys.stderr, flush=True)
     finally:

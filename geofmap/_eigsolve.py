@@ -365,12 +365,19 @@ def _diag_scale(A) -> float:
     return float(np.median(np.abs(A.diagonal())))
 
 
+def _n_slices(n: int, k: int) -> int:
+    """How many slices ``k`` eigenpairs of an ``n``-vertex operator are split into:
+    ``k / _SLICE_TARGET`` rounded, more if one slice's Krylov basis (about 2.6 vectors
+    per wanted pair, float64) would exceed ``_KRYLOV_BYTES``."""
+    width_max = max(16, int(_KRYLOV_BYTES / (2.6 * 8 * n)))
+    return max(1, int(round(k / _SLICE_TARGET)), int(np.ceil(k / width_max)))
+
+
 def _solve_slices(A, k, seed):
     n = A.shape[0]
     rng = np.random.default_rng(seed)
     scale = _diag_scale(A)
-    width_max = max(16, int(_KRYLOV_BYTES / (2.6 * 8 * n)))
-    nslices = max(1, int(round(k / _SLICE_TARGET)), int(np.ceil(k / width_max)))
+    nslices = _n_slices(n, k)
     per = int(np.ceil(k / nslices))
     b = _BLOCK
     ncand = 4

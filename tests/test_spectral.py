@@ -413,6 +413,21 @@ def test_slicing_narrows_slices_under_the_krylov_memory_bound(monkeypatch):
     np.testing.assert_allclose(vec.T @ (M @ vec), np.eye(90), atol=1e-8)
 
 
+def test_slice_count_follows_the_target_and_the_krylov_bound(monkeypatch):
+    import geofmap._eigsolve as fast
+
+    monkeypatch.setattr(fast, "_SLICE_TARGET", 100)
+    monkeypatch.setattr(fast, "_KRYLOV_BYTES", 256 * 2**20)
+    assert fast._n_slices(5000, 30) == 1
+    assert fast._n_slices(5000, 128) == 1
+    assert fast._n_slices(5000, 200) == 2
+    assert fast._n_slices(5000, 260) == 3
+    # 500k vertices: 256 MiB holds a basis for 25 pairs (2.6 vectors each), so 128 -> 6 slices
+    assert fast._n_slices(500_000, 128) == 6
+    # 2M vertices: the bound allows only 6 pairs, slices never go below 16: 128 / 16 = 8
+    assert fast._n_slices(2_000_000, 128) == 8
+
+
 def test_slicing_recovers_multiplicities_above_the_block_size():
     import geofmap._eigsolve as fast
 
