@@ -28,6 +28,7 @@ TABLES = [
      ["faust_sup_dfn_vanilla", "faust_sup_dfn_feature", "faust_sup_dgcnn_vanilla", "faust_sup_dgcnn_ours"]),
     ("Table 3: SMAL_r (train shapes_train, test shapes_test, unordered pairs)",
      ["smal_sup_dfn_vanilla", "smal_sup_dfn_feature", "smal_unsup_dfn_vanilla", "smal_unsup_dfn_feature",
+      "smal_unsup_dfn_wks_vanilla", "smal_unsup_dfn_wks_feature",
       "smal_sup_dgcnn_vanilla", "smal_sup_dgcnn_ours", "smal_unsup_dgcnn_vanilla", "smal_unsup_dgcnn_ours"]),
     ("Ablation: DGCNN, FAUST_r unsupervised",
      ["faust_unsup_dgcnn_vanilla", "abl_dgcnn_adjoint", "abl_dgcnn_feature", "abl_dgcnn_smooth",

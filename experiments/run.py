@@ -76,6 +76,11 @@ ROWS = {
     "smal_sup_dfn_feature": ("DiffusionNet - Ours", {**_SMAL, **_DFN, **_FEAT, "loss": "supervised"}, 3000, (5.7, 7.8)),
     "smal_unsup_dfn_vanilla": ("DiffusionNet", {**_SMAL, **_DFN, **_VANILLA, "loss": "unsupervised"}, 3000, (8.0, 16.6)),
     "smal_unsup_dfn_feature": ("DiffusionNet - Ours", {**_SMAL, **_DFN, **_FEAT, "loss": "unsupervised"}, 3000, (6.4, 10.1)),
+    # the unsupervised rows with intrinsic WKS input, as on FAUST_r (the xyz rows above fail)
+    "smal_unsup_dfn_wks_vanilla": ("DiffusionNet (WKS)", {**_SMAL, **_DFN, "input": "wks", **_VANILLA,
+                                                          "loss": "unsupervised"}, 3000, (8.0, 16.6)),
+    "smal_unsup_dfn_wks_feature": ("DiffusionNet (WKS) - Ours", {**_SMAL, **_DFN, "input": "wks", **_FEAT,
+                                                                 "loss": "unsupervised"}, 3000, (6.4, 10.1)),
     "smal_sup_dgcnn_vanilla": ("DGCNN", {**_SMAL, **_DGCNN, **_VANILLA, "loss": "supervised"}, 3000, (8.3, 18.4)),
     "smal_sup_dgcnn_ours": ("DGCNN - Ours", {**_SMAL, **_DGCNN, **_OURS_DGCNN, "loss": "supervised"}, 3000, (5.0, 4.8)),
     "smal_unsup_dgcnn_vanilla": ("DGCNN", {**_SMAL, **_DGCNN, **_VANILLA, "loss": "unsupervised"}, 3000, (10.9, 19.1)),
