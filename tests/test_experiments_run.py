@@ -88,3 +88,14 @@ def test_figures_curves_labels_writes_and_rejects_a_path(tmp_path, monkeypatch):
         figures.curves(["faust_sup_dfn_vanilla"], "../elsewhere.png", "T")
     with pytest.raises(SystemExit, match="no results with curves"):
         figures.curves(["faust_sup_dfn_feature"], "x.png", "T")
+
+
+def test_every_row_has_a_valid_config_and_a_place_in_the_results_tables():
+    import report
+
+    tabled = {name for _, names in report.TABLES for name in names}
+    assert set(runpy_mod.ROWS) <= tabled, sorted(set(runpy_mod.ROWS) - tabled)
+    assert tabled <= set(runpy_mod.ROWS), sorted(tabled - set(runpy_mod.ROWS))
+    for name in runpy_mod.ROWS:
+        cfg = runpy_mod.config_for(name)
+        assert cfg.iterations == runpy_mod.ROWS[name][2]
