@@ -30,7 +30,7 @@ class TrainConfig:
         Training split (``train``; ``all`` for every shape).
     corres_dir : str
         ``.vts`` folder for ``dataset = "folder"``.
-    extractor : {'diffusionnet', 'dgcnn'}
+    extractor : {'diffusionnet', 'dgcnn', 'deltaconv'}
     input : {'xyz', 'hks', 'wks'}
     smooth : bool
         The as-smooth-as-possible wrapper (sec. 4.2); ``n_eig`` eigenfunctions.
@@ -132,7 +132,7 @@ class TrainConfig:
             elif type(val).__name__ == "bool_":
                 object.__setattr__(self, f.name, bool(val))
         choices = {
-            "dataset": _DATASETS, "extractor": ("diffusionnet", "dgcnn"), "input": ("xyz", "hks", "wks"),
+            "dataset": _DATASETS, "extractor": ("diffusionnet", "dgcnn", "deltaconv"), "input": ("xyz", "hks", "wks"),
             "properness": ("none", "adjoint", "feature"), "loss": ("supervised", "unsupervised"),
             "rotate": ("so3", "y", "none"), "laplacian": ("cotan", "robust"), "similarity": ("dot", "euclidean"),
         }

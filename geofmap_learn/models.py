@@ -4,6 +4,8 @@
   diffusion per channel, spatial gradient features, per-vertex MLPs, residual blocks.
 - :class:`DGCNN` (Wang et al., ToG 2019): EdgeConv on a dynamic k-NN graph, the
   part-segmentation configuration, for point clouds.
+- :class:`DeltaConv` (Wiersma et al., SIGGRAPH 2022): scalar and tangent-vector streams
+  connected by grad, div, curl and the Hodge Laplacian, for point clouds and meshes.
 - :class:`Smoothed`: the as-smooth-as-possible modification of Attaiki & Ovsjanikov
   (CVPR 2023, sec. 4.2) for any layered extractor: after every layer but the last,
   ``f' = Phi_j exp(-t Lambda_j) Phi_j^+ f`` with ``j = 128`` and a learnable ``t > 0``.
@@ -22,6 +24,7 @@ public DiffusionNet, which breaks on torch >= 1.13).
 from __future__ import annotations
 
 import math
+import weakref
 
 import numpy as np
 import torch
@@ -30,7 +33,8 @@ from torch import nn
 from geofmap_learn._checks import check_choice, check_positive
 from geofmap_learn.operators import Operators, core_basis
 
-__all__ = ["DiffusionNet", "DGCNN", "Smoothed", "input_features", "INPUTS", "build_extractor", "EXTRACTORS"]
+__all__ = ["DiffusionNet", "DGCNN", "DeltaConv", "Smoothed", "tangent_grad", "tangent_div", "tangent_curl",
+           "hodge_laplacian", "rotate_j", "input_features", "INPUTS", "build_extractor", "EXTRACTORS"]
 
 INPUTS = ("xyz", "hks", "wks")
 
@@ -226,17 +230,61 @@ def _check_input(x, ops, in_channels):
                          f"model's in_channels, got {tuple(x.shape)}")
 
 
-def knn_graph(x, k: int, chunk: int = 2048):
-    """Indices ``(n, k)`` of the ``k`` nearest rows of ``x`` (itself included), by chunks."""
+def knn_graph(x, k: int, chunk: int = 1024):
+    """Indices ``(n, k)`` of the ``k`` nearest rows of ``x`` (itself included), by chunks.
+
+    Row ``i`` ranks ``|x_j|^2 - 2 x_i . x_j``: the squared distance less ``|x_i|^2``, which
+    does not change the order within the row (one fused ``addmm`` per chunk).
+    """
     n = x.shape[0]
     k = min(k, n)
-    sq = (x * x).sum(-1)
-    out = []
     with torch.no_grad():
+        sq = (x * x).sum(-1)[None, :]
+        out = []
         for a in range(0, n, chunk):
-            d = sq[a:a + chunk, None] - 2 * x[a:a + chunk] @ x.T + sq[None, :]
+            d = torch.addmm(sq, x[a:a + chunk], x.T, alpha=-2.0)
             out.append(d.topk(k, dim=-1, largest=False).indices)
     return torch.cat(out)
+
+
+_FIXED_GRAPHS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
+def _fixed_knn(ops: Operators, k: int):
+    """:func:`knn_graph` of ``ops.vertices``, computed once per ``ops`` object and ``k``."""
+    graphs = _FIXED_GRAPHS.setdefault(ops, {})
+    if k not in graphs:
+        graphs[k] = knn_graph(ops.vertices, k)
+    return graphs[k]
+
+
+class _NeighborMax(torch.autograd.Function):
+    """``max_j y[idx[i, j]]`` per channel, ``(n, c)``, by chunks of rows; the backward sends
+    each output's gradient to the one row its maximum came from (deterministic ``index_add_``),
+    without the ``(n, k, c)`` masks of ``amax``'s backward."""
+
+    @staticmethod
+    def forward(ctx, y, idx, chunk=1024):
+        n, c = y.shape
+        vals, src = [], []
+        for a in range(0, idx.shape[0], chunk):
+            nb = idx[a:a + chunk]
+            v, arg = y.index_select(0, nb.reshape(-1)).reshape(*nb.shape, c).max(dim=1)
+            vals.append(v)
+            src.append(nb.gather(1, arg))
+        src = torch.cat(src)
+        ctx.save_for_backward(src)
+        ctx.n = n
+        return torch.cat(vals)
+
+    @staticmethod
+    def backward(ctx, grad):
+        (src,) = ctx.saved_tensors
+        c = grad.shape[1]
+        flat = (src * c + torch.arange(c, device=src.device)).reshape(-1)
+        out = grad.new_zeros(ctx.n * c)
+        out.index_add_(0, flat, grad.reshape(-1))
+        return out.reshape(ctx.n, c), None, None
 
 
 class _GatherRows(torch.autograd.Function):
@@ -343,6 +391,209 @@ class DGCNN(nn.Module):
         return self.last(h)
 
 
+# --- vector calculus on tangent vector fields (DeltaConv) -------------------------------
+#
+# A tangent vector field with c channels is a pair ``(vx, vy)`` of ``(n, c)`` tensors: its
+# coordinates in the per-vertex tangent frames of ``ops.grad_x`` / ``ops.grad_y``.
+
+
+def _require_gradients(ops: Operators, who: str):
+    if not ops.has_gradients:
+        raise ValueError(f"{who} needs `ops` with gradient operators (compute_operators(..., gradients=True))")
+
+
+def tangent_grad(x, ops: Operators):
+    """Gradient of scalar fields ``x`` ``(n, c)``: the tangent field ``(G_x x, G_y x)``."""
+    _require_gradients(ops, "tangent_grad")
+    return torch.sparse.mm(ops.grad_x, x), torch.sparse.mm(ops.grad_y, x)
+
+
+def tangent_div(v, ops: Operators):
+    """Divergence ``-M^-1 G^T M v`` of a tangent field ``v = (vx, vy)``: ``(n, c)``.
+
+    The negative adjoint of :func:`tangent_grad` for the mass inner products, so that
+    ``-div grad = M^-1 G^T M G`` is positive semi-definite and ``<grad f, v>_M = -<f, div v>_M``
+    holds exactly. Independent of the choice of tangent frames.
+    """
+    _require_gradients(ops, "tangent_div")
+    vx, vy = v
+    m = ops.mass[:, None]
+    return -(torch.sparse.mm(ops.grad_x.t(), m * vx) + torch.sparse.mm(ops.grad_y.t(), m * vy)) / m
+
+
+def rotate_j(v):
+    """``J v``: every tangent vector turned by +90 degrees in its tangent plane."""
+    vx, vy = v
+    return -vy, vx
+
+
+def tangent_curl(v, ops: Operators):
+    """Curl ``-div(J v)`` of a tangent field: ``(n, c)`` (zero on gradients in the smooth setting)."""
+    return -tangent_div(rotate_j(v), ops)
+
+
+def hodge_laplacian(v, ops: Operators):
+    """Hodge Laplacian ``-(grad div v + J grad curl v)`` of a tangent field.
+
+    On gradients it commutes with the scalar Laplacian ``Delta = -div grad`` in the smooth
+    setting: ``hodge_laplacian(grad f) = grad(Delta f)``.
+    """
+    gx, gy = tangent_grad(tangent_div(v, ops), ops)
+    cx, cy = rotate_j(tangent_grad(tangent_curl(v, ops), ops))
+    return -(gx + cx), -(gy + cy)
+
+
+def _vector_norm(v, eps: float = 1e-12):
+    vx, vy = v
+    return torch.sqrt(vx * vx + vy * vy + eps)
+
+
+class _VectorLinear(nn.Module):
+    """Channel mixing of tangent fields with one real weight per channel pair, shared by
+    both coordinates (so it commutes with any rotation of the frames); no bias."""
+
+    def __init__(self, c_in, c_out):
+        super().__init__()
+        self.lin = nn.Linear(c_in, c_out, bias=False)
+
+    def forward(self, v):
+        return self.lin(v[0]), self.lin(v[1])
+
+
+class _VectorMLP(nn.Module):
+    """Vector linear layers, each followed by a norm nonlinearity: the norm of every vector
+    goes through BatchNorm and ReLU and the vector is rescaled to it (direction kept)."""
+
+    def __init__(self, sizes):
+        super().__init__()
+        self.lins = nn.ModuleList(_VectorLinear(a, b) for a, b in zip(sizes[:-1], sizes[1:]))
+        self.bns = nn.ModuleList(nn.BatchNorm1d(b) for b in sizes[1:])
+
+    def forward(self, v):
+        for lin, bn in zip(self.lins, self.bns):
+            v = lin(v)
+            norm = _vector_norm(v)
+            scale = torch.relu(bn(norm)) / norm
+            v = (v[0] * scale, v[1] * scale)
+        return v
+
+
+class _DeltaConvLayer(nn.Module):
+    """One DeltaConv layer: a scalar and a vector stream connected by grad, div, curl and
+    the Hodge Laplacian."""
+
+    def __init__(self, c_in, c_out, vector_in, vector_out: bool):
+        super().__init__()
+        self.scalar = _PointMLP(c_in + 3 * vector_in, c_out)
+        self.scalar_max = _PointMLP(c_out, c_out)
+        # the last layer's vector output would feed nothing: it has no vector stream
+        self.vector = _VectorMLP([2 * vector_in + 2 * c_in, c_out, c_out]) if vector_out else None
+
+    def forward(self, x, v, ops, idx):
+        div, curl, norm = tangent_div(v, ops), tangent_curl(v, ops), _vector_norm(v)
+        s = self.scalar(torch.cat([x, div, curl, norm], dim=-1))
+        y = self.scalar_max(s)
+        s = s + _NeighborMax.apply(y, idx) - y  # max_j y_j - y_i over the k-NN
+        if self.vector is None:
+            return s, None
+        gx, gy = tangent_grad(x, ops)
+        hx, hy = hodge_laplacian(v, ops)
+        jx, jy = rotate_j((gx, gy))
+        vx = torch.cat([v[0], hx, gx, jx], dim=-1)
+        vy = torch.cat([v[1], hy, gy, jy], dim=-1)
+        return s, self.vector((vx, vy))
+
+
+class DeltaConv(nn.Module):
+    """DeltaConv (Wiersma, Nasikun, Eisemann & Hildebrandt, SIGGRAPH 2022), its segmentation
+    configuration, ``out_channels`` features.
+
+    Every layer carries scalar features ``x`` and tangent vector features ``v`` (coordinates
+    in the per-vertex frames of ``ops.grad_x`` / ``ops.grad_y``; the first ``v`` is the
+    gradient of the input). The scalar stream is a point-wise MLP of
+    ``[x, div v, curl v, |v|]`` followed by a maximum aggregation over the k nearest
+    neighbours in 3-D (``s_i + max_j y_j - y_i`` with ``y`` a point-wise MLP of ``s``, the
+    MLP applied before the gather); the vector stream is a vector MLP of
+    ``[v, Hodge-Laplacian v, grad x, J grad x]`` (channel mixing shared by both
+    coordinates, a nonlinearity on the norms; the last layer has none, its vectors would
+    feed nothing). The scalar outputs of the layers are
+    concatenated, a global feature is max-pooled from them, and a per-point head
+    256 -> 256 -> 128 -> ``out_channels`` with dropout reads both, as in the authors'
+    segmentation network. Written from the paper's description; not a port of their code.
+
+    Its scalar outputs do not depend on the choice of tangent frames (tested), and the
+    operators come from the shape's gradients (the mesh 1-ring, or the k-NN least squares
+    of a point cloud, :func:`~geofmap_learn.operators.tangent_gradients`) and mass.
+
+    Parameters
+    ----------
+    in_channels : int, default=3
+    out_channels : int, default=128
+    channels : tuple of int, default=(64, 128, 256)
+        Widths of the DeltaConv layers.
+    k : int, default=20
+        Neighbours of the scalar stream's maximum aggregation (a fixed graph on ``ops.vertices``).
+    emb_dims : int, default=1024
+    dropout : float, default=0.5
+
+    Notes
+    -----
+    Layered: ``n_hooks = len(channels) + 3``: the scalar output of every DeltaConv layer and
+    the three hidden head layers (the vector stream is not smoothed by :class:`Smoothed`).
+    """
+
+    def __init__(self, in_channels: int = 3, out_channels: int = 128, *, channels=(64, 128, 256), k: int = 20,
+                 emb_dims: int = 1024, dropout: float = 0.5):
+        super().__init__()
+        for name, val in (("in_channels", in_channels), ("out_channels", out_channels), ("k", k),
+                          ("emb_dims", emb_dims)):
+            check_positive(val, name, integer=True)
+        channels = tuple(channels)
+        if not channels:
+            raise ValueError("`channels` must list at least one layer width")
+        for c in channels:
+            check_positive(c, "channels", integer=True)
+        self.in_channels, self.out_channels, self.k = in_channels, out_channels, k
+        layers, c_in, v_in = [], in_channels, in_channels
+        for i, c in enumerate(channels):
+            layers.append(_DeltaConvLayer(c_in, c, v_in, vector_out=i + 1 < len(channels)))
+            c_in = v_in = c
+        self.layers = nn.ModuleList(layers)
+        local = sum(channels)
+        self.glob = _PointMLP(local, emb_dims)
+        self.head = nn.ModuleList([_PointMLP(emb_dims + local, 256), _PointMLP(256, 256), _PointMLP(256, 128)])
+        self.drop = _Dropout(dropout)
+        self.last = nn.Linear(128, out_channels)
+
+    @property
+    def n_hooks(self) -> int:
+        """Number of inner layers a hook sees."""
+        return len(self.layers) + 3
+
+    def forward(self, x, ops: Operators, *, hook=None):
+        _check_input(x, ops, self.in_channels)
+        _require_gradients(ops, "DeltaConv")
+        hook = hook or (lambda i, h, o: h)
+        idx = _fixed_knn(ops, self.k)
+        v = tangent_grad(x, ops)
+        feats = []
+        h = x
+        for i, layer in enumerate(self.layers):
+            h, v = layer(h, v, ops, idx)
+            h = hook(i, h, ops)
+            feats.append(h)
+        local = torch.cat(feats, dim=-1)
+        g = self.glob(local).amax(dim=0, keepdim=True).expand(local.shape[0], -1)
+        h = torch.cat([g, local], dim=-1)
+        n_layers = len(self.layers)
+        for i, layer in enumerate(self.head):
+            h = layer(h)
+            if i < 2:
+                h = self.drop(h)
+            h = hook(n_layers + i, h, ops)
+        return self.last(h)
+
+
 class Smoothed(nn.Module):
     """As-smooth-as-possible wrapper (Attaiki & Ovsjanikov 2023, sec. 4.2) of a layered extractor.
 
@@ -390,13 +641,13 @@ class Smoothed(nn.Module):
         return [float(_positive(t).detach().mean()) for t in self.times]
 
 
-EXTRACTORS = ("diffusionnet", "dgcnn")
+EXTRACTORS = ("diffusionnet", "dgcnn", "deltaconv")
 
 
 def build_extractor(name: str, *, in_channels: int = 3, out_channels: int = 128, smooth: bool = False,
                     n_eig: int = 128, **kwargs) -> nn.Module:
-    """An extractor by name (``'diffusionnet'`` or ``'dgcnn'``), optionally :class:`Smoothed`."""
+    """An extractor by name (``'diffusionnet'``, ``'dgcnn'`` or ``'deltaconv'``), optionally :class:`Smoothed`."""
     check_choice(name, "extractor", EXTRACTORS)
-    cls = DiffusionNet if name == "diffusionnet" else DGCNN
+    cls = {"diffusionnet": DiffusionNet, "dgcnn": DGCNN, "deltaconv": DeltaConv}[name]
     model = cls(in_channels, out_channels, **kwargs)
     return Smoothed(model, n_eig=n_eig) if smooth else model

@@ -47,9 +47,10 @@ def open_dataset(cfg: TrainConfig):
 
 def operators_for(mesh, cfg: TrainConfig, *, cache_dir=None):
     """The operators a config's network needs for one mesh: ``n_eig`` eigenpairs of the
-    config's Laplacian (the robust one for a point cloud) and, for DiffusionNet, gradients."""
+    config's Laplacian (the robust one for a point cloud) and, for DiffusionNet and
+    DeltaConv, gradients."""
     return compute_operators(mesh, k=cfg.n_eig, laplacian=cfg.laplacian if mesh.n_faces else "robust",
-                             gradients=cfg.extractor == "diffusionnet", cache_dir=cache_dir)
+                             gradients=cfg.extractor in ("diffusionnet", "deltaconv"), cache_dir=cache_dir)
 
 
 class ShapeStore:

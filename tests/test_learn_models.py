@@ -286,7 +286,7 @@ def test_constructor_errors():
 
 
 def test_build_extractor_names():
-    assert EXTRACTORS == ("diffusionnet", "dgcnn")
+    assert EXTRACTORS == ("diffusionnet", "dgcnn", "deltaconv")
     m = build_extractor("diffusionnet", in_channels=16, out_channels=32, width=8, n_blocks=2)
     assert type(m) is DiffusionNet and (m.in_channels, m.out_channels, len(m.blocks)) == (16, 32, 2)
     m = build_extractor("dgcnn", out_channels=7, k=5)

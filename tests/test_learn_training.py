@@ -74,10 +74,10 @@ def tiny_cfg(root: Path, out_dir, **changes) -> TrainConfig:
 
 @pytest.fixture(scope="module")
 def stores(tiny_ds):
-    """One ShapeStore per extractor (DiffusionNet needs gradients), built once."""
+    """One ShapeStore per extractor (DiffusionNet and DeltaConv need gradients), built once."""
     ds = folder(tiny_ds / "shapes", tiny_ds / "corres")
     out = {}
-    for ext in ("diffusionnet", "dgcnn"):
+    for ext in ("diffusionnet", "dgcnn", "deltaconv"):
         cfg = tiny_cfg(tiny_ds, "unused", extractor=ext)
         out[ext] = ShapeStore(ds, ds.split("all"), cfg, cache_dir=tiny_ds / "cache")
     return out
@@ -756,7 +756,7 @@ def test_pair_losses_unsupervised(fake_out):
 
 @pytest.mark.parametrize("smooth", [False, True], ids=["plain", "smooth"])
 @pytest.mark.parametrize("properness", ["none", "adjoint", "feature"])
-@pytest.mark.parametrize("extractor", ["diffusionnet", "dgcnn"])
+@pytest.mark.parametrize("extractor", ["diffusionnet", "dgcnn", "deltaconv"])
 def test_every_combination_trains(stores, tiny_ds, tmp_path, extractor, properness, smooth):
     loss = "supervised" if smooth else "unsupervised"  # both losses across the grid
     cfg = tiny_cfg(tiny_ds, tmp_path, extractor=extractor, properness=properness, smooth=smooth, loss=loss,
