@@ -17,7 +17,7 @@ Table 1, one training iteration = forward of both shapes + fmap layer (k=30, res
 (about 5k vertices each), operators precomputed (cached) and excluded, augmentation
 included. Rows: DiffusionNet width 128 / 4 blocks / xyz input, without properness, with
 feature-based properness (the target row: <= 0.6 s), with adjoint properness; DGCNN without
-anything, and with feature-based properness + smoothing (j=128). Median and min of
+anything, and with feature-based properness + smoothing (j=128); DeltaConv the same two ways. Median and min of
 ``--repeat`` iterations.
 
 Table 2, soft proper fmaps of both directions (``soft_proper_fmaps``, 128-d unit features,
@@ -48,6 +48,9 @@ CONFIGS = [
     ("DiffusionNet + adjoint properness", {"extractor": "diffusionnet", "properness": "adjoint"}),
     ("DGCNN, no properness, no smoothing", {"extractor": "dgcnn", "properness": "none"}),
     ("DGCNN + feature properness + smoothing", {"extractor": "dgcnn", "properness": "feature", "smooth": True}),
+    ("DeltaConv, no properness, no smoothing", {"extractor": "deltaconv", "properness": "none"}),
+    ("DeltaConv + feature properness + smoothing", {"extractor": "deltaconv", "properness": "feature",
+                                                    "smooth": True}),
 ]
 
 

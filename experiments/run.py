@@ -43,6 +43,7 @@ COMMON = {"k": 30, "out_channels": 128, "n_eig": 128, "lr": 1e-3, "temperature":
 
 _DFN = {"extractor": "diffusionnet", "input": "xyz"}
 _DGCNN = {"extractor": "dgcnn", "input": "xyz"}
+_DELTA = {"extractor": "deltaconv", "input": "xyz"}
 _FAUST = {"dataset": "FAUST_r", "root": str(DATA / "FAUST_r")}
 _SMAL = {"dataset": "SMAL_r", "root": str(DATA / "SMAL_r")}
 _VANILLA = {"properness": "none", "smooth": False}
@@ -66,11 +67,19 @@ ROWS = {
                                          "proper_weight": 1.0}, 3000, (3.3, 2.6)),
     "faust_unsup_dgcnn_vanilla": ("DGCNN", {**_FAUST, **_DGCNN, **_VANILLA, "loss": "unsupervised"}, 3000, (3.9, 9.3)),
     "faust_unsup_dgcnn_ours": ("DGCNN - Ours", {**_FAUST, **_DGCNN, **_OURS_DGCNN, "loss": "unsupervised"}, 3000, (3.9, 2.8)),
+    "faust_unsup_deltaconv_vanilla": ("DeltaConv", {**_FAUST, **_DELTA, **_VANILLA, "loss": "unsupervised"}, 3000,
+                                      (3.8, 12.9)),
+    "faust_unsup_deltaconv_ours": ("DeltaConv - Ours", {**_FAUST, **_DELTA, **_OURS_DGCNN, "loss": "unsupervised"},
+                                   3000, (3.6, 3.5)),
     # table 2 (FAUST_r supervised)
     "faust_sup_dfn_vanilla": ("DiffusionNet", {**_FAUST, **_DFN, **_VANILLA, "loss": "supervised"}, 3000, (2.6, 2.2)),
     "faust_sup_dfn_feature": ("DiffusionNet - Ours", {**_FAUST, **_DFN, **_FEAT, "loss": "supervised"}, 3000, (2.6, 2.0)),
     "faust_sup_dgcnn_vanilla": ("DGCNN", {**_FAUST, **_DGCNN, **_VANILLA, "loss": "supervised"}, 3000, (2.9, 6.0)),
     "faust_sup_dgcnn_ours": ("DGCNN - Ours", {**_FAUST, **_DGCNN, **_OURS_DGCNN, "loss": "supervised"}, 3000, (2.6, 2.6)),
+    "faust_sup_deltaconv_vanilla": ("DeltaConv", {**_FAUST, **_DELTA, **_VANILLA, "loss": "supervised"}, 3000,
+                                    (2.7, 13.8)),
+    "faust_sup_deltaconv_ours": ("DeltaConv - Ours", {**_FAUST, **_DELTA, **_OURS_DGCNN, "loss": "supervised"}, 3000,
+                                 (2.6, 2.5)),
     # table 3 (SMAL_r)
     "smal_sup_dfn_vanilla": ("DiffusionNet", {**_SMAL, **_DFN, **_VANILLA, "loss": "supervised"}, 3000, (6.1, 8.7)),
     "smal_sup_dfn_feature": ("DiffusionNet - Ours", {**_SMAL, **_DFN, **_FEAT, "loss": "supervised"}, 3000, (5.7, 7.8)),
@@ -85,6 +94,14 @@ ROWS = {
     "smal_sup_dgcnn_ours": ("DGCNN - Ours", {**_SMAL, **_DGCNN, **_OURS_DGCNN, "loss": "supervised"}, 3000, (5.0, 4.8)),
     "smal_unsup_dgcnn_vanilla": ("DGCNN", {**_SMAL, **_DGCNN, **_VANILLA, "loss": "unsupervised"}, 3000, (10.9, 19.1)),
     "smal_unsup_dgcnn_ours": ("DGCNN - Ours", {**_SMAL, **_DGCNN, **_OURS_DGCNN, "loss": "unsupervised"}, 3000, (5.3, 5.5)),
+    "smal_sup_deltaconv_vanilla": ("DeltaConv", {**_SMAL, **_DELTA, **_VANILLA, "loss": "supervised"}, 3000,
+                                   (5.4, 20.7)),
+    "smal_sup_deltaconv_ours": ("DeltaConv - Ours", {**_SMAL, **_DELTA, **_OURS_DGCNN, "loss": "supervised"}, 3000,
+                                (4.7, 4.2)),
+    "smal_unsup_deltaconv_vanilla": ("DeltaConv", {**_SMAL, **_DELTA, **_VANILLA, "loss": "unsupervised"}, 3000,
+                                     (9.5, 24.1)),
+    "smal_unsup_deltaconv_ours": ("DeltaConv - Ours", {**_SMAL, **_DELTA, **_OURS_DGCNN, "loss": "unsupervised"},
+                                  3000, (5.1, 5.6)),
     # ablation (supplementary's table, "FA on FA"), DGCNN FAUST_r unsupervised; "none" is
     # faust_unsup_dgcnn_vanilla, "feature + smooth" is faust_unsup_dgcnn_ours
     "abl_dgcnn_adjoint": ("DGCNN - adjoint", {**_FAUST, **_DGCNN, **_ADJ, "loss": "unsupervised"}, 3000, (3.5, 5.6)),

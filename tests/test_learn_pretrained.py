@@ -24,7 +24,8 @@ def pair():
 
 def _tiny_model_dir(tmp_path, extractor="diffusionnet"):
     cfg = TrainConfig(root=str(tmp_path / "data" / "FAUST_r"), cache_dir=str(tmp_path / "cache"),
-                      out_dir=str(tmp_path / "run"), warm_start=str(tmp_path / "runs" / "first.pt"), extractor=extractor, width=8, n_blocks=1, n_eig=32, k=10, out_channels=16)
+                      out_dir=str(tmp_path / "run"), warm_start=str(tmp_path / "runs" / "first.pt"),
+                      extractor=extractor, width=8, n_blocks=1, n_eig=32, k=10, out_channels=16)
     torch.manual_seed(0)
     model = build_model(cfg)
     opt = torch.optim.Adam(model.parameters())

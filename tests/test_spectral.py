@@ -500,10 +500,9 @@ def test_slicing_on_sliver_triangles_equals_dense():
 
 def test_slicing_on_the_smal_r_lion_needs_no_fallback():
     """The real mesh behind the sliver refinement (docs/conventions.md): lambda_max ~ 3.5e8."""
-    from tests.conftest import data_path
-
     import geofmap._eigsolve as fast
     from geofmap.io import load_mesh
+    from tests.conftest import data_path
 
     m = load_mesh(data_path("SMAL_r", "shapes_train", "450-122410176-lions-natural-habitat.off"))
     L = cotan_laplacian(m.vertices, m.faces)
