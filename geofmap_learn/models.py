@@ -432,14 +432,17 @@ def tangent_curl(v, ops: Operators):
     return -tangent_div(rotate_j(v), ops)
 
 
-def hodge_laplacian(v, ops: Operators):
+def hodge_laplacian(v, ops: Operators, *, div=None, curl=None):
     """Hodge Laplacian ``-(grad div v + J grad curl v)`` of a tangent field.
 
     On gradients it commutes with the scalar Laplacian ``Delta = -div grad`` in the smooth
-    setting: ``hodge_laplacian(grad f) = grad(Delta f)``.
+    setting: ``hodge_laplacian(grad f) = grad(Delta f)``. ``div`` and ``curl``, when given,
+    are ``v``'s (already computed by the caller).
     """
-    gx, gy = tangent_grad(tangent_div(v, ops), ops)
-    cx, cy = rotate_j(tangent_grad(tangent_curl(v, ops), ops))
+    div = tangent_div(v, ops) if div is None else div
+    curl = tangent_curl(v, ops) if curl is None else curl
+    gx, gy = tangent_grad(div, ops)
+    cx, cy = rotate_j(tangent_grad(curl, ops))
     return -(gx + cx), -(gy + cy)
 
 
@@ -497,7 +500,7 @@ class _DeltaConvLayer(nn.Module):
         if self.vector is None:
             return s, None
         gx, gy = tangent_grad(x, ops)
-        hx, hy = hodge_laplacian(v, ops)
+        hx, hy = hodge_laplacian(v, ops, div=div, curl=curl)
         jx, jy = rotate_j((gx, gy))
         vx = torch.cat([v[0], hx, gx, jx], dim=-1)
         vy = torch.cat([v[1], hy, gy, jy], dim=-1)
