@@ -234,10 +234,18 @@ def knn_graph(x, k: int, chunk: int = 1024):
     """Indices ``(n, k)`` of the ``k`` nearest rows of ``x`` (itself included), by chunks.
 
     Row ``i`` ranks ``|x_j|^2 - 2 x_i . x_j``: the squared distance less ``|x_i|^2``, which
-    does not change the order within the row (one fused ``addmm`` per chunk).
+    does not change the order within the row (one fused ``addmm`` per chunk). Points in at
+    most 3 dimensions on the CPU go through a k-d tree instead (``scipy.spatial.cKDTree``,
+    float64: the same neighbours, several times faster than the dense ``topk``).
     """
     n = x.shape[0]
     k = min(k, n)
+    if x.shape[1] <= 3 and x.device.type == "cpu":
+        from scipy.spatial import cKDTree
+
+        pts = x.detach().double().numpy()
+        idx = cKDTree(pts).query(pts, k=k)[1].reshape(n, k)
+        return torch.from_numpy(idx.astype(np.int64))
     with torch.no_grad():
         sq = (x * x).sum(-1)[None, :]
         out = []

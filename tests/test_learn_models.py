@@ -230,13 +230,16 @@ def _brute_knn(x, k):
 
 
 @pytest.mark.parametrize("chunk", [2048, 7])
-def test_knn_graph_equals_brute_force(rng, chunk):
-    x = rng.standard_normal((60, 4))
-    idx = knn_graph(torch.tensor(x), 9, chunk=chunk)
-    assert idx.shape == (60, 9) and idx.dtype == torch.int64
-    np.testing.assert_array_equal(idx.numpy(), _brute_knn(x, 9))
-    assert np.all(idx[:, 0].numpy() == np.arange(60))  # each point is its own nearest neighbour
+@pytest.mark.parametrize("dim", [4, 3, 2], ids=["dense", "kdtree-3d", "kdtree-2d"])
+def test_knn_graph_equals_brute_force(rng, chunk, dim):
+    x = rng.standard_normal((60, dim))
+    for dtype in (torch.float64, torch.float32):
+        idx = knn_graph(torch.tensor(x, dtype=dtype), 9, chunk=chunk)
+        assert idx.shape == (60, 9) and idx.dtype == torch.int64
+        np.testing.assert_array_equal(idx.numpy(), _brute_knn(x, 9))
+        assert np.all(idx[:, 0].numpy() == np.arange(60))  # each point is its own nearest neighbour
     assert knn_graph(torch.tensor(x[:5]), 9).shape == (5, 5)  # k is capped at n
+    assert knn_graph(torch.tensor(x[:1]), 9).shape == (1, 1)
 
 
 # ---------------------------------------------------------------- errors, builder, gradients
