@@ -19,6 +19,7 @@ from geofmap_learn.models import (  # noqa: E402
     tangent_grad,
 )
 from geofmap_learn.operators import Operators, _sparse_to_torch, compute_operators, tangent_gradients  # noqa: E402
+from tests.learn_helpers import rotate_frames, with_gradients  # noqa: E402
 
 DT = torch.float64
 
@@ -104,22 +105,13 @@ def test_divergence_is_the_negative_adjoint_of_the_gradient(bumpy):
     assert tangent_grad(ones, ops)[0].abs().max() < 1e-10
 
 
-def _rotated_frames(ops, seed=1):
-    """The same operators in tangent frames turned by a random angle at every vertex."""
-    gx, gy = ops.grad_x.to_dense(), ops.grad_y.to_dense()
-    theta = torch.rand(ops.n_vertices, 1, dtype=DT, generator=torch.Generator().manual_seed(seed)) * 2 * np.pi
-    c, s = torch.cos(theta), torch.sin(theta)
-    return Operators(ops.vertices, ops.faces, ops.mass, ops.evals, ops.evecs, (c * gx + s * gy).to_sparse(),
-                     (-s * gx + c * gy).to_sparse(), ops.scale)
-
-
 def _small(in_channels=3, out_channels=8, **kw):
     return DeltaConv(in_channels, out_channels, channels=(8, 16), k=6, emb_dims=16, **kw)
 
 
 def test_deltaconv_scalars_do_not_depend_on_the_tangent_frames(bumpy):
     ops = bumpy
-    rotated = _rotated_frames(ops)
+    rotated = rotate_frames(ops, seed=1)
     model = _small().double().eval()
     x = ops.vertices
     with torch.no_grad():
@@ -129,8 +121,7 @@ def test_deltaconv_scalars_do_not_depend_on_the_tangent_frames(bumpy):
         f = x[:, :1] ** 2
         torch.testing.assert_close(tangent_div(tangent_grad(f, rotated), rotated), tangent_div(tangent_grad(f, ops), ops))
         # control: gradients that are not a frame rotation change the output
-        stretched = Operators(ops.vertices, ops.faces, ops.mass, ops.evals, ops.evecs,
-                              (2.0 * ops.grad_x.to_dense()).to_sparse(), ops.grad_y, ops.scale)
+        stretched = with_gradients(ops, 2.0 * ops.grad_x.to_dense(), ops.grad_y)
         assert (model(x, stretched) - out).abs().max() > 1e-4
 
 

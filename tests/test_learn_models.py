@@ -20,7 +20,8 @@ from geofmap_learn.models import (  # noqa: E402
     knn_graph,
     spectral_diffusion,
 )
-from geofmap_learn.operators import Operators, compute_operators  # noqa: E402
+from geofmap_learn.operators import compute_operators  # noqa: E402
+from tests.learn_helpers import rotate_frames, with_gradients  # noqa: E402
 
 DT = torch.float64
 
@@ -97,27 +98,19 @@ def test_diffusionnet_rotation_invariant_with_intrinsic_input(bumpy_ops, kind):
     assert diff > 1e-3
 
 
-def _with_grads(ops, gx, gy):
-    return Operators(ops.vertices, ops.faces, ops.mass, ops.evals, ops.evecs, gx.to_sparse(), gy.to_sparse(),
-                     ops.scale)
-
-
 @pytest.mark.parametrize("rotations", [True, False], ids=["complex", "real"])
 def test_gradient_features_invariant_to_tangent_frames(bumpy_ops, rotations):
     """Rotating every tangent frame by its own angle rotates each vertex's gradient
     coordinates, ``g -> exp(-i theta) g``; the gradient features must not change."""
     ops, _ = bumpy_ops
-    gx, gy = ops.grad_x.to_dense(), ops.grad_y.to_dense()
-    theta = torch.rand(ops.n_vertices, 1, dtype=DT, generator=torch.Generator().manual_seed(1)) * 2 * np.pi
-    c, s = torch.cos(theta), torch.sin(theta)
-    rotated = _with_grads(ops, c * gx + s * gy, -s * gx + c * gy)
+    rotated = rotate_frames(ops, seed=1)
     model = _small_dnet(3, gradient_rotations=rotations).double().eval()
     x = ops.vertices
     with torch.no_grad():
         out = model(x, ops)
         torch.testing.assert_close(model(x, rotated), out, atol=1e-10, rtol=1e-8)
         # control: a change of the gradients that is not a rotation does change the output
-        stretched = _with_grads(ops, 2.0 * gx, gy)
+        stretched = with_gradients(ops, 2.0 * ops.grad_x.to_dense(), ops.grad_y.to_dense())
         assert (model(x, stretched) - out).abs().max() > 1e-4
 
 
