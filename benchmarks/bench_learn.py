@@ -8,9 +8,9 @@ Run from the repository root (needs torch):
 
 Options: ``--repeat 5`` (timed iterations per row, after 2 untimed warm-up ones),
 ``--sizes 2000 5000 10000 50000`` (soft-map table), ``--skip-train`` / ``--skip-memory``,
-``--skip-dropout``, ``--only TEXT ...`` (training rows whose label contains one of the
-texts, e.g. ``--only DGCNN``), ``--data DIR`` (the folder holding ``FAUST_r/``), ``--out FILE`` (also
-write the report).
+``--skip-dropout``, ``--roofline`` (the dense-product table below), ``--only TEXT ...`` (training
+rows whose label contains one of the texts, e.g. ``--only DGCNN``), ``--data DIR`` (the folder
+holding ``FAUST_r/``), ``--out FILE`` (also write the report).
 Exits 0 with a message when FAUST_r is absent (the memory table still runs: it needs no data).
 
 Table 1, one training iteration = forward of both shapes + fmap layer (k=30, resolvent
@@ -30,6 +30,15 @@ recomputed in the backward pass), its ``dense=False`` path (two chunked soft map
 recomputation, the path of scores without the shared exponential) and the naive dense
 autograd formula ``softmax(F2 F1^T / tau) @ Phi1`` (both directions); the naive rows whose
 matrices would not fit in memory are not run and say so.
+
+With ``--roofline``, a lower bound for each training row: a dispatch mode counts the FLOPs
+of the dense products (``mm``, ``addmm``, ``bmm``, ...) of one iteration,
+forward and backward, and dividing by the best ``torch.mm`` rate measured in the same run
+(:data:`GEMM_SHAPES`) gives the time those products alone need on this machine, whatever
+the implementation. Sparse products, element-wise work, the k-NN search and Adam are not
+counted, so the bound is loose from below. ``bound / measured`` near 1 means the step is
+as fast as its dense products allow; a target under the bound needs fewer FLOPs (another
+method) or another machine, not better code.
 """
 
 from __future__ import annotations
@@ -88,44 +97,156 @@ def _concatenated_head(net, local, ops, hook, first_hook):
     return net.last(h)
 
 
-def train_table(faust: Path, repeat: int, cache: Path, only=None):
+def _training_steps(faust: Path, cache: Path, only=None):
+    """Yield ``(label, vertices, step)`` for every selected config; ``step()`` runs one
+    training iteration (forward of both shapes, loss, backward, Adam)."""
     import torch
 
     from geofmap_learn import models
     from geofmap_learn.config import TrainConfig
     from geofmap_learn.training import ShapeStore, augment, build_model, open_dataset, pair_losses
 
-    rows = []
     fast = models._edge_conv, models._segmentation_head
-    for label, over in CONFIGS:
-        if only and not any(o.lower() in label.lower() for o in only):
-            continue
-        over = dict(over)
-        reference = over.pop("_reference_layout", False)
-        models._edge_conv, models._segmentation_head = (_explicit_edge_conv, _concatenated_head) if reference else fast
-        cfg = TrainConfig(dataset="FAUST_r", root=str(faust), loss="unsupervised", **over)
-        ds = open_dataset(cfg)
-        names = ("tr_reg_000", "tr_reg_001")
-        store = ShapeStore(ds, names, cfg, cache_dir=cache)
-        torch.manual_seed(0)
-        model = build_model(cfg)
-        opt = torch.optim.Adam(model.parameters(), lr=1e-3)
-        gen = torch.Generator().manual_seed(0)
-        o1, o2 = store.ops[names[0]], store.ops[names[1]]
-        times = []
-        for it in range(repeat + 2):
-            t = time.perf_counter()
-            out = model(augment(o1.vertices, cfg, gen), augment(o2.vertices, cfg, gen), o1, o2)
-            loss = pair_losses(out, cfg)["loss"]
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-            if it >= 2:
-                times.append(time.perf_counter() - t)
-        rows.append([label, f"{o1.n_vertices} / {o2.n_vertices}", f"{statistics.median(times):.3f}",
-                     f"{min(times):.3f}", len(times)])
-    models._edge_conv, models._segmentation_head = fast
+    try:
+        for label, over in CONFIGS:
+            if only and not any(o.lower() in label.lower() for o in only):
+                continue
+            over = dict(over)
+            reference = over.pop("_reference_layout", False)
+            models._edge_conv, models._segmentation_head = (
+                (_explicit_edge_conv, _concatenated_head) if reference else fast)
+            cfg = TrainConfig(dataset="FAUST_r", root=str(faust), loss="unsupervised", **over)
+            ds = open_dataset(cfg)
+            names = ("tr_reg_000", "tr_reg_001")
+            store = ShapeStore(ds, names, cfg, cache_dir=cache)
+            torch.manual_seed(0)
+            model = build_model(cfg)
+            opt = torch.optim.Adam(model.parameters(), lr=1e-3)
+            gen = torch.Generator().manual_seed(0)
+            o1, o2 = store.ops[names[0]], store.ops[names[1]]
+
+            def step(model=model, opt=opt, gen=gen, o1=o1, o2=o2, cfg=cfg):
+                out = model(augment(o1.vertices, cfg, gen), augment(o2.vertices, cfg, gen), o1, o2)
+                loss = pair_losses(out, cfg)["loss"]
+                opt.zero_grad()
+                loss.backward()
+                opt.step()
+
+            yield label, f"{o1.n_vertices} / {o2.n_vertices}", step
+    finally:
+        models._edge_conv, models._segmentation_head = fast
+
+
+def _time_steps(step, repeat: int, warmup: int = 2):
+    times = []
+    for it in range(repeat + warmup):
+        t = time.perf_counter()
+        step()
+        if it >= warmup:
+            times.append(time.perf_counter() - t)
+    return times
+
+
+def train_table(faust: Path, repeat: int, cache: Path, only=None):
+    rows = []
+    for label, verts, step in _training_steps(faust, cache, only):
+        times = _time_steps(step, repeat)
+        rows.append([label, verts, f"{statistics.median(times):.3f}", f"{min(times):.3f}", len(times)])
     return rows
+
+
+#: GEMM shapes (m, k, n) timed for the machine's dense float32 rate: two of a DiffusionNet
+#: block (a vertex MLP layer, a transfer to 128 eigenfunctions), the soft map's score
+#: product, and a large square product (the most favourable case).
+GEMM_SHAPES = [(5000, 384, 128), (128, 5000, 128), (5000, 128, 5000), (2048, 2048, 2048)]
+
+
+def gemm_rates(repeat: int = 5):
+    """``[(shape, GFLOP/s)]``: the median rate of ``torch.mm`` on each of :data:`GEMM_SHAPES`."""
+    import torch
+
+    g = torch.Generator().manual_seed(0)
+    out = []
+    for m, k, n in GEMM_SHAPES:
+        a, b = torch.randn(m, k, generator=g), torch.randn(k, n, generator=g)
+        c = torch.empty(m, n)
+        reps = max(3, int(2e10 // (2 * m * k * n)))  # about 20 GFLOP per timing
+        times = []
+        for _ in range(repeat + 1):
+            t = time.perf_counter()
+            for _ in range(reps):
+                torch.mm(a, b, out=c)
+            times.append((time.perf_counter() - t) / reps)
+        out.append(((m, k, n), 2.0 * m * k * n / statistics.median(times[1:]) / 1e9))
+    return out
+
+
+_DENSE_PRODUCTS = {"aten.mm": (0, 1), "aten.addmm": (1, 2), "aten.bmm": (0, 1), "aten.baddbmm": (1, 2)}
+_SPARSE_PRODUCTS = ("aten.mm", "aten.addmm", "aten._sparse_addmm")
+
+
+def count_products(step):
+    """``(dense, sparse, seconds)`` of the matrix products in one call of ``step()``: FLOPs
+    of the dense ``mm`` / ``addmm`` / ``bmm`` / ``baddbmm`` at ``2 m k n`` (batched: times
+    the batch), FLOPs of the products with a sparse operand at ``2 nnz`` per column of the
+    dense one, and the seconds spent in the dense products (each call timed; CPU kernels are
+    synchronous).
+
+    (torch's own ``FlopCounterMode`` counts a sparse ``n x n`` operand as a dense one: for
+    DiffusionNet's gradient operators that is 150 GFLOP of products that do not happen.)
+    """
+    import torch
+    from torch.utils._python_dispatch import TorchDispatchMode
+
+    totals = {"dense": 0, "sparse": 0, "seconds": 0.0}
+
+    class Counter(TorchDispatchMode):
+        def __torch_dispatch__(self, func, types, args=(), kwargs=None):
+            name = str(func.overloadpacket)
+            tensors = [a for a in args if isinstance(a, torch.Tensor)]
+            sparse = [t for t in tensors if t.layout != torch.strided]
+            if sparse and name in _SPARSE_PRODUCTS:
+                dense = [t for t in tensors if t.layout == torch.strided and t.dim() == 2]
+                cols = dense[-1].shape[1] if dense else 0
+                totals["sparse"] += 2 * sparse[0]._nnz() * cols
+            elif not sparse and name in _DENSE_PRODUCTS:
+                i, j = _DENSE_PRODUCTS[name]
+                a, b = args[i], args[j]
+                batch = a.shape[0] if a.dim() == 3 else 1
+                totals["dense"] += 2 * batch * a.shape[-2] * a.shape[-1] * b.shape[-1]
+                t = time.perf_counter()
+                out = func(*args, **(kwargs or {}))
+                totals["seconds"] += time.perf_counter() - t
+                return out
+            return func(*args, **(kwargs or {}))
+
+    with Counter():
+        step()
+    return totals["dense"], totals["sparse"], totals["seconds"]
+
+
+def roofline_table(faust: Path, repeat: int, cache: Path, only=None):
+    """One row per config: the FLOPs of the dense products of one training step (forward
+    and backward, :func:`count_products`), the time they need at the best measured GEMM rate
+    (a lower bound for any implementation of the same products on this machine; sparse
+    products, element-wise work, the k-NN search and Adam come on top), the measured step
+    and the ratio of the two; also the seconds the step's dense products took, timed one by
+    one (at the rates torch reaches on those shapes)."""
+    rates = gemm_rates()
+    best = max(r for _, r in rates)
+    rows = []
+    for label, verts, step in _training_steps(faust, cache, only):
+        if "reference layout" in label:
+            continue
+        step()  # warm-up (operators, k-d trees, allocator)
+        dense, sparse, in_products = count_products(step)
+        times = _time_steps(step, repeat, warmup=0)
+        med = statistics.median(times)
+        bound = dense / 1e9 / best
+        rows.append([label, verts, f"{dense / 1e9:.1f}", f"{sparse / 1e9:.2f}", f"{bound:.3f}", f"{in_products:.3f}",
+                     f"{med:.3f}", f"{bound / med:.2f}"])
+    gemm = [[f"{m} x {k} @ {k} x {n}", f"{r:.1f}"] for (m, k, n), r in rates]
+    return rows, gemm, best
 
 
 _CHILD = r"""
@@ -206,6 +327,8 @@ def main(argv=None):
     p.add_argument("--skip-train", action="store_true")
     p.add_argument("--skip-memory", action="store_true")
     p.add_argument("--skip-dropout", action="store_true")
+    p.add_argument("--roofline", action="store_true",
+                   help="also count the dense FLOPs of each training row and compare with the GEMM rate")
     p.add_argument("--only", nargs="+", metavar="TEXT",
                    help="training rows whose label contains one of these (case-insensitive)")
     args = p.parse_args(argv)
@@ -225,6 +348,17 @@ def main(argv=None):
             lines += ["## Training iteration (forward + backward + Adam), FAUST_r tr_reg_000 / tr_reg_001", "",
                       markdown_table(["config", "vertices", "median s", "min s", "iterations"], rows),
                       "", f"after: {loadavg()}", ""]
+            if args.roofline:
+                rrows, gemm, best = roofline_table(faust, args.repeat,
+                                                   Path(__file__).resolve().parent / "results" / "cache", args.only)
+                lines += ["## Dense float32 products, torch.mm (median of 5 timings)", "",
+                          markdown_table(["product", "GFLOP/s"], gemm), "",
+                          f"## Training iteration against its dense products (at the best rate, {best:.1f} GFLOP/s)",
+                          "",
+                          markdown_table(["config", "vertices", "dense GFLOP (fwd + bwd)",
+                                          "sparse GFLOP", "lower bound s", "s in dense products",
+                                          "measured median s", "bound / measured"], rrows),
+                          "", f"after: {loadavg()}", ""]
     if not args.skip_dropout:
         lines += ["## Dropout mask, p = 0.5, one 5000 x 128 activation (16 a DiffusionNet training step)", "",
                   markdown_table(["mask", "median ms", "min ms", "repeats"], dropout_table()), ""]

@@ -31,7 +31,7 @@ import torch
 from torch import nn
 
 from geofmap_learn._checks import check_choice, check_positive
-from geofmap_learn.operators import Operators, core_basis
+from geofmap_learn.operators import Operators, core_basis, sparse_mm
 
 __all__ = ["DiffusionNet", "DGCNN", "DeltaConv", "Smoothed", "tangent_grad", "tangent_div", "tangent_curl",
            "hodge_laplacian", "rotate_j", "input_features", "INPUTS", "build_extractor", "EXTRACTORS"]
@@ -162,7 +162,7 @@ class _DiffusionBlock(nn.Module):
             if not ops.has_gradients:
                 raise ValueError("DiffusionNet with gradient features needs `ops` with gradient operators "
                                  "(compute_operators(..., gradients=True))")
-            parts.append(self.gradient(torch.sparse.mm(ops.grad_x, x_diff), torch.sparse.mm(ops.grad_y, x_diff)))
+            parts.append(self.gradient(sparse_mm(ops.grad_x, x_diff), sparse_mm(ops.grad_y, x_diff)))
         return x + self.mlp(torch.cat(parts, dim=-1))
 
 
@@ -469,7 +469,7 @@ def _require_gradients(ops: Operators, who: str):
 def tangent_grad(x, ops: Operators):
     """Gradient of scalar fields ``x`` ``(n, c)``: the tangent field ``(G_x x, G_y x)``."""
     _require_gradients(ops, "tangent_grad")
-    return torch.sparse.mm(ops.grad_x, x), torch.sparse.mm(ops.grad_y, x)
+    return sparse_mm(ops.grad_x, x), sparse_mm(ops.grad_y, x)
 
 
 def tangent_div(v, ops: Operators):
@@ -482,7 +482,7 @@ def tangent_div(v, ops: Operators):
     _require_gradients(ops, "tangent_div")
     vx, vy = v
     m = ops.mass[:, None]
-    return -(torch.sparse.mm(ops.grad_x.t(), m * vx) + torch.sparse.mm(ops.grad_y.t(), m * vy)) / m
+    return -(sparse_mm(ops.grad_x, m * vx, transpose=True) + sparse_mm(ops.grad_y, m * vy, transpose=True)) / m
 
 
 def rotate_j(v):

@@ -19,6 +19,8 @@ from __future__ import annotations
 
 import hashlib
 import io as _io
+import warnings
+import weakref
 from dataclasses import dataclass, fields
 from pathlib import Path
 
@@ -30,8 +32,8 @@ from geofmap.io import atomic_write
 from geofmap.mesh import Mesh, face_areas, face_normals
 from geofmap.spectral import SpectralBasis, laplacian_basis
 
-__all__ = ["Operators", "compute_operators", "normalize_mesh", "tangent_gradients", "pad_operators", "PaddedOperators",
-           "core_basis"]
+__all__ = ["Operators", "compute_operators", "sparse_mm", "normalize_mesh", "tangent_gradients", "pad_operators",
+           "PaddedOperators", "core_basis"]
 
 _GRAD_CACHE_VERSION = 1
 
@@ -167,6 +169,54 @@ def _sparse_to_torch(S: sp.spmatrix, dtype) -> torch.Tensor:
     S = S.tocoo()
     idx = torch.from_numpy(np.vstack([S.row, S.col]).astype(np.int64))
     return torch.sparse_coo_tensor(idx, torch.from_numpy(S.data).to(dtype), S.shape, check_invariants=True).coalesce()
+
+
+_CSR_PAIRS: dict = {}  # id(A) -> (weak reference to A, (A CSR, A^T CSR)); entries leave with A
+
+
+def _csr_pair(A: torch.Tensor):
+    """``(A, A^T)`` in CSR layout, built once per sparse tensor ``A`` (kept while ``A`` lives).
+
+    Keyed by identity: a ``WeakKeyDictionary`` would compare tensors with ``==``."""
+    entry = _CSR_PAIRS.get(id(A))
+    if entry is not None and entry[0]() is A:
+        return entry[1]
+    with warnings.catch_warnings():  # "sparse CSR support is in beta": the products used here are stable
+        warnings.simplefilter("ignore", UserWarning)
+        coo = A.coalesce() if A.layout == torch.sparse_coo else A.to_sparse_coo().coalesce()
+        pair = (coo.to_sparse_csr(), coo.t().coalesce().to_sparse_csr())
+    _CSR_PAIRS[id(A)] = (weakref.ref(A), pair)
+    weakref.finalize(A, _CSR_PAIRS.pop, id(A), None)
+    return pair
+
+
+class _CSRMatmul(torch.autograd.Function):
+    """``a @ x`` for a constant CSR ``a`` whose transpose ``at`` is given: the backward is
+    ``at @ grad``, itself a product of this kind (so it is differentiable again)."""
+
+    @staticmethod
+    def forward(ctx, a, at, x):
+        ctx.pair = (a, at)
+        return a @ x
+
+    @staticmethod
+    def backward(ctx, grad):
+        a, at = ctx.pair
+        return None, None, _CSRMatmul.apply(at, a, grad) if ctx.needs_input_grad[2] else None
+
+
+def sparse_mm(A: torch.Tensor, x: torch.Tensor, *, transpose: bool = False) -> torch.Tensor:
+    """``A @ x`` (or ``A^T @ x``) for a constant sparse ``(n, n)`` operator and a dense ``(n, c)`` ``x``.
+
+    Equal to ``torch.sparse.mm(A, x)`` (tested) and about twice as fast on CPU, forward and
+    backward: ``A`` and ``A^T`` are converted to CSR once per tensor (cached weakly) and the
+    backward multiplies by the stored transpose instead of transposing a COO tensor each
+    time. No gradient flows to ``A`` (the operators of a shape are constants).
+    """
+    a, at = _csr_pair(A)
+    if transpose:
+        a, at = at, a
+    return _CSRMatmul.apply(a, at, x)
 
 
 @dataclass(frozen=True, eq=False)

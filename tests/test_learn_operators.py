@@ -345,3 +345,49 @@ def test_pad_operators_errors(two_ops):
         pad.pad([torch.zeros(42, 2)])
     with pytest.raises(ValueError, match=r"`values\[1\]`"):
         pad.pad([torch.zeros(42, 2), torch.zeros(161, 2)])
+
+
+# ---------------------------------------------------------------- sparse_mm
+
+
+@pytest.mark.parametrize("transpose", [False, True])
+def test_sparse_mm_equals_dense_product_with_gradients(ops64, transpose):
+    """Against the dense matrix (an independent reference): values, the gradient of x, and
+    a second derivative through the backward (which is a product of the same kind)."""
+    A = ops64.grad_x
+    D = _dense(A).T if transpose else _dense(A)
+    g = torch.Generator().manual_seed(0)
+    x = torch.randn(A.shape[0], 5, generator=g, dtype=DT, requires_grad=True)
+    w = torch.randn(A.shape[0], 5, generator=g, dtype=DT)
+    y = O.sparse_mm(A, x, transpose=transpose)
+    torch.testing.assert_close(y, D @ x.detach(), rtol=1e-12, atol=1e-12)
+    (gx,) = torch.autograd.grad((y * w).sum(), x, create_graph=True)
+    torch.testing.assert_close(gx, D.T @ w, rtol=1e-12, atol=1e-12)
+    x2 = x[:, :2].detach().clone().requires_grad_()
+    assert torch.autograd.gradcheck(lambda x: O.sparse_mm(A, x, transpose=transpose), (x2,))
+    assert torch.autograd.gradgradcheck(lambda x: O.sparse_mm(A, x, transpose=transpose), (x2,))  # backward differentiable
+
+
+def test_sparse_mm_equals_torch_sparse_mm_and_caches_the_csr_pair(ops64):
+    A = ops64.grad_y
+    x = torch.randn(A.shape[0], 3, dtype=DT)
+    torch.testing.assert_close(O.sparse_mm(A, x), torch.sparse.mm(A, x), rtol=1e-12, atol=1e-12)
+    torch.testing.assert_close(O.sparse_mm(A, x, transpose=True), torch.sparse.mm(A.t(), x), rtol=1e-12, atol=1e-12)
+    assert O._csr_pair(A) is O._csr_pair(A)
+    assert O._csr_pair(A)[0].layout == torch.sparse_csr
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the beta warning of CSR tensors is not passed on to users
+        B = ops64.grad_x.clone()
+        O.sparse_mm(B, x)
+
+
+def test_sparse_mm_cache_entry_leaves_with_its_tensor(ops64):
+    import gc
+
+    B = ops64.grad_x.clone()
+    O.sparse_mm(B, torch.ones(B.shape[0], 1, dtype=DT))
+    key = id(B)
+    assert key in O._CSR_PAIRS
+    del B
+    gc.collect()
+    assert key not in O._CSR_PAIRS
