@@ -34,7 +34,7 @@ from geofmap_learn._checks import check_choice, check_positive
 from geofmap_learn.operators import Operators, core_basis, sparse_mm
 
 __all__ = ["DiffusionNet", "DGCNN", "DeltaConv", "Smoothed", "tangent_grad", "tangent_div", "tangent_curl",
-           "hodge_laplacian", "rotate_j", "input_features", "INPUTS", "build_extractor", "EXTRACTORS"]
+           "hodge_laplacian", "rotate_j", "gradient_norm", "input_features", "INPUTS", "build_extractor", "EXTRACTORS"]
 
 INPUTS = ("xyz", "hks", "wks")
 
@@ -466,23 +466,27 @@ def _require_gradients(ops: Operators, who: str):
         raise ValueError(f"{who} needs `ops` with gradient operators (compute_operators(..., gradients=True))")
 
 
-def tangent_grad(x, ops: Operators):
-    """Gradient of scalar fields ``x`` ``(n, c)``: the tangent field ``(G_x x, G_y x)``."""
+def tangent_grad(x, ops: Operators, *, scale: float = 1.0):
+    """Gradient of scalar fields ``x`` ``(n, c)``: the tangent field ``(G_x x, G_y x)``
+    (times ``scale``: the operator ``scale G``)."""
     _require_gradients(ops, "tangent_grad")
-    return sparse_mm(ops.grad_x, x), sparse_mm(ops.grad_y, x)
+    gx, gy = sparse_mm(ops.grad_x, x), sparse_mm(ops.grad_y, x)
+    return (gx, gy) if scale == 1.0 else (scale * gx, scale * gy)
 
 
-def tangent_div(v, ops: Operators):
+def tangent_div(v, ops: Operators, *, scale: float = 1.0):
     """Divergence ``-M^-1 G^T M v`` of a tangent field ``v = (vx, vy)``: ``(n, c)``.
 
     The negative adjoint of :func:`tangent_grad` for the mass inner products, so that
     ``-div grad = M^-1 G^T M G`` is positive semi-definite and ``<grad f, v>_M = -<f, div v>_M``
-    holds exactly. Independent of the choice of tangent frames.
+    holds exactly. Independent of the choice of tangent frames. ``scale`` multiplies ``G``
+    here as in :func:`tangent_grad` (the adjoint of ``scale G``).
     """
     _require_gradients(ops, "tangent_div")
     vx, vy = v
     m = ops.mass[:, None]
-    return -(sparse_mm(ops.grad_x, m * vx, transpose=True) + sparse_mm(ops.grad_y, m * vy, transpose=True)) / m
+    div = -(sparse_mm(ops.grad_x, m * vx, transpose=True) + sparse_mm(ops.grad_y, m * vy, transpose=True)) / m
+    return div if scale == 1.0 else scale * div
 
 
 def rotate_j(v):
@@ -491,23 +495,49 @@ def rotate_j(v):
     return -vy, vx
 
 
-def tangent_curl(v, ops: Operators):
+def tangent_curl(v, ops: Operators, *, scale: float = 1.0):
     """Curl ``-div(J v)`` of a tangent field: ``(n, c)`` (zero on gradients in the smooth setting)."""
-    return -tangent_div(rotate_j(v), ops)
+    return -tangent_div(rotate_j(v), ops, scale=scale)
 
 
-def hodge_laplacian(v, ops: Operators, *, div=None, curl=None):
+def hodge_laplacian(v, ops: Operators, *, div=None, curl=None, scale: float = 1.0):
     """Hodge Laplacian ``-(grad div v + J grad curl v)`` of a tangent field.
 
     On gradients it commutes with the scalar Laplacian ``Delta = -div grad`` in the smooth
     setting: ``hodge_laplacian(grad f) = grad(Delta f)``. ``div`` and ``curl``, when given,
-    are ``v``'s (already computed by the caller).
+    are ``v``'s (already computed by the caller, with the same ``scale``). With ``scale``
+    (the operators of ``scale G``) the result is ``scale**2`` times the unscaled one.
     """
-    div = tangent_div(v, ops) if div is None else div
-    curl = tangent_curl(v, ops) if curl is None else curl
-    gx, gy = tangent_grad(div, ops)
-    cx, cy = rotate_j(tangent_grad(curl, ops))
+    div = tangent_div(v, ops, scale=scale) if div is None else div
+    curl = tangent_curl(v, ops, scale=scale) if curl is None else curl
+    gx, gy = tangent_grad(div, ops, scale=scale)
+    cx, cy = rotate_j(tangent_grad(curl, ops, scale=scale))
     return -(gx + cx), -(gy + cy)
+
+
+_GRADIENT_NORMS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
+def gradient_norm(ops: Operators) -> float:
+    """Infinity norm of the tangent gradient: ``max_i sum_j |(G_x[i, j], G_y[i, j])|``.
+
+    The per-shape normalisation of DeltaConv (its reference operators are ``G / |G|_inf``):
+    it makes the gradient independent of the shape's scale and sampling density (the raw
+    ``G`` grows like the inverse point spacing, about ``sqrt(n)`` on a unit-area shape, and
+    the Hodge Laplacian like its square). Each entry's two frame coordinates enter through
+    their Euclidean norm, so the value does not depend on the tangent frames; the reference
+    code's ``max_i |(sum_j |G_x[i, j]|, sum_j |G_y[i, j]|)|`` does, and lies within a factor
+    ``sqrt(2)`` below this one. Computed once per ``ops``.
+    """
+    _require_gradients(ops, "gradient_norm")
+    if ops not in _GRADIENT_NORMS:
+        gx, gy = ops.grad_x.coalesce(), ops.grad_y.coalesce()
+        if not torch.equal(gx.indices(), gy.indices()):  # align both sparsity patterns
+            gx, gy = (gx + 0 * gy).coalesce(), (gy + 0 * gx).coalesce()
+        entry = torch.sqrt(gx.values() ** 2 + gy.values() ** 2)
+        rows = torch.zeros(gx.shape[0], dtype=entry.dtype, device=entry.device).index_add_(0, gx.indices()[0], entry)
+        _GRADIENT_NORMS[ops] = float(rows.max())
+    return _GRADIENT_NORMS[ops]
 
 
 def _vector_norm(v, eps: float = 1e-12):
@@ -557,15 +587,15 @@ class _DeltaConvLayer(nn.Module):
         # the last layer's vector output would feed nothing: it has no vector stream
         self.vector = _VectorMLP([2 * vector_in + 2 * c_in, c_out, c_out]) if vector_out else None
 
-    def forward(self, x, v, ops, idx):
-        div, curl, norm = tangent_div(v, ops), tangent_curl(v, ops), _vector_norm(v)
+    def forward(self, x, v, ops, idx, scale: float = 1.0):
+        div, curl, norm = tangent_div(v, ops, scale=scale), tangent_curl(v, ops, scale=scale), _vector_norm(v)
         s = self.scalar(torch.cat([x, div, curl, norm], dim=-1))
         y = self.scalar_max(s)
         s = s + _NeighborMax.apply(y, idx) - y  # max_j y_j - y_i over the k-NN
         if self.vector is None:
             return s, None
-        gx, gy = tangent_grad(x, ops)
-        hx, hy = hodge_laplacian(v, ops, div=div, curl=curl)
+        gx, gy = tangent_grad(x, ops, scale=scale)
+        hx, hy = hodge_laplacian(v, ops, div=div, curl=curl, scale=scale)
         jx, jy = rotate_j((gx, gy))
         vx = torch.cat([v[0], hx, gx, jx], dim=-1)
         vy = torch.cat([v[1], hy, gy, jy], dim=-1)
@@ -603,6 +633,14 @@ class DeltaConv(nn.Module):
         Neighbours of the scalar stream's maximum aggregation (a fixed graph on ``ops.vertices``).
     emb_dims : int, default=1024
     dropout : float, default=0.5
+    normalize_gradients : bool, default=True
+        Use ``G / |G|_inf`` (:func:`gradient_norm`, per shape) for every operator, as the
+        reference DeltaConv code does by default. On FAUST_r's ``tr_reg_000`` (unit area, 5k
+        vertices), in the second layer of an untrained network, the RMS of the vector input's
+        blocks ``[v, Hodge v, grad x]`` reads 0.98, 4.6e5, 357 without it and 0.68, 0.07,
+        0.003 with it; the scalar input ``[x, div v, curl v, |v|]`` 2.2, 559, 246, 0.98
+        against 0.76, 0.13, 0.08, 0.68 (``benchmarks/bench_deltaconv_scale.py``). In the
+        first layer the normalised operator terms are small next to the xyz input.
 
     Notes
     -----
@@ -613,11 +651,14 @@ class DeltaConv(nn.Module):
     """
 
     def __init__(self, in_channels: int = 3, out_channels: int = 128, *, channels=(64, 128, 256), k: int = 20,
-                 emb_dims: int = 1024, dropout: float = 0.5):
+                 emb_dims: int = 1024, dropout: float = 0.5, normalize_gradients: bool = True):
         super().__init__()
         for name, val in (("in_channels", in_channels), ("out_channels", out_channels), ("k", k),
                           ("emb_dims", emb_dims)):
             check_positive(val, name, integer=True)
+        if not isinstance(normalize_gradients, bool):
+            raise TypeError(f"`normalize_gradients` must be a bool, got {normalize_gradients!r}")
+        self.normalize_gradients = normalize_gradients
         channels = tuple(channels)
         if not channels:
             raise ValueError("`channels` must list at least one layer width")
@@ -645,11 +686,13 @@ class DeltaConv(nn.Module):
         _require_gradients(ops, "DeltaConv")
         hook = hook or (lambda i, h, o: h)
         idx = _fixed_knn(ops, self.k)
-        v = tangent_grad(x, ops)
+        norm = gradient_norm(ops) if self.normalize_gradients else 0.0
+        scale = 1.0 / norm if norm > 0 else 1.0  # a zero gradient (a degenerate shape) stays unscaled
+        v = tangent_grad(x, ops, scale=scale)
         feats = []
         h = x
         for i, layer in enumerate(self.layers):
-            h, v = layer(h, v, ops, idx)
+            h, v = layer(h, v, ops, idx, scale)
             h = hook(i, h, ops)
             feats.append(h)
         local = torch.cat(feats, dim=-1)

@@ -194,3 +194,50 @@ def test_fixed_graph_is_computed_once_per_operators(bumpy):
     torch.testing.assert_close(a, knn_graph(bumpy.vertices, 6))
     other = compute_operators(bumpy_shape(2, seed=1), k=8, dtype=DT)
     assert not torch.equal(_fixed_knn(other, 6), a) and _fixed_knn(bumpy, 4).shape == (162, 4)
+
+
+def test_gradient_norm_equals_a_loop_over_dense_rows_and_ignores_the_frames(bumpy):
+    from geofmap_learn.models import gradient_norm
+
+    gx, gy = bumpy.grad_x.to_dense().numpy(), bumpy.grad_y.to_dense().numpy()
+    ref = max(sum(np.hypot(gx[i, j], gy[i, j]) for j in range(gx.shape[1])) for i in range(gx.shape[0]))
+    assert gradient_norm(bumpy) == pytest.approx(ref, rel=1e-12)
+    assert gradient_norm(rotate_frames(bumpy, seed=3)) == pytest.approx(ref, rel=1e-12)
+    assert gradient_norm(with_gradients(bumpy, 3.0 * bumpy.grad_x.to_dense(), 3.0 * bumpy.grad_y.to_dense())) == (
+        pytest.approx(3.0 * ref, rel=1e-12))
+    # a grad_y with another sparsity pattern (one entry zeroed and dropped)
+    gy_d = bumpy.grad_y.to_dense().clone()
+    i, j = np.argwhere(gy != 0)[0]
+    gy_d[i, j] = 0.0
+    gy2 = gy.copy()
+    gy2[i, j] = 0.0
+    ref2 = max(sum(np.hypot(gx[r, c], gy2[r, c]) for c in range(gx.shape[1])) for r in range(gx.shape[0]))
+    assert gradient_norm(with_gradients(bumpy, bumpy.grad_x.to_dense(), gy_d)) == pytest.approx(ref2, rel=1e-12)
+
+
+def test_scaled_operators(bumpy):
+    ops = bumpy
+    g = torch.Generator().manual_seed(5)
+    f = torch.randn(ops.n_vertices, 3, generator=g, dtype=DT)
+    v = tangent_grad(f, ops)
+    c = 0.25
+    torch.testing.assert_close(torch.stack(tangent_grad(f, ops, scale=c)), c * torch.stack(v))
+    torch.testing.assert_close(tangent_div(v, ops, scale=c), c * tangent_div(v, ops))
+    torch.testing.assert_close(tangent_curl(v, ops, scale=c), c * tangent_curl(v, ops))
+    torch.testing.assert_close(torch.stack(hodge_laplacian(v, ops, scale=c)), c * c * torch.stack(hodge_laplacian(v, ops)))
+
+
+def test_deltaconv_normalized_gradients_remove_the_operator_scale(bumpy):
+    """With G / |G|_inf the output does not change when G is multiplied by a constant
+    (another sampling density or scale of the same shape); without it, it does."""
+    ops = bumpy
+    tripled = with_gradients(ops, 3.0 * ops.grad_x.to_dense(), 3.0 * ops.grad_y.to_dense())
+    x = ops.vertices
+    with torch.no_grad():
+        model = _small().double().eval()
+        assert model.normalize_gradients
+        torch.testing.assert_close(model(x, tripled), model(x, ops), atol=1e-9, rtol=1e-7)
+        raw = _small(normalize_gradients=False).double().eval()
+        assert (raw(x, tripled) - raw(x, ops)).abs().max() > 1e-3
+    with pytest.raises(TypeError, match="`normalize_gradients`"):
+        DeltaConv(normalize_gradients="yes")
