@@ -99,3 +99,57 @@ def test_every_row_has_a_valid_config_and_a_place_in_the_results_tables():
     for name in runpy_mod.ROWS:
         cfg = runpy_mod.config_for(name)
         assert cfg.iterations == runpy_mod.ROWS[name][2]
+
+
+def test_ship_rerecord_rewrites_the_record_and_only_a_results_file_of_the_same_step(
+        tiny_dataset_root, tmp_path, monkeypatch):
+    import json
+
+    import ship
+
+    from geofmap_learn import pretrained
+    from geofmap_learn.evaluate import evaluate_model
+    from geofmap_learn.training import ShapeStore, open_dataset
+
+    root = tiny_dataset_root
+    cfg = TrainConfig(dataset="folder", root=str(root / "shapes"), corres_dir=str(root / "corres"), split="all",
+                      width=8, n_blocks=1, n_eig=32, k=10, out_channels=8, iterations=10)
+    torch.manual_seed(0)
+    model = build_model(cfg)
+    ckpt = tmp_path / "ckpt.pt"
+    save_checkpoint(ckpt, model, torch.optim.Adam(model.parameters()), cfg, 5, torch.Generator().manual_seed(0))
+    models, results = tmp_path / "models", tmp_path / "results"
+    models.mkdir()
+    results.mkdir()
+    monkeypatch.setattr(pretrained, "MODEL_DIR", models)
+    monkeypatch.setattr(ship, "DATA", root)  # DATA / meta["dataset"] is the shapes folder
+    monkeypatch.setattr(ship, "RESULTS", results)
+    monkeypatch.setattr(ship, "RUNS", tmp_path / "runs")
+    stale = [["a", "b", 99.0, 99.0], ["a", "c", 99.0, 99.0]]
+    pretrained.export(ckpt, "tiny", {"name": "tiny", "row": "row_t", "dataset": "shapes", "extractor": "diffusionnet",
+                                     "iterations": 5, "fm_error": 99.0, "nn_error": 99.0, "pairs": stale,
+                                     "diagnostics": {}, "config": cfg.to_dict()})
+    (results / "row_t.json").write_text(json.dumps({"meta": {"step": 5, "note": "kept"}, "pairs": [{}, {}]}))
+
+    ship.rerecord("tiny")
+
+    # the same weights evaluated directly on the same pairs
+    net = pretrained.load("tiny")
+    ds = open_dataset(net.config.replace(root=str(root / "shapes")))
+    store = ShapeStore(ds, ["a", "b", "c"], net.config, cache_dir=tmp_path / "cache")
+    ref = evaluate_model(net.model, store, [("a", "b"), ("a", "c")])
+    rec = json.loads((models / "tiny.json").read_text())
+    assert rec["fm_error"] == pytest.approx(ref.mean()["fm_error"]) and rec["fm_error"] != 99.0
+    assert rec["nn_error"] == pytest.approx(ref.mean()["nn_error"])
+    assert [p[:2] for p in rec["pairs"]] == [["a", "b"], ["a", "c"]]
+    assert rec["evaluated_with"] == "python experiments/ship.py --rerecord tiny"
+    assert set(rec["diagnostics"]) == {"properness", "basis_alignment", "completeness1"}
+    row = json.loads((results / "row_t.json").read_text())
+    assert row["meta"]["note"] == "kept" and "re_evaluated_with" in row["meta"] and "batchnorm" not in row["meta"]
+    assert row["mean"]["fm_error"] == pytest.approx(rec["fm_error"]) and len(row["pairs"]) == 2
+
+    # a results file of another step is left alone
+    other = json.dumps({"meta": {"step": 4}, "pairs": [{}, {}]})
+    (results / "row_t.json").write_text(other)
+    ship.rerecord("tiny")
+    assert (results / "row_t.json").read_text() == other
