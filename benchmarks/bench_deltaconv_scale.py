@@ -9,7 +9,7 @@ the root mean square over points and channels of every block of the first two la
 an untrained DeltaConv (default configuration, seed 0; layer 2 sees layer 1's outputs), on
 FAUST_r shapes as the training code prepares them (unit area, tangent-gradient operators,
 no augmentation), once with the raw tangent gradient ``G`` and once with ``G / |G|_inf``
-(``models.gradient_norm``, the ``normalize_gradients=True`` default of ``DeltaConv``).
+(``models.gradient_operator_norm``, the ``normalize_operators=True`` default of ``DeltaConv``).
 Blocks whose scale differs by orders of magnitude make the linear layer at initialisation
 (and the gradient steps after it) see mostly the largest one. Exits 0 with a message when
 FAUST_r is absent.
@@ -36,10 +36,10 @@ def block_scales(x, v, ops, scale: float):
     def vrms(w):
         return float(torch.sqrt((w[0] ** 2 + w[1] ** 2).mean()))
 
-    g = tangent_grad(x, ops, scale=scale)
-    return [("scalar: x", rms(x)), ("scalar: div v", rms(tangent_div(v, ops, scale=scale))),
-            ("scalar: curl v", rms(tangent_curl(v, ops, scale=scale))), ("scalar: |v|", rms(_vector_norm(v))),
-            ("vector: v", vrms(v)), ("vector: Hodge Laplacian of v", vrms(hodge_laplacian(v, ops, scale=scale))),
+    g = tangent_grad(x, ops, operator_scale=scale)
+    return [("scalar: x", rms(x)), ("scalar: div v", rms(tangent_div(v, ops, operator_scale=scale))),
+            ("scalar: curl v", rms(tangent_curl(v, ops, operator_scale=scale))), ("scalar: |v|", rms(_vector_norm(v))),
+            ("vector: v", vrms(v)), ("vector: Hodge Laplacian of v", vrms(hodge_laplacian(v, ops, operator_scale=scale))),
             ("vector: grad x (and J grad x)", vrms(g))]
 
 
@@ -48,14 +48,14 @@ def layer_inputs(ops, normalize: bool, seed: int = 0):
     (seed ``seed``): layer 1 sees xyz and its gradient, layer 2 the outputs of layer 1."""
     import torch
 
-    from geofmap_learn.models import DeltaConv, _fixed_knn, gradient_norm, tangent_grad
+    from geofmap_learn.models import DeltaConv, _fixed_knn, gradient_operator_norm, tangent_grad
 
     torch.manual_seed(seed)
-    model = DeltaConv(normalize_gradients=normalize).double().eval()
+    model = DeltaConv(normalize_operators=normalize).double().eval()
     ops = ops.to(dtype=torch.float64)
-    scale = 1.0 / gradient_norm(ops) if normalize else 1.0
+    scale = 1.0 / gradient_operator_norm(ops) if normalize else 1.0
     x = ops.vertices
-    v = tangent_grad(x, ops, scale=scale)
+    v = tangent_grad(x, ops, operator_scale=scale)
     out = [("1", b, r) for b, r in block_scales(x, v, ops, scale)]
     with torch.no_grad():
         h, w = model.layers[0](x, v, ops, _fixed_knn(ops, model.k), scale)
@@ -71,7 +71,7 @@ def main(argv=None):
     faust = faust_or_skip(args)
 
     from geofmap_learn.config import TrainConfig
-    from geofmap_learn.models import gradient_norm
+    from geofmap_learn.models import gradient_operator_norm
     from geofmap_learn.training import ShapeStore, open_dataset
 
     cfg = TrainConfig(dataset="FAUST_r", root=str(faust), loss="unsupervised", extractor="deltaconv")
@@ -80,7 +80,7 @@ def main(argv=None):
     rows = []
     for name in args.shapes:
         ops = store.ops[name]
-        norm = gradient_norm(ops)
+        norm = gradient_operator_norm(ops)
         for (layer, block, a), (_, _, b) in zip(layer_inputs(ops, False), layer_inputs(ops, True)):
             rows.append([f"{name} (n={ops.n_vertices}, |G|_inf={norm:.1f})", layer, block, f"{a:.3g}", f"{b:.3g}"])
     lines = ["# bench_deltaconv_scale", "",

@@ -31,14 +31,15 @@ recomputation, the path of scores without the shared exponential) and the naive 
 autograd formula ``softmax(F2 F1^T / tau) @ Phi1`` (both directions); the naive rows whose
 matrices would not fit in memory are not run and say so.
 
-With ``--roofline``, a lower bound for each training row: a dispatch mode counts the FLOPs
-of the dense products (``mm``, ``addmm``, ``bmm``, ...) of one iteration,
-forward and backward, and dividing by the best ``torch.mm`` rate measured in the same run
-(:data:`GEMM_SHAPES`) gives the time those products alone need on this machine, whatever
-the implementation. Sparse products, element-wise work, the k-NN search and Adam are not
-counted, so the bound is loose from below. ``bound / measured`` near 1 means the step is
-as fast as its dense products allow; a target under the bound needs fewer FLOPs (another
-method) or another machine, not better code.
+With ``--roofline``, an estimated floor for each training row: a dispatch mode counts the
+FLOPs of the dense products (``mm``, ``addmm``, ``bmm``, ``baddbmm``; the DGCNN k-NN
+distances are ``addmm`` and are included) of one iteration, forward and backward, and
+dividing by the best ``torch.mm`` rate measured in the same run (the best of the four
+:data:`GEMM_SHAPES`, not the machine's peak) estimates the time those products need at that
+rate. Sparse products, ``topk``, element-wise work and Adam are not in it. The count is of
+the code as it is, including any deliberate recomputation (the soft maps recompute their
+score blocks in the backward pass instead of storing ``n x n`` matrices). ``bound /
+measured`` near 1 means the step is as fast as its dense products allow at that rate.
 """
 
 from __future__ import annotations
@@ -170,7 +171,7 @@ def gemm_rates(repeat: int = 5):
     for m, k, n in GEMM_SHAPES:
         a, b = torch.randn(m, k, generator=g), torch.randn(k, n, generator=g)
         c = torch.empty(m, n)
-        reps = max(3, int(2e10 // (2 * m * k * n)))  # about 20 GFLOP per timing
+        reps = max(3, int(2e10 // (2 * m * k * n)))  # at least about 20 GFLOP per timing
         times = []
         for _ in range(repeat + 1):
             t = time.perf_counter()
@@ -192,8 +193,9 @@ def count_products(step):
     dense one, and the seconds spent in the dense products (each call timed; CPU kernels are
     synchronous).
 
-    (torch's own ``FlopCounterMode`` counts a sparse ``n x n`` operand as a dense one: for
-    DiffusionNet's gradient operators that is 150 GFLOP of products that do not happen.)
+    (torch's own ``FlopCounterMode`` counts some products with a sparse ``n x n`` operand as
+    dense ones, for DiffusionNet's gradient operators about a hundred GFLOP a step that do
+    not happen, and misses others.)
     """
     import torch
     from torch.utils._python_dispatch import TorchDispatchMode
@@ -206,9 +208,11 @@ def count_products(step):
             tensors = [a for a in args if isinstance(a, torch.Tensor)]
             sparse = [t for t in tensors if t.layout != torch.strided]
             if sparse and name in _SPARSE_PRODUCTS:
-                dense = [t for t in tensors if t.layout == torch.strided and t.dim() == 2]
-                cols = dense[-1].shape[1] if dense else 0
-                totals["sparse"] += 2 * sparse[0]._nnz() * cols
+                i, j = (1, 2) if name in ("aten.addmm", "aten._sparse_addmm") else (0, 1)
+                a, b = args[i], args[j]
+                # sparse @ dense: 2 nnz per column of the dense factor; dense @ sparse: per row
+                other = b.shape[1] if a.layout != torch.strided else a.shape[0]
+                totals["sparse"] += 2 * (a if a.layout != torch.strided else b)._nnz() * other
             elif not sparse and name in _DENSE_PRODUCTS:
                 i, j = _DENSE_PRODUCTS[name]
                 a, b = args[i], args[j]
@@ -227,9 +231,9 @@ def count_products(step):
 
 def roofline_table(faust: Path, repeat: int, cache: Path, only=None):
     """One row per config: the FLOPs of the dense products of one training step (forward
-    and backward, :func:`count_products`), the time they need at the best measured GEMM rate
-    (a lower bound for any implementation of the same products on this machine; sparse
-    products, element-wise work, the k-NN search and Adam come on top), the measured step
+    and backward, :func:`count_products`), the time they need at the best GEMM rate measured
+    in the run (an estimated floor for these products; sparse products, ``topk``,
+    element-wise work and Adam come on top), the measured step
     and the ratio of the two; also the seconds the step's dense products took, timed one by
     one (at the rates torch reaches on those shapes)."""
     rates = gemm_rates()

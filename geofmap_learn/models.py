@@ -34,7 +34,7 @@ from geofmap_learn._checks import check_choice, check_positive
 from geofmap_learn.operators import Operators, core_basis, sparse_mm
 
 __all__ = ["DiffusionNet", "DGCNN", "DeltaConv", "Smoothed", "tangent_grad", "tangent_div", "tangent_curl",
-           "hodge_laplacian", "rotate_j", "gradient_norm", "input_features", "INPUTS", "build_extractor", "EXTRACTORS"]
+           "hodge_laplacian", "rotate_j", "gradient_operator_norm", "input_features", "INPUTS", "build_extractor", "EXTRACTORS"]
 
 INPUTS = ("xyz", "hks", "wks")
 
@@ -466,27 +466,28 @@ def _require_gradients(ops: Operators, who: str):
         raise ValueError(f"{who} needs `ops` with gradient operators (compute_operators(..., gradients=True))")
 
 
-def tangent_grad(x, ops: Operators, *, scale: float = 1.0):
+def tangent_grad(x, ops: Operators, *, operator_scale: float = 1.0):
     """Gradient of scalar fields ``x`` ``(n, c)``: the tangent field ``(G_x x, G_y x)``
-    (times ``scale``: the operator ``scale G``)."""
+    (times ``operator_scale``: the operator ``operator_scale * G``)."""
     _require_gradients(ops, "tangent_grad")
     gx, gy = sparse_mm(ops.grad_x, x), sparse_mm(ops.grad_y, x)
-    return (gx, gy) if scale == 1.0 else (scale * gx, scale * gy)
+    c = operator_scale
+    return (gx, gy) if c == 1.0 else (c * gx, c * gy)
 
 
-def tangent_div(v, ops: Operators, *, scale: float = 1.0):
+def tangent_div(v, ops: Operators, *, operator_scale: float = 1.0):
     """Divergence ``-M^-1 G^T M v`` of a tangent field ``v = (vx, vy)``: ``(n, c)``.
 
     The negative adjoint of :func:`tangent_grad` for the mass inner products, so that
     ``-div grad = M^-1 G^T M G`` is positive semi-definite and ``<grad f, v>_M = -<f, div v>_M``
-    holds exactly. Independent of the choice of tangent frames. ``scale`` multiplies ``G``
-    here as in :func:`tangent_grad` (the adjoint of ``scale G``).
+    holds exactly. Independent of the choice of tangent frames. ``operator_scale`` multiplies
+    ``G`` here as in :func:`tangent_grad` (the adjoint of ``operator_scale * G``).
     """
     _require_gradients(ops, "tangent_div")
     vx, vy = v
     m = ops.mass[:, None]
     div = -(sparse_mm(ops.grad_x, m * vx, transpose=True) + sparse_mm(ops.grad_y, m * vy, transpose=True)) / m
-    return div if scale == 1.0 else scale * div
+    return div if operator_scale == 1.0 else operator_scale * div
 
 
 def rotate_j(v):
@@ -495,49 +496,54 @@ def rotate_j(v):
     return -vy, vx
 
 
-def tangent_curl(v, ops: Operators, *, scale: float = 1.0):
+def tangent_curl(v, ops: Operators, *, operator_scale: float = 1.0):
     """Curl ``-div(J v)`` of a tangent field: ``(n, c)`` (zero on gradients in the smooth setting)."""
-    return -tangent_div(rotate_j(v), ops, scale=scale)
+    return -tangent_div(rotate_j(v), ops, operator_scale=operator_scale)
 
 
-def hodge_laplacian(v, ops: Operators, *, div=None, curl=None, scale: float = 1.0):
+def hodge_laplacian(v, ops: Operators, *, div=None, curl=None, operator_scale: float = 1.0):
     """Hodge Laplacian ``-(grad div v + J grad curl v)`` of a tangent field.
 
     On gradients it commutes with the scalar Laplacian ``Delta = -div grad`` in the smooth
     setting: ``hodge_laplacian(grad f) = grad(Delta f)``. ``div`` and ``curl``, when given,
-    are ``v``'s (already computed by the caller, with the same ``scale``). With ``scale``
-    (the operators of ``scale G``) the result is ``scale**2`` times the unscaled one.
+    are ``v``'s (already computed by the caller, with the same ``operator_scale``). With
+    ``operator_scale`` (the operators of ``operator_scale * G``) the result is
+    ``operator_scale**2`` times the unscaled one.
     """
-    div = tangent_div(v, ops, scale=scale) if div is None else div
-    curl = tangent_curl(v, ops, scale=scale) if curl is None else curl
-    gx, gy = tangent_grad(div, ops, scale=scale)
-    cx, cy = rotate_j(tangent_grad(curl, ops, scale=scale))
+    div = tangent_div(v, ops, operator_scale=operator_scale) if div is None else div
+    curl = tangent_curl(v, ops, operator_scale=operator_scale) if curl is None else curl
+    gx, gy = tangent_grad(div, ops, operator_scale=operator_scale)
+    cx, cy = rotate_j(tangent_grad(curl, ops, operator_scale=operator_scale))
     return -(gx + cx), -(gy + cy)
 
 
-_GRADIENT_NORMS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+_GRADIENT_OPERATOR_NORMS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 
 
-def gradient_norm(ops: Operators) -> float:
+def gradient_operator_norm(ops: Operators) -> float:
     """Infinity norm of the tangent gradient: ``max_i sum_j |(G_x[i, j], G_y[i, j])|``.
 
-    The per-shape normalisation of DeltaConv (its reference operators are ``G / |G|_inf``):
-    it makes the gradient independent of the shape's scale and sampling density (the raw
-    ``G`` grows like the inverse point spacing, about ``sqrt(n)`` on a unit-area shape, and
-    the Hodge Laplacian like its square). Each entry's two frame coordinates enter through
-    their Euclidean norm, so the value does not depend on the tangent frames; the reference
-    code's ``max_i |(sum_j |G_x[i, j]|, sum_j |G_y[i, j]|)|`` does, and lies within a factor
-    ``sqrt(2)`` below this one. Computed once per ``ops``.
+    The per-shape normalisation of DeltaConv (its reference operators are ``G / |G|_inf``).
+    The gradient of a smooth function does not depend on the sampling, but the operator
+    norm grows like the inverse point spacing (it measures how much ``G`` amplifies
+    vertex-to-vertex variation), and div, curl and the Hodge Laplacian of learned fields
+    with it. ``G / |G|_inf`` does not depend on the shape's scale or on the operator's
+    magnitude; the gradient of a smooth function then scales with the point spacing. The
+    maximum is over vertices, so one badly shaped neighbourhood sets it. Equivalently the
+    infinity norm of the complex matrix ``G_x + i G_y``: each entry's two frame coordinates
+    enter through their Euclidean norm, so the value does not depend on the tangent frames;
+    the reference code's ``max_i |(sum_j |G_x[i, j]|, sum_j |G_y[i, j]|)|`` does, and lies
+    between ``1 / sqrt(2)`` times this value and this value. Computed once per ``ops``.
     """
-    _require_gradients(ops, "gradient_norm")
-    if ops not in _GRADIENT_NORMS:
-        gx, gy = ops.grad_x.coalesce(), ops.grad_y.coalesce()
+    _require_gradients(ops, "gradient_operator_norm")
+    if ops not in _GRADIENT_OPERATOR_NORMS:
+        gx, gy = (g.to_sparse_coo().coalesce() for g in (ops.grad_x, ops.grad_y))
         if not torch.equal(gx.indices(), gy.indices()):  # align both sparsity patterns
             gx, gy = (gx + 0 * gy).coalesce(), (gy + 0 * gx).coalesce()
         entry = torch.sqrt(gx.values() ** 2 + gy.values() ** 2)
         rows = torch.zeros(gx.shape[0], dtype=entry.dtype, device=entry.device).index_add_(0, gx.indices()[0], entry)
-        _GRADIENT_NORMS[ops] = float(rows.max())
-    return _GRADIENT_NORMS[ops]
+        _GRADIENT_OPERATOR_NORMS[ops] = float(rows.max())
+    return _GRADIENT_OPERATOR_NORMS[ops]
 
 
 def _vector_norm(v, eps: float = 1e-12):
@@ -587,15 +593,16 @@ class _DeltaConvLayer(nn.Module):
         # the last layer's vector output would feed nothing: it has no vector stream
         self.vector = _VectorMLP([2 * vector_in + 2 * c_in, c_out, c_out]) if vector_out else None
 
-    def forward(self, x, v, ops, idx, scale: float = 1.0):
-        div, curl, norm = tangent_div(v, ops, scale=scale), tangent_curl(v, ops, scale=scale), _vector_norm(v)
+    def forward(self, x, v, ops, idx, operator_scale: float = 1.0):
+        div = tangent_div(v, ops, operator_scale=operator_scale)
+        curl, norm = tangent_curl(v, ops, operator_scale=operator_scale), _vector_norm(v)
         s = self.scalar(torch.cat([x, div, curl, norm], dim=-1))
         y = self.scalar_max(s)
         s = s + _NeighborMax.apply(y, idx) - y  # max_j y_j - y_i over the k-NN
         if self.vector is None:
             return s, None
-        gx, gy = tangent_grad(x, ops, scale=scale)
-        hx, hy = hodge_laplacian(v, ops, div=div, curl=curl, scale=scale)
+        gx, gy = tangent_grad(x, ops, operator_scale=operator_scale)
+        hx, hy = hodge_laplacian(v, ops, div=div, curl=curl, operator_scale=operator_scale)
         jx, jy = rotate_j((gx, gy))
         vx = torch.cat([v[0], hx, gx, jx], dim=-1)
         vy = torch.cat([v[1], hy, gy, jy], dim=-1)
@@ -633,8 +640,8 @@ class DeltaConv(nn.Module):
         Neighbours of the scalar stream's maximum aggregation (a fixed graph on ``ops.vertices``).
     emb_dims : int, default=1024
     dropout : float, default=0.5
-    normalize_gradients : bool, default=True
-        Use ``G / |G|_inf`` (:func:`gradient_norm`, per shape) for every operator, as the
+    normalize_operators : bool, default=True
+        Use ``G / |G|_inf`` (:func:`gradient_operator_norm`, per shape) for every operator, as the
         reference DeltaConv code does by default. On FAUST_r's ``tr_reg_000`` (unit area, 5k
         vertices), in the second layer of an untrained network, the RMS of the vector input's
         blocks ``[v, Hodge v, grad x]`` reads 0.98, 4.6e5, 357 without it and 0.68, 0.07,
@@ -651,14 +658,14 @@ class DeltaConv(nn.Module):
     """
 
     def __init__(self, in_channels: int = 3, out_channels: int = 128, *, channels=(64, 128, 256), k: int = 20,
-                 emb_dims: int = 1024, dropout: float = 0.5, normalize_gradients: bool = True):
+                 emb_dims: int = 1024, dropout: float = 0.5, normalize_operators: bool = True):
         super().__init__()
         for name, val in (("in_channels", in_channels), ("out_channels", out_channels), ("k", k),
                           ("emb_dims", emb_dims)):
             check_positive(val, name, integer=True)
-        if not isinstance(normalize_gradients, bool):
-            raise TypeError(f"`normalize_gradients` must be a bool, got {normalize_gradients!r}")
-        self.normalize_gradients = normalize_gradients
+        if not isinstance(normalize_operators, bool):
+            raise TypeError(f"`normalize_operators` must be a bool, got {normalize_operators!r}")
+        self.normalize_operators = normalize_operators
         channels = tuple(channels)
         if not channels:
             raise ValueError("`channels` must list at least one layer width")
@@ -686,9 +693,9 @@ class DeltaConv(nn.Module):
         _require_gradients(ops, "DeltaConv")
         hook = hook or (lambda i, h, o: h)
         idx = _fixed_knn(ops, self.k)
-        norm = gradient_norm(ops) if self.normalize_gradients else 0.0
+        norm = gradient_operator_norm(ops) if self.normalize_operators else 0.0
         scale = 1.0 / norm if norm > 0 else 1.0  # a zero gradient (a degenerate shape) stays unscaled
-        v = tangent_grad(x, ops, scale=scale)
+        v = tangent_grad(x, ops, operator_scale=scale)
         feats = []
         h = x
         for i, layer in enumerate(self.layers):

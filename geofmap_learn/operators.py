@@ -175,13 +175,17 @@ _CSR_PAIRS: dict = {}  # id(A) -> (weak reference to A, (A CSR, A^T CSR)); entri
 
 
 def _csr_pair(A: torch.Tensor):
-    """``(A, A^T)`` in CSR layout, built once per sparse tensor ``A`` (kept while ``A`` lives).
+    """``(A, A^T)`` in CSR layout, built once per sparse tensor object ``A`` (kept while ``A``
+    lives; a new view such as ``A.t()`` or ``A.coalesce()`` is a new object and converts
+    again, and an in-place change of ``A`` is not seen).
 
     Keyed by identity: a ``WeakKeyDictionary`` would compare tensors with ``==``."""
+    if A.requires_grad:
+        raise ValueError("sparse_mm: `A` requires grad, but no gradient flows to the operator; pass A.detach()")
     entry = _CSR_PAIRS.get(id(A))
     if entry is not None and entry[0]() is A:
         return entry[1]
-    with warnings.catch_warnings():  # "sparse CSR support is in beta": the products used here are stable
+    with warnings.catch_warnings(), torch.no_grad():  # "sparse CSR support is in beta": these products are stable
         warnings.simplefilter("ignore", UserWarning)
         coo = A.coalesce() if A.layout == torch.sparse_coo else A.to_sparse_coo().coalesce()
         pair = (coo.to_sparse_csr(), coo.t().coalesce().to_sparse_csr())
@@ -208,10 +212,12 @@ class _CSRMatmul(torch.autograd.Function):
 def sparse_mm(A: torch.Tensor, x: torch.Tensor, *, transpose: bool = False) -> torch.Tensor:
     """``A @ x`` (or ``A^T @ x``) for a constant sparse ``(n, n)`` operator and a dense ``(n, c)`` ``x``.
 
-    Equal to ``torch.sparse.mm(A, x)`` (tested) and about twice as fast on CPU, forward and
-    backward: ``A`` and ``A^T`` are converted to CSR once per tensor (cached weakly) and the
-    backward multiplies by the stored transpose instead of transposing a COO tensor each
-    time. No gradient flows to ``A`` (the operators of a shape are constants).
+    Equal to ``torch.sparse.mm(A, x)`` (tested) and faster on CPU, forward and backward
+    (a DiffusionNet training step 0.74 times as long, docs/learn.md): ``A`` and ``A^T`` are
+    converted to CSR once per tensor (cached while it lives) and the backward multiplies by
+    the stored transpose instead of transposing a COO tensor each time. ``A`` is a constant
+    (the operators of a shape): an ``A`` that requires grad is refused, since no gradient
+    would reach it.
     """
     a, at = _csr_pair(A)
     if transpose:

@@ -196,14 +196,14 @@ def test_fixed_graph_is_computed_once_per_operators(bumpy):
     assert not torch.equal(_fixed_knn(other, 6), a) and _fixed_knn(bumpy, 4).shape == (162, 4)
 
 
-def test_gradient_norm_equals_a_loop_over_dense_rows_and_ignores_the_frames(bumpy):
-    from geofmap_learn.models import gradient_norm
+def test_gradient_operator_norm_equals_a_loop_over_dense_rows_and_ignores_the_frames(bumpy):
+    from geofmap_learn.models import gradient_operator_norm
 
     gx, gy = bumpy.grad_x.to_dense().numpy(), bumpy.grad_y.to_dense().numpy()
     ref = max(sum(np.hypot(gx[i, j], gy[i, j]) for j in range(gx.shape[1])) for i in range(gx.shape[0]))
-    assert gradient_norm(bumpy) == pytest.approx(ref, rel=1e-12)
-    assert gradient_norm(rotate_frames(bumpy, seed=3)) == pytest.approx(ref, rel=1e-12)
-    assert gradient_norm(with_gradients(bumpy, 3.0 * bumpy.grad_x.to_dense(), 3.0 * bumpy.grad_y.to_dense())) == (
+    assert gradient_operator_norm(bumpy) == pytest.approx(ref, rel=1e-12)
+    assert gradient_operator_norm(rotate_frames(bumpy, seed=3)) == pytest.approx(ref, rel=1e-12)
+    assert gradient_operator_norm(with_gradients(bumpy, 3.0 * bumpy.grad_x.to_dense(), 3.0 * bumpy.grad_y.to_dense())) == (
         pytest.approx(3.0 * ref, rel=1e-12))
     # a grad_y with another sparsity pattern (one entry zeroed and dropped)
     gy_d = bumpy.grad_y.to_dense().clone()
@@ -212,7 +212,7 @@ def test_gradient_norm_equals_a_loop_over_dense_rows_and_ignores_the_frames(bump
     gy2 = gy.copy()
     gy2[i, j] = 0.0
     ref2 = max(sum(np.hypot(gx[r, c], gy2[r, c]) for c in range(gx.shape[1])) for r in range(gx.shape[0]))
-    assert gradient_norm(with_gradients(bumpy, bumpy.grad_x.to_dense(), gy_d)) == pytest.approx(ref2, rel=1e-12)
+    assert gradient_operator_norm(with_gradients(bumpy, bumpy.grad_x.to_dense(), gy_d)) == pytest.approx(ref2, rel=1e-12)
 
 
 def test_scaled_operators(bumpy):
@@ -221,10 +221,14 @@ def test_scaled_operators(bumpy):
     f = torch.randn(ops.n_vertices, 3, generator=g, dtype=DT)
     v = tangent_grad(f, ops)
     c = 0.25
-    torch.testing.assert_close(torch.stack(tangent_grad(f, ops, scale=c)), c * torch.stack(v))
-    torch.testing.assert_close(tangent_div(v, ops, scale=c), c * tangent_div(v, ops))
-    torch.testing.assert_close(tangent_curl(v, ops, scale=c), c * tangent_curl(v, ops))
-    torch.testing.assert_close(torch.stack(hodge_laplacian(v, ops, scale=c)), c * c * torch.stack(hodge_laplacian(v, ops)))
+    torch.testing.assert_close(torch.stack(tangent_grad(f, ops, operator_scale=c)), c * torch.stack(v))
+    torch.testing.assert_close(tangent_div(v, ops, operator_scale=c), c * tangent_div(v, ops))
+    torch.testing.assert_close(tangent_curl(v, ops, operator_scale=c), c * tangent_curl(v, ops))
+    hodge = c * c * torch.stack(hodge_laplacian(v, ops))
+    torch.testing.assert_close(torch.stack(hodge_laplacian(v, ops, operator_scale=c)), hodge)
+    # the path DeltaConv takes: div and curl computed once with the same scale, passed in
+    div, curl = tangent_div(v, ops, operator_scale=c), tangent_curl(v, ops, operator_scale=c)
+    torch.testing.assert_close(torch.stack(hodge_laplacian(v, ops, div=div, curl=curl, operator_scale=c)), hodge)
 
 
 def test_deltaconv_normalized_gradients_remove_the_operator_scale(bumpy):
@@ -235,9 +239,20 @@ def test_deltaconv_normalized_gradients_remove_the_operator_scale(bumpy):
     x = ops.vertices
     with torch.no_grad():
         model = _small().double().eval()
-        assert model.normalize_gradients
+        assert model.normalize_operators
         torch.testing.assert_close(model(x, tripled), model(x, ops), atol=1e-9, rtol=1e-7)
-        raw = _small(normalize_gradients=False).double().eval()
+        raw = _small(normalize_operators=False).double().eval()
         assert (raw(x, tripled) - raw(x, ops)).abs().max() > 1e-3
-    with pytest.raises(TypeError, match="`normalize_gradients`"):
-        DeltaConv(normalize_gradients="yes")
+    with pytest.raises(TypeError, match="`normalize_operators`"):
+        DeltaConv(normalize_operators="yes")
+
+
+def test_deltaconv_with_a_zero_gradient_operator_stays_finite(bumpy):
+    """A degenerate shape whose gradient is zero: no division by its zero norm."""
+    from geofmap_learn.models import gradient_operator_norm
+
+    zero = with_gradients(bumpy, 0.0 * bumpy.grad_x.to_dense(), 0.0 * bumpy.grad_y.to_dense())
+    assert gradient_operator_norm(zero) == 0.0
+    with torch.no_grad():
+        out = _small().double().eval()(zero.vertices, zero)
+    assert torch.isfinite(out).all()

@@ -371,14 +371,39 @@ def test_sparse_mm_equals_dense_product_with_gradients(ops64, transpose):
 def test_sparse_mm_equals_torch_sparse_mm_and_caches_the_csr_pair(ops64):
     A = ops64.grad_y
     x = torch.randn(A.shape[0], 3, dtype=DT)
+    # float64, a few dozen terms per row: only summation order differs
     torch.testing.assert_close(O.sparse_mm(A, x), torch.sparse.mm(A, x), rtol=1e-12, atol=1e-12)
     torch.testing.assert_close(O.sparse_mm(A, x, transpose=True), torch.sparse.mm(A.t(), x), rtol=1e-12, atol=1e-12)
     assert O._csr_pair(A) is O._csr_pair(A)
     assert O._csr_pair(A)[0].layout == torch.sparse_csr
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")  # the beta warning of CSR tensors is not passed on to users
-        B = ops64.grad_x.clone()
-        O.sparse_mm(B, x)
+    # float32, the training dtype, with a gradient (default float32 tolerances)
+    A32, x32 = A.float(), x.float().requires_grad_()
+    y = O.sparse_mm(A32, x32)
+    torch.testing.assert_close(y, torch.sparse.mm(A32, x32.detach()))
+    y.sum().backward()
+    torch.testing.assert_close(x32.grad, torch.sparse.mm(A32.t(), torch.ones_like(y)))
+
+
+def test_sparse_mm_refuses_an_operator_that_requires_grad(ops64):
+    A = ops64.grad_x.clone().requires_grad_()
+    with pytest.raises(ValueError, match="`A` requires grad"):
+        O.sparse_mm(A, torch.ones(A.shape[0], 1, dtype=DT))
+
+
+def test_sparse_mm_passes_no_beta_warning_to_users():
+    """torch warns once per process when a CSR tensor is first built: checked in fresh
+    interpreters (in this one an earlier test may have used the warning up), with warnings
+    turned into errors."""
+    import subprocess
+    import sys
+
+    head = "import warnings, torch\nwarnings.simplefilter('error')\nA = torch.eye(4).to_sparse()\n"
+    control = subprocess.run([sys.executable, "-c", head + "A.to_sparse_csr()\n"], capture_output=True, text=True)
+    assert control.returncode != 0 and "beta" in control.stderr  # the warning exists and the filter raises it
+    code = head + ("from geofmap_learn.operators import sparse_mm\n"
+                   "assert torch.equal(sparse_mm(A, torch.ones(4, 2)), torch.ones(4, 2))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
 
 
 def test_sparse_mm_cache_entry_leaves_with_its_tensor(ops64):
