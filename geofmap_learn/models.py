@@ -534,6 +534,16 @@ def gradient_operator_norm(ops: Operators) -> float:
     enter through their Euclidean norm, so the value does not depend on the tangent frames;
     the reference code's ``max_i |(sum_j |G_x[i, j]|, sum_j |G_y[i, j]|)|`` does, and lies
     between ``1 / sqrt(2)`` times this value and this value. Computed once per ``ops``.
+
+    Parameters
+    ----------
+    ops : Operators
+        With gradient operators.
+
+    Returns
+    -------
+    float
+        ``|G|_inf`` (0 for a zero gradient).
     """
     _require_gradients(ops, "gradient_operator_norm")
     if ops not in _GRADIENT_OPERATOR_NORMS:

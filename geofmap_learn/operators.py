@@ -210,7 +210,7 @@ class _CSRMatmul(torch.autograd.Function):
 
 
 def sparse_mm(A: torch.Tensor, x: torch.Tensor, *, transpose: bool = False) -> torch.Tensor:
-    """``A @ x`` (or ``A^T @ x``) for a constant sparse ``(n, n)`` operator and a dense ``(n, c)`` ``x``.
+    """``A @ x`` (or ``A^T @ x``) for a constant sparse operator ``A`` and a dense ``x``.
 
     Equal to ``torch.sparse.mm(A, x)`` (tested) and faster on CPU, forward and backward
     (a DiffusionNet training step 0.74 times as long, docs/learn.md): ``A`` and ``A^T`` are
@@ -218,6 +218,28 @@ def sparse_mm(A: torch.Tensor, x: torch.Tensor, *, transpose: bool = False) -> t
     the stored transpose instead of transposing a COO tensor each time. ``A`` is a constant
     (the operators of a shape): an ``A`` that requires grad is refused, since no gradient
     would reach it.
+
+    Parameters
+    ----------
+    A : (n, m) sparse float tensor
+        COO or CSR.
+    x : (m, c) float tensor, or (n, c) with ``transpose=True``
+    transpose : bool, default=False
+        Multiply by ``A^T`` instead of ``A``.
+
+    Returns
+    -------
+    (n, c) float tensor, or (m, c) with ``transpose=True``
+        Differentiable in ``x`` (to any order).
+
+    Examples
+    --------
+    >>> import torch
+    >>> A = torch.tensor([[0.0, 2.0], [1.0, 0.0]]).to_sparse()
+    >>> sparse_mm(A, torch.tensor([[1.0], [3.0]])).flatten().tolist()
+    [6.0, 1.0]
+    >>> sparse_mm(A, torch.tensor([[1.0], [3.0]]), transpose=True).flatten().tolist()
+    [3.0, 2.0]
     """
     a, at = _csr_pair(A)
     if transpose:
