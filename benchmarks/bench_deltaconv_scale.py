@@ -48,12 +48,12 @@ def layer_inputs(ops, normalize: bool, seed: int = 0):
     (seed ``seed``): layer 1 sees xyz and its gradient, layer 2 the outputs of layer 1."""
     import torch
 
-    from geofmap_learn.models import DeltaConv, _fixed_knn, gradient_operator_norm, tangent_grad
+    from geofmap_learn.models import DeltaConv, _fixed_knn, tangent_grad
 
     torch.manual_seed(seed)
     model = DeltaConv(normalize_operators=normalize).double().eval()
     ops = ops.to(dtype=torch.float64)
-    scale = 1.0 / gradient_operator_norm(ops) if normalize else 1.0
+    scale = model.operator_scale(ops)
     x = ops.vertices
     v = tangent_grad(x, ops, operator_scale=scale)
     out = [("1", b, r) for b, r in block_scales(x, v, ops, scale)]

@@ -698,13 +698,18 @@ class DeltaConv(nn.Module):
         """Number of inner layers a hook sees."""
         return len(self.layers) + 3
 
+    def operator_scale(self, ops: Operators) -> float:
+        """The factor of ``G`` in every operator: ``1 / |G|_inf`` with ``normalize_operators``
+        (1 for a zero gradient, a degenerate shape), else 1."""
+        norm = gradient_operator_norm(ops) if self.normalize_operators else 0.0
+        return 1.0 / norm if norm > 0 else 1.0
+
     def forward(self, x, ops: Operators, *, hook=None):
         _check_input(x, ops, self.in_channels)
         _require_gradients(ops, "DeltaConv")
         hook = hook or (lambda i, h, o: h)
         idx = _fixed_knn(ops, self.k)
-        norm = gradient_operator_norm(ops) if self.normalize_operators else 0.0
-        scale = 1.0 / norm if norm > 0 else 1.0  # a zero gradient (a degenerate shape) stays unscaled
+        scale = self.operator_scale(ops)
         v = tangent_grad(x, ops, operator_scale=scale)
         feats = []
         h = x
