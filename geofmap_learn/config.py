@@ -85,6 +85,21 @@ class TrainConfig:
         total; the log is read from the source run's ``metrics.csv``, beside the checkpoint
         or, for a snapshot, in its run folder; a shipped model has none, so the log starts
         at its step). Empty (default): a fresh network.
+    val_shapes : int
+        Hold the last ``val_shapes`` shapes of the split out of training, as a validation
+        set (0: train on every shape; otherwise at least 2, leaving at least 2). They need
+        ground truth; it is read for validation only, never by the losses.
+    val_pairs : int
+        Validate on this many unordered pairs of the held-out shapes, drawn once with
+        ``seed`` (0: every pair).
+    val_every : int
+        Every this many steps and at the last step, the mean FM and NN errors (x100) of the
+        validation pairs go to ``<out_dir>/validation.csv``; a new lowest FM error writes
+        ``<out_dir>/best.pt`` (weights and config, like a snapshot). 0: never.
+    patience : int
+        Stop training after this many validations in a row without a lower FM error (the
+        checkpoint records it: resuming such a run does not train further). 0: train to
+        ``iterations``.
     """
 
     dataset: str = "FAUST_r"
@@ -123,6 +138,10 @@ class TrainConfig:
     max_shapes: int = 0
     threads: int = 0
     warm_start: str = ""
+    val_shapes: int = 0
+    val_pairs: int = 0
+    val_every: int = 0
+    patience: int = 0
     extra: dict = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self):
@@ -160,7 +179,7 @@ class TrainConfig:
         for key in ("iterations", "k", "n_eig", "width", "n_blocks", "out_channels", "checkpoint_every", "log_every"):
             if getattr(self, key) < 1:
                 raise ValueError(f"config `{key}` must be >= 1, got {getattr(self, key)}")
-        for key in ("max_shapes", "threads", "snapshot_every"):
+        for key in ("max_shapes", "threads", "snapshot_every", "val_shapes", "val_pairs", "val_every", "patience"):
             if getattr(self, key) < 0:
                 raise ValueError(f"config `{key}` must be >= 0, got {getattr(self, key)}")
         if not 0 <= self.seed < 2**63:
@@ -178,6 +197,16 @@ class TrainConfig:
                              f"got {self.scale_min}, {self.scale_max}")
         if self.k > self.n_eig:
             raise ValueError(f"config `k` ({self.k}) must be <= `n_eig` ({self.n_eig})")
+        if self.val_shapes == 1:
+            raise ValueError("config `val_shapes` must be 0 or >= 2 (a validation pair needs two shapes), got 1")
+        if self.val_every and not self.val_shapes:
+            raise ValueError(f"config `val_every` ({self.val_every}) needs `val_shapes` (the held-out shapes), "
+                             f"which is 0")
+        if self.val_pairs and not self.val_every:
+            raise ValueError(f"config `val_pairs` ({self.val_pairs}) has no effect without `val_every`, which is 0")
+        if self.patience and not self.val_every:
+            raise ValueError(f"config `patience` ({self.patience}) needs `val_every` (validations to count), "
+                             f"which is 0")
 
     @property
     def effective_proper_weight(self) -> float:

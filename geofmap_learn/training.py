@@ -28,12 +28,15 @@ from geofmap_learn.modules import DeepFmapNet
 from geofmap_learn.operators import compute_operators
 
 __all__ = ["ShapeStore", "operators_for", "build_model", "train", "save_checkpoint", "load_checkpoint", "load_model",
-           "resolve_checkpoint",
+           "resolve_checkpoint", "split_validation", "validation_pairs", "validate",
            "random_rotation", "augment", "CHECKPOINT_FORMAT"]
 
 CHECKPOINT_FORMAT = "geofmap_learn-checkpoint-v1"
 #: Columns of metrics.csv; ``seconds`` is the training wall time so far (across resumes).
 _METRICS = ("step", "loss", "fmap_loss", "proper_loss", "seconds", "lr")
+#: Columns of validation.csv: mean errors (x100) on the validation pairs, the mean
+#: properness of their fmaps, the step of the best FM error so far, the validation's seconds.
+_VALIDATION = ("step", "val_fm", "val_nn", "val_properness", "best_step", "seconds")
 
 
 def open_dataset(cfg: TrainConfig):
@@ -156,6 +159,52 @@ def pair_losses(out: dict, cfg: TrainConfig, gt=None) -> dict:
     else:
         fmap_loss = Fm.unsupervised_loss(c12, c21)
     return {"loss": fmap_loss + w_p * proper, "fmap_loss": fmap_loss, "proper_loss": proper}
+
+
+def split_validation(names, cfg: TrainConfig) -> tuple[tuple, tuple]:
+    """``(training shapes, validation shapes)``: the last ``cfg.val_shapes`` of ``names``
+    are held out.
+
+    Raises
+    ------
+    ValueError
+        Naming ``val_shapes`` when fewer than 2 training shapes would remain.
+    """
+    names = tuple(names)
+    if not cfg.val_shapes:
+        return names, ()
+    if len(names) - cfg.val_shapes < 2:
+        raise ValueError(f"config `val_shapes` ({cfg.val_shapes}) leaves {len(names) - cfg.val_shapes} of the "
+                         f"{len(names)} shapes for training; at least 2 are needed")
+    return names[:-cfg.val_shapes], names[-cfg.val_shapes:]
+
+
+def validation_pairs(names, n_pairs: int = 0, seed: int = 0) -> list:
+    """Unordered pairs ``(a, b)`` (``a`` before ``b`` in ``names``) of the validation shapes:
+    all of them (``n_pairs`` 0 or at least their number), else ``n_pairs`` drawn without
+    replacement by a NumPy generator seeded with ``seed``, in their original order."""
+    names = tuple(names)
+    pairs = [(a, b) for i, a in enumerate(names) for b in names[i + 1:]]
+    if not n_pairs or n_pairs >= len(pairs):
+        return pairs
+    keep = np.sort(np.random.default_rng(seed).choice(len(pairs), size=n_pairs, replace=False))
+    return [pairs[i] for i in keep]
+
+
+def validate(model: DeepFmapNet, store: ShapeStore, pairs) -> dict:
+    """Mean FM and NN errors (x100) and fmap properness of ``model`` on ``pairs``
+    (:func:`geofmap_learn.evaluate.evaluate_model`), leaving the model's mode and torch's
+    random state as they were (a validated run trains exactly as one that is not)."""
+    from geofmap_learn.evaluate import evaluate_model
+
+    rng = torch.get_rng_state()
+    was = model.training
+    try:
+        mean = evaluate_model(model, store, pairs).mean()
+    finally:
+        model.train(was)
+        torch.set_rng_state(rng)
+    return {"val_fm": mean["fm_error"], "val_nn": mean["nn_error"], "val_properness": mean["properness"]}
 
 
 def _serialize(obj) -> bytes:
@@ -286,16 +335,16 @@ def _run_metrics_of(ckpt: Path) -> Path | None:
     return path if path.is_file() else None
 
 
-def _write_metrics(path: Path, rows: list) -> None:
+def _write_metrics(path: Path, rows: list, columns=_METRICS) -> None:
     buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=_METRICS)
+    w = csv.DictWriter(buf, fieldnames=columns)
     w.writeheader()
     w.writerows(rows)
     atomic_write(path, lambda fh: fh.write(buf.getvalue()), mode="w")
 
 
 #: Options a resumed run may change (its length, logging, threads).
-_RESUME_FREE = ("iterations", "checkpoint_every", "log_every", "threads", "snapshot_every")
+_RESUME_FREE = ("iterations", "checkpoint_every", "log_every", "threads", "snapshot_every", "val_every", "patience")
 
 
 def _resume_conflicts(saved: dict, cfg: dict) -> list:
@@ -317,14 +366,17 @@ def _resume_conflicts(saved: dict, cfg: dict) -> list:
 
 def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True, store: ShapeStore | None = None,
           callback=None) -> dict:
-    """Train a network; returns ``{"model", "config", "step", "metrics_path", "checkpoint"}``.
+    """Train a network; returns ``{"model", "config", "step", "metrics_path", "checkpoint"}``,
+    and with validation (``val_every``) also ``validation_path``, ``best`` (the path of
+    ``best.pt``), ``best_step`` and ``stopped_early`` (``patience`` ended the run).
 
     Parameters
     ----------
     cfg : TrainConfig
     resume : bool, default=False
         Continue from ``<out_dir>/checkpoint.pt`` (its config must equal ``cfg`` except for
-        ``iterations``, ``checkpoint_every``, ``log_every``, ``threads`` and ``snapshot_every``).
+        ``iterations``, ``checkpoint_every``, ``log_every``, ``threads``, ``snapshot_every``,
+        ``val_every`` and ``patience``).
     progress : bool, default=True
         A tqdm bar with the running loss.
     store : ShapeStore, optional
@@ -374,6 +426,14 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True, stor
         store = ShapeStore(dataset, names, cfg, progress=progress, cache_dir=cfg.cache_dir or out_dir / "cache")
     if len(store.names) < 2:
         raise ValueError(f"training needs at least 2 shapes, the split {cfg.split!r} has {len(store.names)}")
+    names, val_names = split_validation(store.names, cfg)
+    val_pairs = validation_pairs(val_names, cfg.val_pairs, cfg.seed) if cfg.val_every else []
+    for a, b in val_pairs[:1]:  # fail now, not at the first validation
+        try:
+            store.dataset.ground_truth(a, b)
+        except Exception as exc:
+            raise ValueError(f"config `val_every`: validation needs ground truth for the held-out shapes "
+                             f"(`val_shapes`), and {a!r}-{b!r} has none ({type(exc).__name__}: {exc})") from None
     model = build_model(cfg)
     optimizer = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     step = 0
@@ -399,6 +459,12 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True, stor
         warm_step = None
     extra = {} if warm_step is None else {"warm_start_step": int(warm_step)}
     elapsed0 = float((origin.get("metrics") or {}).get("elapsed", 0.0)) if origin is not None else 0.0
+    val_path = out_dir / "validation.csv"
+    # the best validation so far and the validations since: from the checkpoint being resumed
+    vstate = {"best_val_fm": math.inf, "best_val_step": 0, "bad_validations": 0}
+    if state is not None:
+        vstate.update({k: v for k, v in (state.get("metrics") or {}).items() if k in vstate})
+    val_rows = _read_metrics(val_path, step) if state is not None else []
     if state is not None:
         rows = _read_metrics(metrics_path, step)
     elif warm_metrics is not None:  # the log of the run the weights come from, up to their step
@@ -413,11 +479,11 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True, stor
         from tqdm.auto import tqdm
 
         bar = tqdm(total=cfg.iterations, initial=step, desc="train", dynamic_ncols=True)
-    names = store.names
     running = None
     t0 = time.perf_counter()
     last = {}
-    while step < cfg.iterations:
+    stopped = bool(cfg.patience) and vstate["bad_validations"] >= cfg.patience
+    while step < cfg.iterations and not stopped:
         i, j = torch.randperm(len(names), generator=generator)[:2].tolist()
         n1, n2 = names[i], names[j]
         ops1, ops2 = store.ops[n1], store.ops[n2]
@@ -445,14 +511,32 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True, stor
         if step % cfg.log_every == 0 or step == cfg.iterations:
             rows.append({"step": step, **{k: f"{v:.6g}" for k, v in last.items()},
                          "seconds": f"{elapsed0 + time.perf_counter() - t0:.3f}", "lr": cfg.lr})
-        if step % cfg.checkpoint_every == 0 or step == cfg.iterations:
+        if cfg.val_every and (step % cfg.val_every == 0 or step == cfg.iterations):
+            tv = time.perf_counter()
+            val = validate(model, store, val_pairs)
+            if val["val_fm"] < vstate["best_val_fm"]:
+                vstate.update(best_val_fm=val["val_fm"], best_val_step=step, bad_validations=0)
+                save_checkpoint(out_dir / "best.pt", model, None, cfg, step, None,
+                                metrics={**last, **extra, **val, "elapsed": elapsed0 + time.perf_counter() - t0})
+            else:
+                vstate["bad_validations"] += 1
+            val_rows.append({"step": step, **{k: f"{v:.6g}" for k, v in val.items()},
+                             "best_step": vstate["best_val_step"], "seconds": f"{time.perf_counter() - tv:.3f}"})
+            _write_metrics(val_path, val_rows, _VALIDATION)
+            stopped = bool(cfg.patience) and vstate["bad_validations"] >= cfg.patience
+        vmetrics = vstate if cfg.val_every else {}
+        if step % cfg.checkpoint_every == 0 or step == cfg.iterations or stopped:
             _write_metrics(metrics_path, rows)
             save_checkpoint(ckpt_path, model, optimizer, cfg, step, generator,
-                            metrics={**last, **extra, "elapsed": elapsed0 + time.perf_counter() - t0})
+                            metrics={**last, **extra, **vmetrics, "elapsed": elapsed0 + time.perf_counter() - t0})
         if cfg.snapshot_every and step % cfg.snapshot_every == 0:
             save_checkpoint(out_dir / "snapshots" / f"step_{step:06d}.pt", model, None, cfg, step, None,
                             metrics={**last, **extra, "elapsed": elapsed0 + time.perf_counter() - t0})
     if bar is not None:
         bar.close()
     model.eval()
-    return {"model": model, "config": cfg, "step": step, "metrics_path": metrics_path, "checkpoint": ckpt_path}
+    out = {"model": model, "config": cfg, "step": step, "metrics_path": metrics_path, "checkpoint": ckpt_path}
+    if cfg.val_every:
+        out.update(validation_path=val_path, best=out_dir / "best.pt" if vstate["best_val_step"] else None,
+                   best_step=int(vstate["best_val_step"]), stopped_early=stopped and step < cfg.iterations)
+    return out

@@ -173,6 +173,15 @@ def test_config_unknown_keys_raise_naming_them():
     ("scale_min", 1.5, ValueError, r"0 < scale_min <= scale_max"),  # > scale_max (1.1)
     ("scale_max", 0.5, ValueError, r"0 < scale_min <= scale_max"),  # < scale_min (0.9)
     ("k", 200, ValueError, r"`k` \(200\) must be <= `n_eig` \(128\)"),
+    ("val_shapes", -2, ValueError, r"`val_shapes` must be >= 0"),
+    ("val_shapes", 1, ValueError, r"`val_shapes` must be 0 or >= 2"),
+    ("val_pairs", -1, ValueError, r"`val_pairs` must be >= 0"),
+    ("val_every", -1, ValueError, r"`val_every` must be >= 0"),
+    ("val_every", 10, ValueError, r"`val_every` \(10\) needs `val_shapes`"),
+    ("patience", -1, ValueError, r"`patience` must be >= 0"),
+    ("val_pairs", 5, ValueError, r"`val_pairs` \(5\) has no effect without `val_every`"),
+    ("patience", 3, ValueError, r"`patience` \(3\) needs `val_every`"),
+    ("val_shapes", 2.0, TypeError, r"`val_shapes` must be an integer"),
 ])
 def test_config_invalid_values_raise_naming_the_key(key, value, exc, pattern):
     with pytest.raises(exc, match=pattern):
@@ -976,3 +985,201 @@ def test_resolve_checkpoint_of_a_shipped_model():
         path = resolve_checkpoint(f"pretrained:{name}", "warm_start")
         assert path == pretrained.MODEL_DIR / f"{name}.pt" and path.is_file()
         assert load_checkpoint(path)["step"] > 0
+
+
+# --------------------------------------------------------------------------- validation, early stopping
+
+from geofmap_learn import training as training_mod  # noqa: E402
+from geofmap_learn.training import split_validation, validate, validation_pairs  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def four_ds(tiny_dataset_root, tmp_path_factory):
+    """The tiny dataset plus a fourth shape ``d`` (bent 0.3): two train, two validate."""
+    import shutil
+
+    from geofmap.io import save_mesh
+
+    root = tmp_path_factory.mktemp("four_ds")
+    shutil.copytree(tiny_dataset_root / "shapes", root / "shapes")
+    shutil.copytree(tiny_dataset_root / "corres", root / "corres")
+    _, m4, p2p = demo_pair(subdivisions=2, bend=0.3)
+    inv = np.empty_like(p2p)
+    inv[p2p] = np.arange(p2p.size)
+    save_mesh(m4, root / "shapes" / "d.off")
+    np.savetxt(root / "corres" / "d.vts", inv + 1, fmt="%d")
+    assert folder(root / "shapes", root / "corres").split("all") == ("a", "b", "c", "d")
+    return root
+
+
+def read_csv(path) -> list:
+    with Path(path).open(newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_split_validation_holds_out_the_last_shapes():
+    names = tuple("abcdef")
+    assert split_validation(names, TrainConfig()) == (names, ())
+    assert split_validation(names, TrainConfig(val_shapes=2)) == (tuple("abcd"), ("e", "f"))
+    assert split_validation(names, TrainConfig(val_shapes=4)) == (("a", "b"), tuple("cdef"))
+    with pytest.raises(ValueError, match=r"`val_shapes` \(5\) leaves 1 of the 6 shapes for training"):
+        split_validation(names, TrainConfig(val_shapes=5))
+
+
+def test_validation_pairs_against_a_loop():
+    names = tuple("abcde")
+    loop = []
+    for i in range(len(names)):
+        for j in range(len(names)):
+            if i < j:
+                loop.append((names[i], names[j]))
+    assert validation_pairs(names) == loop and len(loop) == 10
+    assert validation_pairs(names, 10) == loop and validation_pairs(names, 50) == loop
+    some = validation_pairs(names, 4, seed=3)
+    assert len(some) == len(set(some)) == 4 and set(some) <= set(loop)
+    assert some == sorted(some, key=loop.index)  # in the order of the full list
+    assert validation_pairs(names, 4, seed=3) == some  # seeded
+    assert {tuple(validation_pairs(names, 4, seed=s)) for s in range(20)} != {tuple(some)}
+    assert validation_pairs(("a",)) == [] and validation_pairs(()) == []
+
+
+def test_validate_equals_evaluate_and_keeps_mode_and_random_state(four_ds):
+    cfg = tiny_cfg(four_ds, "unused", n_blocks=2)
+    ds = folder(four_ds / "shapes", four_ds / "corres")
+    store = ShapeStore(ds, ds.split("all"), cfg, cache_dir=four_ds / "cache")
+    model = build_model(cfg)
+    model.train()
+    pairs = [("c", "d"), ("a", "d")]
+    rng = torch.get_rng_state()
+    got = validate(model, store, pairs)
+    assert model.training and torch.equal(torch.get_rng_state(), rng)
+    mean = evaluate_model(model, store, pairs).mean()
+    assert got == {"val_fm": mean["fm_error"], "val_nn": mean["nn_error"], "val_properness": mean["properness"]}
+    assert got["val_fm"] > 0
+
+
+@pytest.fixture(scope="module")
+def validated_run(four_ds, tmp_path_factory):
+    """6 steps on a, b; validation on c-d every 2 steps, a snapshot at each validation;
+    the shapes whose augmented input the training loop asked for are recorded."""
+    out = tmp_path_factory.mktemp("validated")
+    cfg = tiny_cfg(four_ds, out, iterations=6, checkpoint_every=3, val_shapes=2, val_every=2, snapshot_every=2)
+    seen = []
+    original = ShapeStore.network_input
+
+    def recording(self, name, vertices=None):
+        if vertices is not None:
+            seen.append(name)
+        return original(self, name, vertices)
+
+    ShapeStore.network_input = recording
+    try:
+        res, losses = run(cfg)
+    finally:
+        ShapeStore.network_input = original
+    return cfg, res, losses, seen
+
+
+def test_validation_shapes_are_never_trained_on(validated_run):
+    _, _, _, seen = validated_run
+    assert len(seen) == 12 and set(seen) == {"a", "b"}
+
+
+def test_validation_log_and_best_checkpoint(validated_run, four_ds):
+    cfg, res, _, _ = validated_run
+    out = Path(cfg.out_dir)
+    rows = read_csv(out / "validation.csv")
+    assert list(rows[0]) == ["step", "val_fm", "val_nn", "val_properness", "best_step", "seconds"]
+    assert [int(r["step"]) for r in rows] == [2, 4, 6]
+    ds = folder(four_ds / "shapes", four_ds / "corres")
+    store = ShapeStore(ds, ("c", "d"), cfg, cache_dir=four_ds / "cache")
+    fms = []
+    for r in rows:  # each row is the evaluation of the weights at its step
+        model, _ = load_model(out / "snapshots" / f"step_{int(r['step']):06d}.pt")
+        mean = evaluate_model(model, store, [("c", "d")]).mean()
+        assert float(r["val_fm"]) == pytest.approx(mean["fm_error"], rel=1e-5)
+        assert float(r["val_nn"]) == pytest.approx(mean["nn_error"], rel=1e-5)
+        fms.append(mean["fm_error"])
+    best = [int(r["step"]) for r in rows][int(np.argmin(fms))]
+    # best_step: the step of the lowest FM error so far, row by row
+    running = [[2, 4, 6][int(np.argmin(fms[:i + 1]))] for i in range(3)]
+    assert [int(r["best_step"]) for r in rows] == running
+    assert res["best_step"] == best and res["best"] == out / "best.pt" and not res["stopped_early"]
+    state = load_checkpoint(out / "best.pt")
+    assert state["step"] == best and state["optimizer"] is None
+    assert state["metrics"]["val_fm"] == pytest.approx(min(fms), rel=1e-5)
+    snap = load_checkpoint(out / "snapshots" / f"step_{best:06d}.pt")
+    assert same_weights(state["model"], snap["model"])
+    ck = load_checkpoint(out / "checkpoint.pt")["metrics"]
+    assert ck["best_val_step"] == best and ck["best_val_fm"] == pytest.approx(min(fms), rel=1e-5)
+    assert not tmp_leftovers(out)
+
+
+def test_validation_does_not_change_training(validated_run, tmp_path):
+    cfg, res, losses, _ = validated_run
+    plain = cfg.replace(out_dir=str(tmp_path), val_every=0, snapshot_every=0)  # same held-out shapes
+    res2, losses2 = run(plain)
+    assert losses2 == losses and same_weights(weights(res2), weights(res))
+    assert not (tmp_path / "validation.csv").exists() and not (tmp_path / "best.pt").exists()
+    assert "best" not in res2
+
+
+def test_a_resumed_validated_run_equals_the_uninterrupted_one(validated_run, tmp_path):
+    cfg, res, losses, _ = validated_run
+    part = cfg.replace(out_dir=str(tmp_path), iterations=4, snapshot_every=0)
+    run(part)
+    res2, losses2 = run(part.replace(iterations=6), resume=True)
+    assert losses2 == losses[4:] and same_weights(weights(res2), weights(res))
+    strip = [{k: v for k, v in r.items() if k != "seconds"}
+             for r in read_csv(Path(cfg.out_dir) / "validation.csv")]
+    assert [{k: v for k, v in r.items() if k != "seconds"} for r in read_csv(tmp_path / "validation.csv")] == strip
+    assert res2["best_step"] == res["best_step"]
+    assert same_weights(load_checkpoint(tmp_path / "best.pt")["model"],
+                        load_checkpoint(Path(cfg.out_dir) / "best.pt")["model"])
+
+
+def scripted_validation(monkeypatch, values):
+    """``training.validate`` returning the FM errors of ``values`` in turn."""
+    calls = iter(values)
+
+    def fake(model, store, pairs):
+        assert pairs  # the held-out pairs
+        return {"val_fm": next(calls), "val_nn": 0.0, "val_properness": 0.0}
+
+    monkeypatch.setattr(training_mod, "validate", fake)
+
+
+def test_patience_stops_the_run_and_a_resume_does_not_go_on(four_ds, tmp_path, monkeypatch):
+    cfg = tiny_cfg(four_ds, tmp_path, iterations=20, checkpoint_every=5, val_shapes=2, val_every=1, patience=2)
+    scripted_validation(monkeypatch, [5.0, 4.0, 4.5, 4.2, 1.0])
+    res, losses = run(cfg)
+    # best at step 2; steps 3 and 4 do not improve: stop at 4 (a checkpoint off the usual steps)
+    assert res["step"] == 4 and res["stopped_early"] and res["best_step"] == 2
+    assert [s for s, _ in losses] == [1, 2, 3, 4]
+    ck = load_checkpoint(tmp_path / "checkpoint.pt")
+    assert ck["step"] == 4 and ck["metrics"]["bad_validations"] == 2 and ck["metrics"]["best_val_step"] == 2
+    assert load_checkpoint(tmp_path / "best.pt")["step"] == 2
+    assert [int(r["best_step"]) for r in read_csv(tmp_path / "validation.csv")] == [1, 2, 2, 2]
+    again, more = run(cfg, resume=True)  # the run has stopped: nothing to do
+    assert again["step"] == 4 and more == [] and again["stopped_early"]
+    scripted_validation(monkeypatch, [1.0, 9.0, 9.0, 9.0])
+    longer, more = run(cfg.replace(patience=3), resume=True)  # more patience: it goes on
+    # step 5 improves (the count starts again), 6-8 do not: 3 in a row stop it at 8
+    assert [s for s, _ in more] == [5, 6, 7, 8] and longer["best_step"] == 5 and longer["stopped_early"]
+    assert [int(r["step"]) for r in read_csv(tmp_path / "validation.csv")] == list(range(1, 9))
+
+
+def test_validation_errors_name_the_option(tiny_ds, four_ds, tmp_path, monkeypatch):
+    with pytest.raises(ValueError, match=r"`val_shapes` \(2\) leaves 1 of the 3 shapes for training"):
+        train(tiny_cfg(tiny_ds, tmp_path, val_shapes=2), progress=False)
+    cfg = tiny_cfg(four_ds, tmp_path, val_shapes=2, val_every=1)
+    ds = folder(four_ds / "shapes", four_ds / "corres")
+    store = ShapeStore(ds, ds.split("all"), cfg, cache_dir=four_ds / "cache")
+
+    def no_truth(self, a, b):
+        raise KeyError(f"no .vts for {a}")
+
+    monkeypatch.setattr(type(ds), "ground_truth", no_truth)
+    with pytest.raises(ValueError, match=r"`val_every`: validation needs ground truth.*'c'-'d'.*no .vts for c"):
+        train(cfg, progress=False, store=store)
+    assert not (tmp_path / "checkpoint.pt").exists()
