@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import statistics
 import sys
 from pathlib import Path
@@ -23,7 +24,8 @@ TABLES = [
     ("Table 1: FAUST_r unsupervised (train 000-079, test 080-099, 190 unordered pairs)",
      ["faust_unsup_dfn_vanilla", "faust_unsup_dfn_feature", "faust_unsup_dfn_wks_vanilla",
       "faust_unsup_dfn_wks_feature", "faust_unsup_dfn_wks_feature_pw1", "faust_unsup_dgcnn_vanilla",
-      "faust_unsup_dgcnn_ours", "faust_unsup_deltaconv_vanilla", "faust_unsup_deltaconv_ours"]),
+      "faust_unsup_dgcnn_ours", "faust_unsup_dgcnn_ours_val", "faust_unsup_deltaconv_vanilla",
+      "faust_unsup_deltaconv_ours"]),
     ("Table 2: FAUST_r supervised",
      ["faust_sup_dfn_vanilla", "faust_sup_dfn_feature", "faust_sup_dgcnn_vanilla", "faust_sup_dgcnn_ours",
       "faust_sup_deltaconv_vanilla", "faust_sup_deltaconv_ours"]),
@@ -33,10 +35,17 @@ TABLES = [
       "smal_sup_dgcnn_vanilla", "smal_sup_dgcnn_ours", "smal_unsup_dgcnn_vanilla", "smal_unsup_dgcnn_ours",
       "smal_sup_deltaconv_vanilla", "smal_sup_deltaconv_ours", "smal_unsup_deltaconv_vanilla",
       "smal_unsup_deltaconv_ours"]),
-    ("Ablation: DGCNN, FAUST_r unsupervised",
-     ["faust_unsup_dgcnn_vanilla", "abl_dgcnn_adjoint", "abl_dgcnn_feature", "abl_dgcnn_smooth",
-      "abl_dgcnn_adjoint_smooth", "faust_unsup_dgcnn_ours"]),
+    ("Ablation: DGCNN, FAUST_r unsupervised, 1000 iterations each (none and feature + smooth: the "
+     "step-1000 snapshots of Table 1's runs)",
+     [("faust_unsup_dgcnn_vanilla", "_step1000"), "abl_dgcnn_adjoint", "abl_dgcnn_feature", "abl_dgcnn_smooth",
+      "abl_dgcnn_adjoint_smooth", ("faust_unsup_dgcnn_ours", "_step1000")]),
 ]
+
+
+def entries(names):
+    """``(row, results tag)`` of a table's entries: a row name (its own result) or a pair
+    (a tagged result of it, e.g. a snapshot's ``_step1000``)."""
+    return [(n, "") if isinstance(n, str) else tuple(n) for n in names]
 
 
 def _fmt(x, digits=1):
@@ -61,7 +70,7 @@ def row_cells(name, tag=""):
     label, over, iters, paper = ROWS[name]
     res = load(name, tag)
     sup = over["loss"]
-    head = [f"`{name}`", label, sup]
+    head = [f"`{name}`" + (f" (`{tag[1:]}`)" if tag.startswith("_step") else ""), label, sup]
     if res is None:
         return head + [_fmt(paper[0]), _fmt(paper[1]), "not run", "not run", "", "", "", "", "", ""]
     m, meta = res["mean"], res["meta"]
@@ -69,6 +78,10 @@ def row_cells(name, tag=""):
     med_nn = statistics.median(r["nn_error"] for r in res["pairs"])
     step = meta["step"]
     note = f"{step}" + ("" if step >= iters else f" (of {iters} planned)")
+    sel = meta.get("selection")
+    if sel:  # best.pt of a validated run
+        note = (f"{step}, best validation FM ({sel['val_fm']:.2f}) of {sel['trained_to']} trained"
+                + ("" if sel["trained_to"] >= iters else f" (of {iters} planned)"))
     warm = meta.get("config", {}).get("warm_start")
     if warm:  # a run continued from weights only: Adam's state was reset there
         at = meta.get("warm_start_step")
@@ -76,7 +89,16 @@ def row_cells(name, tag=""):
     return head + [_fmt(paper[0]), _fmt(paper[1]), _fmt(m["fm_error"], 2), _fmt(m["nn_error"], 2),
                    f"{med_fm:.2f} / {med_nn:.2f}",
                    _fmt(m["properness"], 2), _fmt(m["basis_alignment"], 1), _fmt(m["completeness1"], 3),
-                   note, f"{_pairs(meta)}, {meta['train_seconds'] / 3600:.1f} h, seed {meta['seed']}" + _norm_note(meta)]
+                   note, f"{_pairs(meta)}, {_hours(meta)} h, seed {meta['seed']}" + _norm_note(meta)]
+
+
+def _hours(meta) -> str:
+    """Training hours of a result (a validated run's: to the best step, then in all)."""
+    h = f"{meta['train_seconds'] / 3600:.1f}"
+    sel = meta.get("selection")
+    if sel and math.isfinite(sel.get("train_seconds_total", math.nan)):
+        h += f" (of {sel['train_seconds_total'] / 3600:.1f})"
+    return h
 
 
 def _norm_note(meta) -> str:
@@ -158,7 +180,7 @@ def table_s1(before="faust_unsup_dgcnn_vanilla", after="faust_unsup_dgcnn_ours")
 def report() -> str:
     parts = []
     for title, names in TABLES:
-        parts += [f"### {title}", "", markdown(HEADER, [row_cells(n) for n in names]), ""]
+        parts += [f"### {title}", "", markdown(HEADER, [row_cells(n, t) for n, t in entries(names)]), ""]
     gen = []
     for name in ("faust_unsup_dfn_vanilla", "faust_unsup_dfn_feature", "faust_unsup_dfn_wks_vanilla",
                  "faust_unsup_dfn_wks_feature", "faust_unsup_dgcnn_vanilla", "faust_unsup_dgcnn_ours"):

@@ -49,6 +49,22 @@ def test_park_then_unpark_in_a_fresh_checkout(dirs, capsys):
     assert (runs / "row_a" / "metrics.csv").read_text() == "step,loss\n1,2.0\n"
 
 
+def test_park_keeps_a_validated_runs_best_model_and_log(dirs):
+    import shutil
+
+    runs, parked = dirs
+    _fake_run(runs, "row_v", 5)
+    (runs / "row_v" / "validation.csv").write_text("step,val_fm\n5,3.0\n")
+    shutil.copy(runs / "row_v" / "checkpoint.pt", runs / "row_v" / "best.pt")
+    runpy_mod.do_park("row_v")
+    assert (parked / "row_v.validation.csv").read_text() == "step,val_fm\n5,3.0\n"
+    assert (parked / "row_v.best.pt").read_bytes() == (runs / "row_v" / "best.pt").read_bytes()
+    shutil.rmtree(runs)
+    runpy_mod._unpark("row_v")
+    assert (runs / "row_v" / "validation.csv").read_text() == "step,val_fm\n5,3.0\n"
+    assert int(load_checkpoint(runs / "row_v" / "best.pt")["step"]) == 5
+
+
 def test_unpark_never_replaces_a_live_run(dirs):
     runs, parked = dirs
     _fake_run(runs, "row_b", 3)
@@ -93,7 +109,7 @@ def test_figures_curves_labels_writes_and_rejects_a_path(tmp_path, monkeypatch):
 def test_every_row_has_a_valid_config_and_a_place_in_the_results_tables():
     import report
 
-    tabled = {name for _, names in report.TABLES for name in names}
+    tabled = {name for _, names in report.TABLES for name, _ in report.entries(names)}
     assert set(runpy_mod.ROWS) <= tabled, sorted(set(runpy_mod.ROWS) - tabled)
     assert tabled <= set(runpy_mod.ROWS), sorted(tabled - set(runpy_mod.ROWS))
     for name in runpy_mod.ROWS:
