@@ -93,3 +93,23 @@ def tiny_dataset_root(tmp_path_factory):
         save_mesh(mesh, shapes / f"{name}.off")
         np.savetxt(corres / f"{name}.vts", vts + 1, fmt="%d")
     return root
+
+
+@pytest.fixture(scope="module")
+def four_dataset_root(tiny_dataset_root, tmp_path_factory):
+    """``tiny_dataset_root`` plus a fourth shape ``d`` (bent 0.3, the same shuffle): enough
+    for two training and two validation shapes."""
+    import shutil
+
+    from geofmap.io import save_mesh
+    from geofmap.shapes import demo_pair
+
+    root = tmp_path_factory.mktemp("four_ds")
+    shutil.copytree(tiny_dataset_root / "shapes", root / "shapes")
+    shutil.copytree(tiny_dataset_root / "corres", root / "corres")
+    _, m4, p2p = demo_pair(subdivisions=2, bend=0.3)
+    inv = np.empty_like(p2p)
+    inv[p2p] = np.arange(p2p.size)
+    save_mesh(m4, root / "shapes" / "d.off")
+    np.savetxt(root / "corres" / "d.vts", inv + 1, fmt="%d")
+    return root

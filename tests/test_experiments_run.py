@@ -169,3 +169,37 @@ def test_ship_rerecord_rewrites_the_record_and_only_a_results_file_of_the_same_s
     (results / "row_t.json").write_text(other)
     ship.rerecord("tiny")
     assert (results / "row_t.json").read_text() == other
+
+
+def test_eval_of_a_validated_row_uses_best_pt_and_keeps_its_validation_log(
+        four_dataset_root, tmp_path, monkeypatch):
+    import json
+
+    from geofmap_learn.training import train
+
+    root = four_dataset_root  # a, b train; c, d validate
+    runs, results = tmp_path / "runs", tmp_path / "results"
+    cfg = TrainConfig(dataset="folder", root=str(root / "shapes"), corres_dir=str(root / "corres"), split="all",
+                      width=8, n_blocks=1, n_eig=32, k=10, out_channels=8, iterations=4, checkpoint_every=2,
+                      threads=1, val_shapes=2, val_every=2, out_dir=str(runs / "row_v"),
+                      cache_dir=str(tmp_path / "cache"))
+    res = train(cfg, progress=False)
+    monkeypatch.setattr(runpy_mod, "RUNS", runs)
+    monkeypatch.setattr(runpy_mod, "RESULTS", results)
+    monkeypatch.setattr(runpy_mod, "PARKED", tmp_path / "checkpoints")
+    monkeypatch.setitem(runpy_mod.ROWS, "row_v", ("tiny validated", {"loss": "unsupervised"}, 4, (1.0, 1.0)))
+    monkeypatch.setattr(runpy_mod, "config_for", lambda name, *a, **k: cfg)
+    runpy_mod.do_eval("row_v", progress=False)
+    out = json.loads((results / "row_v.json").read_text())
+    best = load_checkpoint(runs / "row_v" / "best.pt")
+    assert out["meta"]["step"] == res["best_step"] == int(best["step"])
+    sel = out["meta"]["selection"]
+    assert sel["checkpoint"] == "best.pt" and sel["trained_to"] == 4
+    assert sel["val_fm"] == pytest.approx(best["metrics"]["val_fm"])
+    assert (results / "row_v.validation.csv").read_text() == (runs / "row_v" / "validation.csv").read_text()
+    # the whole log, to step 4 (past the best step)
+    assert (results / "row_v.metrics.csv").read_text() == (runs / "row_v" / "metrics.csv").read_text()
+    assert (results / "row_v.metrics.csv").read_text().splitlines()[-1].startswith("4,")
+    (runs / "row_v" / "best.pt").unlink()
+    with pytest.raises(SystemExit, match="row_v validates during training but has no .*best.pt"):
+        runpy_mod.do_eval("row_v", progress=False)

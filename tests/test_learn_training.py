@@ -994,22 +994,10 @@ from geofmap_learn.training import split_validation, validate, validation_pairs 
 
 
 @pytest.fixture(scope="module")
-def four_ds(tiny_dataset_root, tmp_path_factory):
-    """The tiny dataset plus a fourth shape ``d`` (bent 0.3): two train, two validate."""
-    import shutil
-
-    from geofmap.io import save_mesh
-
-    root = tmp_path_factory.mktemp("four_ds")
-    shutil.copytree(tiny_dataset_root / "shapes", root / "shapes")
-    shutil.copytree(tiny_dataset_root / "corres", root / "corres")
-    _, m4, p2p = demo_pair(subdivisions=2, bend=0.3)
-    inv = np.empty_like(p2p)
-    inv[p2p] = np.arange(p2p.size)
-    save_mesh(m4, root / "shapes" / "d.off")
-    np.savetxt(root / "corres" / "d.vts", inv + 1, fmt="%d")
-    assert folder(root / "shapes", root / "corres").split("all") == ("a", "b", "c", "d")
-    return root
+def four_ds(four_dataset_root):
+    """Four shapes a-d: two train, two validate."""
+    assert folder(four_dataset_root / "shapes", four_dataset_root / "corres").split("all") == ("a", "b", "c", "d")
+    return four_dataset_root
 
 
 def read_csv(path) -> list:
