@@ -78,6 +78,8 @@ def row_cells(name, tag=""):
     med_nn = statistics.median(r["nn_error"] for r in res["pairs"])
     step = meta["step"]
     note = f"{step}" + ("" if step >= iters else f" (of {iters} planned)")
+    if tag.startswith("_step"):  # a snapshot of a longer run, chosen for its step
+        note = f"{step} (snapshot of the {iters}-iteration run)"
     sel = meta.get("selection")
     if sel:  # best.pt of a validated run
         note = (f"{step}, best validation FM ({sel['val_fm']:.2f}) of {sel['trained_to']} trained"

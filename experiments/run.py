@@ -161,11 +161,11 @@ def do_park(name):
     src = RUNS / name / "checkpoint.pt"
     if not src.is_file():
         raise SystemExit(f"park: {name} has no checkpoint at {src}")
-    atomic_write(PARKED / f"{name}.pt", lambda fh: fh.write(src.read_bytes()))
-    for extra, suffix in _PARKED_EXTRAS:
+    for extra, suffix in _PARKED_EXTRAS:  # the extras first, the checkpoint last (as _unpark)
         log = RUNS / name / extra
         if log.is_file():
             atomic_write(PARKED / f"{name}.{suffix}", lambda fh: fh.write(log.read_bytes()))
+    atomic_write(PARKED / f"{name}.pt", lambda fh: fh.write(src.read_bytes()))
     print(f"parked {name} at step {_step_of(src)} in {PARKED}; commit it, and a later "
           f"`run.py train {name}` resumes from it")
 
@@ -273,6 +273,9 @@ def do_eval(name, limit=0, progress=True, split="test", dataset=None, tag="", sn
         meta["batchnorm"] = "per-shape statistics"
     if selected:
         last = load_checkpoint(Path(cfg.out_dir) / "checkpoint.pt")
+        if int(state["step"]) != int(last.get("metrics", {}).get("best_val_step", -1)):
+            raise SystemExit(f"eval: {best} is at step {int(state['step'])}, but the run's checkpoint records its "
+                             f"best validation at step {last.get('metrics', {}).get('best_val_step')}")
         meta["selection"] = {"checkpoint": "best.pt", "val_fm": state["metrics"].get("val_fm"),
                              "val_nn": state["metrics"].get("val_nn"), "trained_to": int(last["step"]),
                              "train_seconds_total": float(last.get("metrics", {}).get("elapsed", float("nan")))}

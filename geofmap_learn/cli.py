@@ -90,6 +90,10 @@ def _train(args) -> int:
     cfg = base.replace(**overrides) if overrides else base
     res = train(cfg, resume=args.resume, progress=not args.no_progress)
     print(f"trained {res['step']} steps; checkpoint {res['checkpoint']}; metrics {res['metrics_path']}")
+    if "best" in res:
+        print(("stopped early (patience); " if res["stopped_early"] else "")
+              + (f"best validation at step {res['best_step']}: {res['best']}" if res["best"] else "no validation yet")
+              + f"; validation log {res['validation_path']}")
     return 0
 
 

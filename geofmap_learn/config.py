@@ -93,13 +93,17 @@ class TrainConfig:
         Validate on this many unordered pairs of the held-out shapes, drawn once with
         ``seed`` (0: every pair).
     val_every : int
-        Every this many steps and at the last step, the mean FM and NN errors (x100) of the
-        validation pairs go to ``<out_dir>/validation.csv``; a new lowest FM error writes
-        ``<out_dir>/best.pt`` (weights and config, like a snapshot). 0: never.
+        At every multiple of this many steps (only there, so that a run whose ``iterations``
+        is raised later validates as an uninterrupted one: make ``iterations`` a multiple),
+        the mean FM and NN errors (x100) of the validation pairs go to
+        ``<out_dir>/validation.csv``, a checkpoint is written, and a new lowest FM error
+        writes ``<out_dir>/best.pt`` (weights and config, like a snapshot). 0: never. The
+        training seconds of ``metrics.csv`` include the validations (``val_seconds`` of
+        validation.csv says how long each took).
     patience : int
         Stop training after this many validations in a row without a lower FM error (the
-        checkpoint records it: resuming such a run does not train further). 0: train to
-        ``iterations``.
+        checkpoint records the count: resuming such a run does not train further unless
+        ``patience`` is raised or set to 0). 0: train to ``iterations``.
     """
 
     dataset: str = "FAUST_r"
@@ -202,8 +206,6 @@ class TrainConfig:
         if self.val_every and not self.val_shapes:
             raise ValueError(f"config `val_every` ({self.val_every}) needs `val_shapes` (the held-out shapes), "
                              f"which is 0")
-        if self.val_pairs and not self.val_every:
-            raise ValueError(f"config `val_pairs` ({self.val_pairs}) has no effect without `val_every`, which is 0")
         if self.patience and not self.val_every:
             raise ValueError(f"config `patience` ({self.patience}) needs `val_every` (validations to count), "
                              f"which is 0")

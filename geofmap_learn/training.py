@@ -36,7 +36,7 @@ CHECKPOINT_FORMAT = "geofmap_learn-checkpoint-v1"
 _METRICS = ("step", "loss", "fmap_loss", "proper_loss", "seconds", "lr")
 #: Columns of validation.csv: mean errors (x100) on the validation pairs, the mean
 #: properness of their fmaps, the step of the best FM error so far, the validation's seconds.
-_VALIDATION = ("step", "val_fm", "val_nn", "val_properness", "best_step", "seconds")
+_VALIDATION = ("step", "val_fm", "val_nn", "val_properness", "best_step", "val_seconds")
 
 
 def open_dataset(cfg: TrainConfig):
@@ -207,6 +207,21 @@ def validate(model: DeepFmapNet, store: ShapeStore, pairs) -> dict:
     return {"val_fm": mean["fm_error"], "val_nn": mean["nn_error"], "val_properness": mean["properness"]}
 
 
+def _check_best(path: Path, best_step: int) -> None:
+    """A resumed run's ``best.pt`` must be the one its checkpoint records (step ``best_step``;
+    none if 0): anything else is from another run or from steps the resume will replay."""
+    if not path.is_file():
+        if best_step:
+            raise FileNotFoundError(f"--resume: the checkpoint records a best model at step {best_step}, "
+                                    f"but {path} is missing")
+        return
+    found = int(load_checkpoint(path)["step"])
+    if found != best_step:
+        raise ValueError(f"--resume: {path} is at step {found}, but the checkpoint records "
+                         + (f"its best validation at step {best_step}" if best_step else "no validation")
+                         + "; move that best.pt away (it is not this run's) and resume again")
+
+
 def _serialize(obj) -> bytes:
     buf = io.BytesIO()
     torch.save(obj, buf)
@@ -343,7 +358,7 @@ def _write_metrics(path: Path, rows: list, columns=_METRICS) -> None:
     atomic_write(path, lambda fh: fh.write(buf.getvalue()), mode="w")
 
 
-#: Options a resumed run may change (its length, logging, threads).
+#: Options a resumed run may change (its length, logging, threads, validation cadence, patience).
 _RESUME_FREE = ("iterations", "checkpoint_every", "log_every", "threads", "snapshot_every", "val_every", "patience")
 
 
@@ -414,6 +429,12 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True, stor
         if int(warm["step"]) >= cfg.iterations:
             raise ValueError(f"config `warm_start` is at step {int(warm['step'])}, which already reaches "
                              f"`iterations` ({cfg.iterations}); raise `iterations` (the total step count)")
+        src = dict(warm["config"])
+        if (cfg.val_shapes and src.get("dataset") == cfg.dataset and src.get("split") == cfg.split
+                and int(src.get("val_shapes", 0)) < cfg.val_shapes):
+            raise ValueError(f"config `warm_start`: its weights were trained on {cfg.dataset} {cfg.split!r} with "
+                             f"`val_shapes` {int(src.get('val_shapes', 0))}, so some of the {cfg.val_shapes} "
+                             f"held-out shapes (`val_shapes`) were trained on; validation would be biased")
     torch.manual_seed(cfg.seed)
     generator = torch.Generator().manual_seed(cfg.seed)
     if store is None:
@@ -428,7 +449,7 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True, stor
         raise ValueError(f"training needs at least 2 shapes, the split {cfg.split!r} has {len(store.names)}")
     names, val_names = split_validation(store.names, cfg)
     val_pairs = validation_pairs(val_names, cfg.val_pairs, cfg.seed) if cfg.val_every else []
-    for a, b in val_pairs[:1]:  # fail now, not at the first validation
+    for a, b in val_pairs:  # fail now, not at the first validation
         try:
             store.dataset.ground_truth(a, b)
         except Exception as exc:
@@ -462,8 +483,13 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True, stor
     val_path = out_dir / "validation.csv"
     # the best validation so far and the validations since: from the checkpoint being resumed
     vstate = {"best_val_fm": math.inf, "best_val_step": 0, "bad_validations": 0}
+    carried = False  # a resumed run keeps its validation state, even through a resume without validation
     if state is not None:
-        vstate.update({k: v for k, v in (state.get("metrics") or {}).items() if k in vstate})
+        saved_v = {k: v for k, v in (state.get("metrics") or {}).items() if k in vstate}
+        vstate.update(saved_v)
+        carried = bool(saved_v)
+        if carried or cfg.val_every:
+            _check_best(out_dir / "best.pt", vstate["best_val_step"])
     val_rows = _read_metrics(val_path, step) if state is not None else []
     if state is not None:
         rows = _read_metrics(metrics_path, step)
@@ -508,10 +534,8 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True, stor
         if bar is not None:
             bar.update(1)
             bar.set_postfix(loss=f"{running:.4g}")
-        if step % cfg.log_every == 0 or step == cfg.iterations:
-            rows.append({"step": step, **{k: f"{v:.6g}" for k, v in last.items()},
-                         "seconds": f"{elapsed0 + time.perf_counter() - t0:.3f}", "lr": cfg.lr})
-        if cfg.val_every and (step % cfg.val_every == 0 or step == cfg.iterations):
+        validated = bool(cfg.val_every) and step % cfg.val_every == 0
+        if validated:
             tv = time.perf_counter()
             val = validate(model, store, val_pairs)
             if val["val_fm"] < vstate["best_val_fm"]:
@@ -521,11 +545,15 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True, stor
             else:
                 vstate["bad_validations"] += 1
             val_rows.append({"step": step, **{k: f"{v:.6g}" for k, v in val.items()},
-                             "best_step": vstate["best_val_step"], "seconds": f"{time.perf_counter() - tv:.3f}"})
+                             "best_step": vstate["best_val_step"], "val_seconds": f"{time.perf_counter() - tv:.3f}"})
             _write_metrics(val_path, val_rows, _VALIDATION)
             stopped = bool(cfg.patience) and vstate["bad_validations"] >= cfg.patience
-        vmetrics = vstate if cfg.val_every else {}
-        if step % cfg.checkpoint_every == 0 or step == cfg.iterations or stopped:
+        if step % cfg.log_every == 0 or step == cfg.iterations or stopped:
+            rows.append({"step": step, **{k: f"{v:.6g}" for k, v in last.items()},
+                         "seconds": f"{elapsed0 + time.perf_counter() - t0:.3f}", "lr": cfg.lr})
+        vmetrics = vstate if (cfg.val_every or carried) else {}
+        # a checkpoint at every validation too: best.pt is never ahead of the checkpoint's record
+        if step % cfg.checkpoint_every == 0 or step == cfg.iterations or stopped or validated:
             _write_metrics(metrics_path, rows)
             save_checkpoint(ckpt_path, model, optimizer, cfg, step, generator,
                             metrics={**last, **extra, **vmetrics, "elapsed": elapsed0 + time.perf_counter() - t0})

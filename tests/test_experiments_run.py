@@ -200,6 +200,11 @@ def test_eval_of_a_validated_row_uses_best_pt_and_keeps_its_validation_log(
     # the whole log, to step 4 (past the best step)
     assert (results / "row_v.metrics.csv").read_text() == (runs / "row_v" / "metrics.csv").read_text()
     assert (results / "row_v.metrics.csv").read_text().splitlines()[-1].startswith("4,")
+    # validations at 2 and 4 only: a best.pt at step 3 is not the run's
+    save_checkpoint(runs / "row_v" / "best.pt", build_model(cfg), None, cfg, 3, None)
+    with pytest.raises(SystemExit, match=r"best.pt is at step 3, but the run's checkpoint records its best "
+                                         rf"validation at step {int(best['step'])}"):
+        runpy_mod.do_eval("row_v", progress=False)
     (runs / "row_v" / "best.pt").unlink()
     with pytest.raises(SystemExit, match="row_v validates during training but has no .*best.pt"):
         runpy_mod.do_eval("row_v", progress=False)

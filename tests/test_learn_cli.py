@@ -294,3 +294,22 @@ def test_features_errors_leave_an_existing_output_untouched(trained, tmp_path, c
         run_error(capsys, argv, *fragments)
         assert out.read_bytes() == before
     assert [p.name for p in tmp_path.iterdir() if p.name.endswith(".tmp")] == []
+
+
+def test_train_with_validation_reports_the_best_model_and_evaluate_reads_it(four_dataset_root, tmp_path, capsys):
+    out = tmp_path / "val"
+    root = four_dataset_root
+    assert main(tiny_flags(root, out, iterations=4, **{"val-shapes": 2, "val-every": 2})) == 0
+    text = capsys.readouterr().out
+    best = load_checkpoint(out / "best.pt")
+    assert f"best validation at step {best['step']}: {out / 'best.pt'}" in text and "stopped early" not in text
+    assert f"validation log {out / 'validation.csv'}" in text
+    js = tmp_path / "eval.json"
+    assert main(["evaluate", "--checkpoint", str(out / "best.pt"), "--no-progress", "-o", str(js),
+                 "--cache-dir", str(root / "cache")]) == 0
+    res = json.loads(js.read_text())
+    assert res["meta"]["step"] == best["step"] and res["meta"]["n_pairs"] == 6  # a-d, every test pair
+    assert main([*tiny_flags(root, out, iterations=8, **{"val-shapes": 2, "val-every": 2, "patience": 1}),
+                 "--resume"]) == 0
+    text = capsys.readouterr().out
+    assert ("stopped early (patience)" in text) == (load_checkpoint(out / "checkpoint.pt")["step"] < 8)

@@ -179,7 +179,6 @@ def test_config_unknown_keys_raise_naming_them():
     ("val_every", -1, ValueError, r"`val_every` must be >= 0"),
     ("val_every", 10, ValueError, r"`val_every` \(10\) needs `val_shapes`"),
     ("patience", -1, ValueError, r"`patience` must be >= 0"),
-    ("val_pairs", 5, ValueError, r"`val_pairs` \(5\) has no effect without `val_every`"),
     ("patience", 3, ValueError, r"`patience` \(3\) needs `val_every`"),
     ("val_shapes", 2.0, TypeError, r"`val_shapes` must be an integer"),
 ])
@@ -1031,20 +1030,31 @@ def test_validation_pairs_against_a_loop():
     assert validation_pairs(("a",)) == [] and validation_pairs(()) == []
 
 
-def test_validate_equals_evaluate_and_keeps_mode_and_random_state(four_ds):
+def test_validate_reads_evaluate_and_keeps_mode_and_random_state(four_ds, monkeypatch):
+    import geofmap_learn.evaluate as evaluate_mod
+
     cfg = tiny_cfg(four_ds, "unused", n_blocks=2)
     ds = folder(four_ds / "shapes", four_ds / "corres")
     store = ShapeStore(ds, ds.split("all"), cfg, cache_dir=four_ds / "cache")
     model = build_model(cfg)
     model.train()
     pairs = [("c", "d"), ("a", "d")]
+    mean = evaluate_model(model, store, pairs).mean()
+    real = evaluate_mod.evaluate_model
+
+    def drawing(*a, **k):  # an evaluation that uses torch's generator: validate must undo it
+        torch.rand(3)
+        return real(*a, **k)
+
+    monkeypatch.setattr(evaluate_mod, "evaluate_model", drawing)
     rng = torch.get_rng_state()
     got = validate(model, store, pairs)
     assert model.training and torch.equal(torch.get_rng_state(), rng)
-    mean = evaluate_model(model, store, pairs).mean()
     assert got == {"val_fm": mean["fm_error"], "val_nn": mean["nn_error"], "val_properness": mean["properness"]}
     assert got["val_fm"] > 0
-
+    model.eval()
+    validate(model, store, pairs)
+    assert not model.training
 
 @pytest.fixture(scope="module")
 def validated_run(four_ds, tmp_path_factory):
@@ -1077,7 +1087,7 @@ def test_validation_log_and_best_checkpoint(validated_run, four_ds):
     cfg, res, _, _ = validated_run
     out = Path(cfg.out_dir)
     rows = read_csv(out / "validation.csv")
-    assert list(rows[0]) == ["step", "val_fm", "val_nn", "val_properness", "best_step", "seconds"]
+    assert list(rows[0]) == ["step", "val_fm", "val_nn", "val_properness", "best_step", "val_seconds"]
     assert [int(r["step"]) for r in rows] == [2, 4, 6]
     ds = folder(four_ds / "shapes", four_ds / "corres")
     store = ShapeStore(ds, ("c", "d"), cfg, cache_dir=four_ds / "cache")
@@ -1114,13 +1124,15 @@ def test_validation_does_not_change_training(validated_run, tmp_path):
 
 def test_a_resumed_validated_run_equals_the_uninterrupted_one(validated_run, tmp_path):
     cfg, res, losses, _ = validated_run
-    part = cfg.replace(out_dir=str(tmp_path), iterations=4, snapshot_every=0)
+    # the first part stops at 3, off the validation cadence (2): no validation there
+    part = cfg.replace(out_dir=str(tmp_path), iterations=3, snapshot_every=0)
     run(part)
+    assert [r["step"] for r in read_csv(tmp_path / "validation.csv")] == ["2"]
     res2, losses2 = run(part.replace(iterations=6), resume=True)
-    assert losses2 == losses[4:] and same_weights(weights(res2), weights(res))
-    strip = [{k: v for k, v in r.items() if k != "seconds"}
+    assert losses2 == losses[3:] and same_weights(weights(res2), weights(res))
+    strip = [{k: v for k, v in r.items() if k != "val_seconds"}
              for r in read_csv(Path(cfg.out_dir) / "validation.csv")]
-    assert [{k: v for k, v in r.items() if k != "seconds"} for r in read_csv(tmp_path / "validation.csv")] == strip
+    assert [{k: v for k, v in r.items() if k != "val_seconds"} for r in read_csv(tmp_path / "validation.csv")] == strip
     assert res2["best_step"] == res["best_step"]
     assert same_weights(load_checkpoint(tmp_path / "best.pt")["model"],
                         load_checkpoint(Path(cfg.out_dir) / "best.pt")["model"])
@@ -1138,23 +1150,62 @@ def scripted_validation(monkeypatch, values):
 
 
 def test_patience_stops_the_run_and_a_resume_does_not_go_on(four_ds, tmp_path, monkeypatch):
-    cfg = tiny_cfg(four_ds, tmp_path, iterations=20, checkpoint_every=5, val_shapes=2, val_every=1, patience=2)
-    scripted_validation(monkeypatch, [5.0, 4.0, 4.5, 4.2, 1.0])
+    cfg = tiny_cfg(four_ds, tmp_path, iterations=20, checkpoint_every=5, log_every=3, val_shapes=2, val_every=1,
+                   patience=2)
+    scripted_validation(monkeypatch, [5.0, 4.0, 4.5, 4.2])
     res, losses = run(cfg)
     # best at step 2; steps 3 and 4 do not improve: stop at 4 (a checkpoint off the usual steps)
     assert res["step"] == 4 and res["stopped_early"] and res["best_step"] == 2
     assert [s for s, _ in losses] == [1, 2, 3, 4]
     ck = load_checkpoint(tmp_path / "checkpoint.pt")
     assert ck["step"] == 4 and ck["metrics"]["bad_validations"] == 2 and ck["metrics"]["best_val_step"] == 2
-    assert load_checkpoint(tmp_path / "best.pt")["step"] == 2
+    assert [int(r["step"]) for r in read_metrics(tmp_path)] == [3, 4]  # the stop is logged
+    best2 = load_checkpoint(tmp_path / "best.pt")
+    assert best2["step"] == 2
     assert [int(r["best_step"]) for r in read_csv(tmp_path / "validation.csv")] == [1, 2, 2, 2]
     again, more = run(cfg, resume=True)  # the run has stopped: nothing to do
     assert again["step"] == 4 and more == [] and again["stopped_early"]
-    scripted_validation(monkeypatch, [1.0, 9.0, 9.0, 9.0])
-    longer, more = run(cfg.replace(patience=3), resume=True)  # more patience: it goes on
-    # step 5 improves (the count starts again), 6-8 do not: 3 in a row stop it at 8
-    assert [s for s, _ in more] == [5, 6, 7, 8] and longer["best_step"] == 5 and longer["stopped_early"]
-    assert [int(r["step"]) for r in read_csv(tmp_path / "validation.csv")] == list(range(1, 9))
+    # one more validation allowed; 4.1 is not below the restored best (4.0): stop at 5, best.pt kept
+    scripted_validation(monkeypatch, [4.1])
+    res3, more = run(cfg.replace(patience=3), resume=True)
+    assert [s for s, _ in more] == [5] and res3["best_step"] == 2 and res3["stopped_early"]
+    assert same_weights(load_checkpoint(tmp_path / "best.pt")["model"], best2["model"])
+    # more patience again: 3.0 at step 6 is a new best (the count starts again), 7-10 are not
+    scripted_validation(monkeypatch, [3.0, 9.0, 9.0, 9.0, 9.0])
+    res4, more = run(cfg.replace(patience=4), resume=True)
+    assert [s for s, _ in more] == [6, 7, 8, 9, 10] and res4["best_step"] == 6 and res4["stopped_early"]
+    assert load_checkpoint(tmp_path / "best.pt")["step"] == 6
+    assert [int(r["step"]) for r in read_csv(tmp_path / "validation.csv")] == list(range(1, 11))
+
+
+def test_a_resume_without_validation_keeps_the_validation_state(four_ds, tmp_path, monkeypatch):
+    cfg = tiny_cfg(four_ds, tmp_path, iterations=2, checkpoint_every=1, val_shapes=2, val_every=1)
+    scripted_validation(monkeypatch, [5.0, 4.0])
+    run(cfg)
+    run(cfg.replace(iterations=3, val_every=0), resume=True)  # a stretch without validation
+    assert load_checkpoint(tmp_path / "checkpoint.pt")["metrics"]["best_val_fm"] == 4.0
+    scripted_validation(monkeypatch, [4.5])  # worse than the kept best: best.pt stays at step 2
+    res, _ = run(cfg.replace(iterations=4), resume=True)
+    assert res["best_step"] == 2 and load_checkpoint(tmp_path / "best.pt")["step"] == 2
+
+
+def test_resume_refuses_a_best_pt_that_is_not_the_runs(four_ds, tmp_path, monkeypatch):
+    cfg = tiny_cfg(four_ds, tmp_path, iterations=3, checkpoint_every=1, val_shapes=2, val_every=1)
+    scripted_validation(monkeypatch, [5.0, 4.0, 4.5])
+    run(cfg)
+    best = tmp_path / "best.pt"
+    kept = best.read_bytes()
+    save_checkpoint(best, build_model(cfg), None, cfg, 3, None)  # e.g. another run's
+    with pytest.raises(ValueError, match=r"best.pt is at step 3, but the checkpoint records its best "
+                                         r"validation at step 2; move that best.pt away"):
+        run(cfg.replace(iterations=4), resume=True)
+    best.unlink()
+    with pytest.raises(FileNotFoundError, match=r"a best model at step 2, but .*best.pt is missing"):
+        run(cfg.replace(iterations=4), resume=True)
+    assert load_checkpoint(tmp_path / "checkpoint.pt")["step"] == 3  # nothing trained meanwhile
+    best.write_bytes(kept)
+    scripted_validation(monkeypatch, [1.0])
+    assert run(cfg.replace(iterations=4), resume=True)[0]["best_step"] == 4
 
 
 def test_validation_errors_name_the_option(tiny_ds, four_ds, tmp_path, monkeypatch):
@@ -1171,3 +1222,20 @@ def test_validation_errors_name_the_option(tiny_ds, four_ds, tmp_path, monkeypat
     with pytest.raises(ValueError, match=r"`val_every`: validation needs ground truth.*'c'-'d'.*no .vts for c"):
         train(cfg, progress=False, store=store)
     assert not (tmp_path / "checkpoint.pt").exists()
+
+
+def test_validation_against_a_warm_start_or_a_changed_split_is_refused(four_ds, tmp_path):
+    src = tiny_cfg(four_ds, tmp_path / "src", iterations=2)  # trained on all four shapes
+    run(src)
+    cfg = tiny_cfg(four_ds, tmp_path / "b", iterations=4, val_shapes=2, val_every=2,
+                   warm_start=str(tmp_path / "src" / "checkpoint.pt"))
+    with pytest.raises(ValueError, match=r"`warm_start`: .*`val_shapes` 0, so some of the 2 held-out shapes "
+                                         r"\(`val_shapes`\) were trained on"):
+        run(cfg)
+    assert not (tmp_path / "b" / "checkpoint.pt").exists()
+    held = tiny_cfg(four_ds, tmp_path / "held", iterations=2, val_shapes=2)  # the same shapes held out
+    run(held)
+    res, _ = run(cfg.replace(warm_start=str(tmp_path / "held" / "checkpoint.pt")))
+    assert res["step"] == 4 and res["best_step"] == 4  # the warm run's only validation
+    with pytest.raises(ValueError, match=r"config differs from the checkpoint's in: val_shapes \(2 vs 0\)"):
+        run(held.replace(iterations=3, val_shapes=0), resume=True)
