@@ -3,6 +3,7 @@
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 torch = pytest.importorskip("torch")
@@ -208,3 +209,17 @@ def test_eval_of_a_validated_row_uses_best_pt_and_keeps_its_validation_log(
     (runs / "row_v" / "best.pt").unlink()
     with pytest.raises(SystemExit, match="row_v validates during training but has no .*best.pt"):
         runpy_mod.do_eval("row_v", progress=False)
+
+
+def test_rotation_probe_yaw_is_the_inverse_of_the_turn():
+    import rotation_probe as rp
+
+    rng = np.random.default_rng(0)
+    ref = rng.normal(size=(50, 3)) + [0.3, -1.0, 2.0]
+    for angle in (0.0, 25.0, 90.0, -140.0):
+        turned = rp.rotate_y(ref, angle)
+        assert np.allclose(turned[:, 1], ref[:, 1])  # about the vertical axis
+        assert np.allclose(turned.mean(0), ref.mean(0))  # through the centroid
+        yaw = rp.yaw_of(turned, ref)
+        assert yaw == pytest.approx(-angle, abs=1e-9)
+        assert np.allclose(rp.rotate_y(turned, yaw), ref)  # turning back by the yaw aligns

@@ -1,0 +1,156 @@
+"""How much of an xyz model's FAUST_r test error is its sensitivity to yaw (a diagnostic).
+
+FAUST_r's pose 8 (``tr_reg_008``, ``018``, ..., and the test shapes ``tr_reg_088`` and
+``098``) faces about 90 degrees away from the other poses about the vertical axis (the
+rotation that best aligns each shape's ground-truth template points with ``tr_reg_000``'s:
+``--yaws`` prints it). Every unsupervised xyz model of ``docs/results.md`` fails on the
+pairs with ``088`` or ``098``, although training rotates both shapes of every pair by a
+uniformly random yaw. This script measures, for a row's checkpoint:
+
+1. *control*: pairs of test shapes that face the same way, with shape 2 turned by a yaw
+   of 0, 30, 60, 90 and 180 degrees about its centroid (the vertical axis);
+2. *pose 8*: the pairs of ``088`` / ``098`` with those shapes, as they are and turned back by
+   their measured yaw (an **oracle** alignment: it reads the ground truth, so it is a
+   diagnostic of where the error comes from, never a score).
+
+The operators (eigenbasis, mass) do not change under a rotation; only the network's xyz
+input does. Usage::
+
+    python experiments/rotation_probe.py faust_unsup_dgcnn_ours [--threads 1]
+    python experiments/rotation_probe.py --yaws        # the yaw of every FAUST_r shape
+
+Writes ``experiments/results/ROW_rotation.json`` and prints a table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+
+from run import DATA, RESULTS, RUNS, _unpark, config_for  # noqa: E402
+
+#: Test shapes that face as most FAUST_r shapes do, and the pose-8 test shapes.
+CONTROL = ("tr_reg_080", "tr_reg_081", "tr_reg_082", "tr_reg_083", "tr_reg_084", "tr_reg_085")
+POSE8 = ("tr_reg_088", "tr_reg_098")
+ANGLES = (0, 30, 60, 90, 180)
+
+
+def yaw_of(points, ref) -> float:
+    """Degrees of the rotation about the y axis (vertical) in the rotation that best maps
+    ``points`` onto ``ref`` (Kabsch on centred point sets of the same template order)."""
+    p, r = points - points.mean(0), ref - ref.mean(0)
+    u, _, vt = np.linalg.svd(p.T @ r)
+    d = np.sign(np.linalg.det(u @ vt))
+    rot = (u @ np.diag([1.0, 1.0, d]) @ vt).T  # rot @ p_i ~ r_i
+    return math.degrees(math.atan2(rot[0, 2], rot[0, 0]))
+
+
+def rotate_y(vertices, degrees: float):
+    """``vertices`` (n, 3) turned by ``degrees`` about the vertical axis through their centroid."""
+    a = math.radians(degrees)
+    c, s = math.cos(a), math.sin(a)
+    rot = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+    centre = vertices.mean(0)
+    return (vertices - centre) @ rot.T + centre
+
+
+def template_points(ds, name):
+    return ds.mesh(name).vertices[ds.vts(name)]
+
+
+class _Turned:
+    """A ShapeStore whose xyz input of some shapes is turned about the vertical axis."""
+
+    def __init__(self, store, turns: dict):
+        self._store, self._turns = store, turns
+
+    def __getattr__(self, item):
+        return getattr(self._store, item)
+
+    def network_input(self, name, vertices=None):
+        import torch
+
+        if vertices is None and self._turns.get(name):
+            v = self._store.ops[name].vertices
+            turned = rotate_y(v.double().numpy(), self._turns[name])
+            return torch.as_tensor(turned, dtype=v.dtype)
+        return self._store.network_input(name, vertices)
+
+
+def probe(name: str, progress: bool = False) -> dict:
+    from geofmap_learn.evaluate import evaluate_model
+    from geofmap_learn.training import ShapeStore, load_checkpoint, load_model, open_dataset
+
+    _unpark(name)
+    cfg = config_for(name)
+    state = load_checkpoint(Path(cfg.out_dir) / "checkpoint.pt")
+    model, saved = load_model(state)
+    if saved.input != "xyz":
+        raise SystemExit(f"{name} reads {saved.input!r}, not xyz: a rotation does not change its input")
+    ds = open_dataset(saved)
+    store = ShapeStore(ds, CONTROL + POSE8, saved, cache_dir=RUNS / "cache")
+    ref = template_points(ds, "tr_reg_000")
+    yaws = {n: yaw_of(template_points(ds, n), ref) for n in CONTROL + POSE8}
+    control_pairs = [(a, b) for i, a in enumerate(CONTROL) for b in CONTROL[i + 1:]]
+    pose8_pairs = [(a, b) for a in CONTROL for b in POSE8]
+    rows = []
+
+    def run(label, pairs, turns):
+        mean = evaluate_model(model, _Turned(store, turns), pairs, progress=progress).mean()
+        rows.append({"case": label, "n_pairs": len(pairs), "fm_error": mean["fm_error"],
+                     "nn_error": mean["nn_error"]})
+        print(f"{label:48s} {len(pairs):3d} pairs  FM {mean['fm_error']:6.2f}  NN {mean['nn_error']:6.2f}",
+              flush=True)
+
+    for angle in ANGLES:
+        run(f"control, shape 2 turned by {angle} deg", control_pairs, {b: angle for _, b in control_pairs})
+    run("pose 8, as given", pose8_pairs, {})
+    # turn 088 / 098 by their yaw: rot(yaw) maps them onto tr_reg_000's orientation
+    run("pose 8, turned back by its measured yaw (oracle)", pose8_pairs, {n: yaws[n] for n in POSE8})
+    return {"row": name, "step": int(state["step"]), "yaws_deg": yaws, "angles_deg": list(ANGLES),
+            "control_shapes": list(CONTROL), "pose8_shapes": list(POSE8), "rows": rows,
+            "command": f"python experiments/rotation_probe.py {name}"}
+
+
+def print_yaws():
+    from geofmap.datasets import load_dataset
+
+    ds = load_dataset("FAUST_r", str(DATA / "FAUST_r"))
+    ref = template_points(ds, "tr_reg_000")
+    for n in ds.split("train") + ds.split("test"):
+        print(f"{n} {yaw_of(template_points(ds, n), ref):7.1f}")
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("rows", nargs="*")
+    p.add_argument("--yaws", action="store_true", help="print the yaw of every FAUST_r shape and stop")
+    p.add_argument("--threads", type=int, default=0)
+    p.add_argument("--progress", action="store_true")
+    a = p.parse_args(argv)
+    if a.yaws:
+        print_yaws()
+        return 0
+    if a.threads:
+        import torch
+
+        torch.set_num_threads(a.threads)
+    from geofmap.io import atomic_write
+
+    for name in a.rows:
+        out = probe(name, a.progress)
+        RESULTS.mkdir(parents=True, exist_ok=True)
+        atomic_write(RESULTS / f"{name}_rotation.json", lambda fh: fh.write(json.dumps(out, indent=2)), mode="w")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
