@@ -149,7 +149,8 @@ class ShapeCollection:
     def mesh(self, name: str) -> Mesh:
         """Load one shape."""
         self._check_name(name)
-        return _load_cached_mesh(self.shape_paths[name])
+        path = self.shape_paths[name]
+        return _load_cached_mesh(path, *_file_stamp(path))
 
     def vts(self, name: str, *, symmetric: bool = False) -> np.ndarray:
         """0-based template correspondences of one shape (``symmetric``: the flipped ones)."""
@@ -158,12 +159,14 @@ class ShapeCollection:
         if symmetric:
             if name not in self.sym_paths:
                 raise ValueError(f"{self.name} has no symmetric ground truth (.sym.vts) for {name!r}")
-            return _read_vts_cached(self.sym_paths[name], mesh.n_vertices, self.n_template).copy()
+            path = self.sym_paths[name]
+            return _read_vts_cached(path, *_file_stamp(path), mesh.n_vertices, self.n_template).copy()
         if not self.vts_paths:  # identity ground truth: the same vertices on every shape
             if self.identity_template is not None:
                 return np.asarray(self.identity_template, dtype=np.int64)
             return np.arange(mesh.n_vertices)
-        return _read_vts_cached(self.vts_paths[name], mesh.n_vertices, self.n_template).copy()
+        path = self.vts_paths[name]
+        return _read_vts_cached(path, *_file_stamp(path), mesh.n_vertices, self.n_template).copy()
 
     @property
     def has_symmetry(self) -> bool:
@@ -192,13 +195,20 @@ class ShapeCollection:
         return [(a, b) for a, b in gen if self.classes.get(a) == self.classes.get(b)]
 
 
+def _file_stamp(path: Path) -> tuple:
+    """``(mtime_ns, size)`` of a file: part of the cache keys below, so that a file rewritten
+    during a session is read again instead of served from the cache."""
+    st = Path(path).stat()
+    return st.st_mtime_ns, st.st_size
+
+
 @lru_cache(maxsize=64)
-def _load_cached_mesh(path: Path) -> Mesh:
+def _load_cached_mesh(path: Path, mtime_ns: int, size: int) -> Mesh:
     return load_mesh(path)
 
 
 @lru_cache(maxsize=256)
-def _read_vts_cached(path: Path, n_vertices: int, n_template: int | None) -> np.ndarray:
+def _read_vts_cached(path: Path, mtime_ns: int, size: int, n_vertices: int, n_template: int | None) -> np.ndarray:
     return read_vts(path, n_vertices, n_template)
 
 
@@ -351,7 +361,7 @@ def scape(root, *, n_template: int | None = None) -> ShapeCollection:
     if n_template is not None:
         from geofmap.mesh import farthest_point_sampling
 
-        first = _load_cached_mesh(shapes[names[0]])
+        first = _load_cached_mesh(shapes[names[0]], *_file_stamp(shapes[names[0]]))
         n_template = check_positive_int(n_template, "n_template", maximum=first.n_vertices)
         template = tuple(int(i) for i in farthest_point_sampling(first.vertices, n_template))
     return ShapeCollection("SCAPE", root, shapes, splits={

@@ -88,6 +88,25 @@ def test_folder_dataset(user_folder):
     np.testing.assert_array_equal(gt[v2], v1)
 
 
+def test_files_rewritten_during_a_session_are_read_again(user_folder):
+    import os
+
+    root, _ = user_folder
+    d = datasets.folder(root / "shapes", root / "corres")
+    before_vts, before_mesh = d.vts("a"), d.mesh("c")
+    assert d.vts("a") is not before_vts  # a copy: the caller cannot change the cache
+    new_vts = before_vts[::-1].copy()
+    np.savetxt(root / "corres" / "a.vts", new_vts + 1, fmt="%d")
+    io.save_mesh(icosphere(2), root / "shapes" / "c.off")
+    later = os.stat(root / "corres" / "a.vts").st_mtime_ns + 10**9  # a later stamp, whatever the clock
+    os.utime(root / "corres" / "a.vts", ns=(later, later))
+    os.utime(root / "shapes" / "c.off", ns=(later, later))
+    np.testing.assert_array_equal(d.vts("a"), new_vts)
+    assert d.mesh("c").n_vertices == icosphere(2).n_vertices != before_mesh.n_vertices
+    # an untouched file still comes from the cache
+    assert d.mesh("a") is d.mesh("a")
+
+
 def test_missing_and_bad_files(user_folder, tmp_path):
     root, _ = user_folder
     (root / "corres" / "b.vts").unlink()
