@@ -22,9 +22,15 @@ from geofmap.evaluation import error_curve, pair_errors
 from geofmap_learn.modules import DeepFmapNet
 from geofmap_learn.operators import Operators, core_basis
 
-__all__ = ["core_basis", "extract_features", "evaluate_model", "LearnedEvaluation", "descriptors"]
+__all__ = ["core_basis", "extract_features", "evaluate_model", "LearnedEvaluation", "descriptors", "COLUMNS",
+           "SYMMETRIC_COLUMNS"]
 
 COLUMNS = ("fm_error", "nn_error", "properness", "basis_alignment", "completeness1", "completeness2", "seconds")
+#: Symmetry-aware FM and NN errors (``evaluate_model(..., symmetric=True)``): point by point the
+#: smaller of the errors against the ground truth and against its left-right flip
+#: (:func:`geofmap.evaluation.symmetric_geodesic_errors`; forgives swapped sides: a diagnostic,
+#: reported beside the plain errors, never in their place).
+SYMMETRIC_COLUMNS = ("fm_error_sym", "nn_error_sym")
 
 
 @torch.no_grad()
@@ -62,8 +68,10 @@ class LearnedEvaluation:
     curves: dict
 
     def mean(self) -> dict:
-        """Mean of every column over the pairs."""
-        return {c: float(np.mean([r[c] for r in self.rows])) for c in COLUMNS}
+        """Mean of every column over the pairs (:data:`COLUMNS`, and :data:`SYMMETRIC_COLUMNS`
+        when the rows have them)."""
+        cols = COLUMNS + tuple(c for c in SYMMETRIC_COLUMNS if self.rows and c in self.rows[0])
+        return {c: float(np.mean([r[c] for r in self.rows])) for c in cols}
 
     def table(self) -> str:
         """A plain-text summary table (means)."""
@@ -83,7 +91,7 @@ class LearnedEvaluation:
 
 
 def evaluate_model(model: DeepFmapNet, store, pairs, *, geodesic: str = "dijkstra", progress: bool = False,
-                   meta: dict | None = None) -> LearnedEvaluation:
+                   meta: dict | None = None, symmetric: bool = False) -> LearnedEvaluation:
     """FM and NN errors and diagnostics of a model on dataset pairs.
 
     Parameters
@@ -94,6 +102,11 @@ def evaluate_model(model: DeepFmapNet, store, pairs, *, geodesic: str = "dijkstr
     pairs : sequence of (str, str)
     geodesic : {'dijkstra', 'exact', 'heat'}, default='dijkstra'
     progress : bool, default=False
+    meta : dict, optional
+        Copied into the result.
+    symmetric : bool, default=False
+        Also the symmetry-aware errors (:data:`SYMMETRIC_COLUMNS`), from shape 1's
+        ``.sym.vts`` (a dataset without them raises).
 
     Returns
     -------
@@ -127,6 +140,10 @@ def evaluate_model(model: DeepFmapNet, store, pairs, *, geodesic: str = "dijkstr
         err_fm = pair_errors(store.dataset, n1, n2, p2p_fm, method=geodesic)
         err_nn = pair_errors(store.dataset, n1, n2, p2p_nn, method=geodesic)
         fm, nn = 100 * float(np.mean(err_fm)), 100 * float(np.mean(err_nn))
+        sym = {}
+        if symmetric:
+            sym = {key: 100 * float(np.mean(pair_errors(store.dataset, n1, n2, p2p, method=geodesic, symmetric=True)))
+                   for key, p2p in zip(SYMMETRIC_COLUMNS, (p2p_fm, p2p_nn))}
         thresholds, frac_fm = error_curve(err_fm)
         curve_fm = curve_fm + frac_fm if curve_fm is not None else frac_fm
         frac_nn = error_curve(err_nn, thresholds)[1]
@@ -139,7 +156,7 @@ def evaluate_model(model: DeepFmapNet, store, pairs, *, geodesic: str = "dijkstr
             "basis_alignment": float(diagnostics.basis_alignment(c12, b1, b2)),
             "completeness1": float(diagnostics.completeness(f1, b1)),
             "completeness2": float(diagnostics.completeness(f2, b2)),
-            "seconds": time.perf_counter() - t0,
+            "seconds": time.perf_counter() - t0, **sym,
         })
     curves = {}
     if rows:

@@ -106,3 +106,47 @@ def test_evaluate_model_reads_both_maps_in_the_21_direction(tmp_path):
     d = {s: descriptors(model, extract_features(model, store.network_input(s), store.ops[s])) for s in "ab"}
     p2p_12 = conversion.features_to_p2p(d["b"], d["a"])
     assert 100 * np.mean(pair_errors(ds, "a", "b", p2p_12)) > 10
+
+
+def test_evaluate_model_symmetric_errors(tiny_dataset_root, tmp_path):
+    """``symmetric=True`` adds the symmetry-aware errors: equal to the plain ones when the
+    flipped ground truth is the ground truth itself, never above them otherwise, and a
+    dataset without ``.sym.vts`` is refused."""
+    import shutil
+
+    from geofmap.datasets import folder
+    from geofmap_learn.config import TrainConfig
+    from geofmap_learn.evaluate import SYMMETRIC_COLUMNS, evaluate_model
+    from geofmap_learn.training import ShapeStore, build_model
+
+    shutil.copytree(tiny_dataset_root / "shapes", tmp_path / "s")
+    shutil.copytree(tiny_dataset_root / "corres", tmp_path / "c")
+    cfg = TrainConfig(dataset="folder", root=str(tmp_path / "s"), corres_dir=str(tmp_path / "c"), split="all",
+                      n_eig=32, k=10, width=16, n_blocks=1, out_channels=16)
+    torch.manual_seed(0)
+    model = build_model(cfg).eval()
+    pairs = [("a", "b"), ("c", "a")]
+    ds = folder(tmp_path / "s", tmp_path / "c")
+    store = ShapeStore(ds, ["a", "b", "c"], cfg, cache_dir=tmp_path / "cache")
+    with pytest.raises(ValueError, match=r"no symmetric ground truth \(.sym.vts\) for 'a'"):
+        evaluate_model(model, store, pairs, symmetric=True)
+    plain = evaluate_model(model, store, pairs)
+    assert not set(SYMMETRIC_COLUMNS) & set(plain.rows[0]) and not set(SYMMETRIC_COLUMNS) & set(plain.mean())
+    for name in "abc":  # a "flip" that is the identity
+        shutil.copy(tmp_path / "c" / f"{name}.vts", tmp_path / "c" / f"{name}.sym.vts")
+    ds = folder(tmp_path / "s", tmp_path / "c")
+    same = evaluate_model(model, ShapeStore(ds, ["a", "b", "c"], cfg, cache_dir=tmp_path / "cache"), pairs,
+                          symmetric=True)
+    for r, p in zip(same.rows, plain.rows):
+        assert r["fm_error_sym"] == pytest.approx(p["fm_error"]) and r["nn_error_sym"] == pytest.approx(p["nn_error"])
+    rng = np.random.default_rng(0)
+    for name in "abc":  # any other flip: the point-wise minimum is at most the plain error
+        vts = np.loadtxt(tmp_path / "c" / f"{name}.vts", dtype=int)
+        np.savetxt(tmp_path / "c" / f"{name}.sym.vts", rng.permutation(vts), fmt="%d")
+    ds = folder(tmp_path / "s", tmp_path / "c")
+    other = evaluate_model(model, ShapeStore(ds, ["a", "b", "c"], cfg, cache_dir=tmp_path / "cache"), pairs,
+                           symmetric=True)
+    for r, p in zip(other.rows, plain.rows):
+        assert r["fm_error_sym"] <= p["fm_error"] + 1e-9 and r["nn_error_sym"] <= p["nn_error"] + 1e-9
+    assert sum(r["fm_error_sym"] < p["fm_error"] - 1e-6 for r, p in zip(other.rows, plain.rows)) >= 1
+    assert other.mean()["fm_error_sym"] == pytest.approx(np.mean([r["fm_error_sym"] for r in other.rows]))
