@@ -13,6 +13,9 @@ uniformly random yaw. This script measures, for a row's checkpoint:
    their measured yaw (an **oracle** alignment: it reads the ground truth, so it is a
    diagnostic of where the error comes from, never a score).
 
+Each case also has the symmetry-aware errors (``.sym.vts``: a point matched to its mirror
+image counts as right), which tell a left-right swap from a map that is simply wrong.
+
 The operators (eigenbasis, mass) do not change under a rotation; only the network's xyz
 input does. Usage::
 
@@ -41,6 +44,8 @@ from run import DATA, RESULTS, RUNS, _unpark, config_for  # noqa: E402
 CONTROL = ("tr_reg_080", "tr_reg_081", "tr_reg_082", "tr_reg_083", "tr_reg_084", "tr_reg_085")
 POSE8 = ("tr_reg_088", "tr_reg_098")
 ANGLES = (0, 30, 60, 90, 180)
+#: Columns: plain and symmetry-aware (left-right flips forgiven, point by point) mean errors.
+KEYS = ("fm_error", "nn_error", "fm_error_sym", "nn_error_sym")
 
 
 def yaw_of(points, ref) -> float:
@@ -102,13 +107,12 @@ def probe(name: str, progress: bool = False) -> dict:
     control_pairs = [(a, b) for i, a in enumerate(CONTROL) for b in CONTROL[i + 1:]]
     pose8_pairs = [(a, b) for a in CONTROL for b in POSE8]
     rows = []
+    print(f"{'case':48s} {'pairs':>3s} " + " ".join(f"{k[:7]:>7s}" for k in KEYS))
 
     def run(label, pairs, turns):
-        mean = evaluate_model(model, _Turned(store, turns), pairs, progress=progress).mean()
-        rows.append({"case": label, "n_pairs": len(pairs), "fm_error": mean["fm_error"],
-                     "nn_error": mean["nn_error"]})
-        print(f"{label:48s} {len(pairs):3d} pairs  FM {mean['fm_error']:6.2f}  NN {mean['nn_error']:6.2f}",
-              flush=True)
+        mean = evaluate_model(model, _Turned(store, turns), pairs, progress=progress, symmetric=True).mean()
+        rows.append({"case": label, "n_pairs": len(pairs), **{k: mean[k] for k in KEYS}})
+        print(f"{label:48s} {len(pairs):3d} " + " ".join(f"{mean[k]:7.2f}" for k in KEYS), flush=True)
 
     for angle in ANGLES:
         run(f"control, shape 2 turned by {angle} deg", control_pairs, {b: angle for _, b in control_pairs})
