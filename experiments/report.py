@@ -159,9 +159,10 @@ TABLE_S1 = [("basis alignment (lower is better)", "basis_alignment", 9.7, 4.8),
             ("completeness (higher is better)", "completeness1", 0.69, 0.90)]
 
 
-def table_s1(before="faust_unsup_dgcnn_vanilla", after="faust_unsup_dgcnn_ours") -> str:
-    """Table S1: the theorem's conditions before and after the modifications (DGCNN)."""
-    res = {name: load(name) for name in (before, after)}
+def table_s1(before="faust_unsup_dgcnn_vanilla", after="faust_unsup_dgcnn_ours", tag="") -> str:
+    """Table S1: the theorem's conditions before and after the modifications (DGCNN), from
+    the rows' results (``tag``: a tagged result of both, e.g. their ``_step1000`` snapshots)."""
+    res = {name: load(name, tag) for name in (before, after)}
     rows = []
     for label, key, p_before, p_after in TABLE_S1:
         pct = key.startswith("completeness")
@@ -175,8 +176,8 @@ def table_s1(before="faust_unsup_dgcnn_vanilla", after="faust_unsup_dgcnn_ours")
 
         paper = (f"{100 * p_before:.0f} %", f"{100 * p_after:.0f} %") if pct else (f"{p_before}", f"{p_after}")
         rows.append([label, *paper, ours(before), ours(after)])
-    return markdown(["property", "paper before", "paper after", f"ours before (`{before}`)",
-                     f"ours after (`{after}`)"], rows)
+    return markdown(["property", "paper before", "paper after", f"ours before (`{before}{tag}`)",
+                     f"ours after (`{after}{tag}`)"], rows)
 
 
 def report() -> str:
@@ -193,7 +194,9 @@ def report() -> str:
                             "basis align.",
                             "completeness", "iterations", "budget"], gen), ""]
     parts += ["### Table S1: the theorem's conditions, DGCNN on FAUST_r unsupervised, before and after the "
-              "modifications", "", table_s1(), "",
+              "modifications", "", "At the planned 3000 iterations:", "", table_s1(), "",
+              "At 1000 iterations (the step-1000 snapshots of the same runs, the ablation's budget):", "",
+              table_s1(tag="_step1000"), "",
               "Our basis alignment is `||Phi2 C - Pi21 Phi1||_F` summed over all vertices of a unit-area "
               "shape and our properness `||C - C_proper||_F^2` with the adjoint `C_proper`; the paper does "
               "not give its normalisation, so compare the before/after ratio, not the absolute values.", ""]
