@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from geofmap import conversion, diagnostics
-from geofmap.evaluation import error_curve, pair_errors
+from geofmap.evaluation import error_curve, geodesic_errors, pair_errors
 from geofmap_learn.modules import DeepFmapNet
 from geofmap_learn.operators import Operators, core_basis
 
@@ -141,9 +141,11 @@ def evaluate_model(model: DeepFmapNet, store, pairs, *, geodesic: str = "dijkstr
         err_nn = pair_errors(store.dataset, n1, n2, p2p_nn, method=geodesic)
         fm, nn = 100 * float(np.mean(err_fm)), 100 * float(np.mean(err_nn))
         sym = {}
-        if symmetric:
-            sym = {key: 100 * float(np.mean(pair_errors(store.dataset, n1, n2, p2p, method=geodesic, symmetric=True)))
-                   for key, p2p in zip(SYMMETRIC_COLUMNS, (p2p_fm, p2p_nn))}
+        if symmetric:  # the plain errors are at hand: only the flipped truth costs geodesics
+            mesh1, sym1 = store.dataset.mesh(n1), store.dataset.vts(n1, symmetric=True)
+            vts2 = store.dataset.ground_truth(n1, n2)[1]
+            sym = {key: 100 * float(np.mean(np.minimum(err, geodesic_errors(mesh1, p2p[vts2], sym1, method=geodesic))))
+                   for key, p2p, err in zip(SYMMETRIC_COLUMNS, (p2p_fm, p2p_nn), (err_fm, err_nn))}
         thresholds, frac_fm = error_curve(err_fm)
         curve_fm = curve_fm + frac_fm if curve_fm is not None else frac_fm
         frac_nn = error_curve(err_nn, thresholds)[1]
