@@ -11,7 +11,13 @@ For the pair's WKS + fmap + ZoomOut map (``geofmap.pipeline.match``, not timed),
 - pyFM's documented route: the dense all-pairs matrix ``geodesic_distmat_dijkstra`` of
   shape 1, then ``pyFM.eval.accuracy`` on it (time and the matrix's size);
 - Dijkstra against the exact polyhedral geodesic (libigl, ``--exact-points`` template points,
-  which keeps the slow exact method within a minute): how much Dijkstra overestimates.
+  which keeps the slow exact method within a minute): how much Dijkstra overestimates;
+- two maps against the same truth, as a learned model's evaluation has them (FM and NN):
+  the ZoomOut map and its left-right swap (through shape 1's ``.sym.vts``), and two swapped
+  maps: one call per map against one stacked ``(2, p)`` call, and the symmetry-aware errors
+  as two full computations per map (``min`` of the errors against both truths) against
+  ``symmetric_geodesic_errors`` with the plain errors given (its flipped search stops at
+  the plain error). The results must be equal; the table prints the largest difference.
 
 Peak memory is traced with tracemalloc (NumPy allocations). Prints a markdown table;
 ``--out FILE`` also writes it. Exits 0 with a message when the data is absent.
@@ -89,9 +95,44 @@ def main(argv=None):
         f"(+{100 * (dj.mean() / exact.mean() - 1):.1f}%); per point, Dijkstra / exact: median {np.median(ratio):.3f}, "
         f"90th percentile {np.percentile(ratio, 90):.3f}, max {ratio.max():.3f}.",
     ]
+    lines += ["", *_stacked_section(d, a, b, pred, gt, m1)]
     cm.emit("\n".join(lines), args.out)
     return 0
 
+
+def _stacked_section(d, a, b, pred, gt, m1):
+    """Two maps and the flipped truth: separate calls against stacked / capped ones."""
+    from geofmap import evaluation
+
+    sym = d.vts(a, symmetric=True)
+    flip = np.arange(m1.n_vertices)
+    flip[gt] = sym  # shape 1's left-right flip at the template vertices
+    cases = {"the ZoomOut map and its left-right swap": np.stack([pred, flip[pred]]),
+             "two swapped maps (the swap of the ZoomOut map, the flipped truth)": np.stack([flip[pred], sym])}
+    rows, notes = [], []
+    for label, maps in cases.items():
+        t_sep, _, sep = _measure(lambda maps=maps: np.stack([evaluation.geodesic_errors(m1, p, gt) for p in maps]))
+        t_stk, _, stk = _measure(lambda maps=maps: evaluation.geodesic_errors(m1, maps, gt))
+
+        def two_full(maps=maps):
+            return np.stack([np.minimum(evaluation.geodesic_errors(m1, p, gt), evaluation.geodesic_errors(m1, p, sym))
+                             for p in maps])
+
+        t_full, _, full = _measure(two_full)
+        t_cap, _, cap = _measure(lambda maps=maps, stk=stk: evaluation.symmetric_geodesic_errors(m1, maps, gt, sym,
+                                                                                               errors=stk))
+        rows += [[label, "plain, one geodesic_errors call per map", f"{t_sep:.2f}", "1.00", ""],
+                 ["", "plain, one stacked (2, p) call", f"{t_stk:.2f}", f"{t_stk / t_sep:.2f}",
+                  f"{np.abs(stk - sep).max():.1e}"],
+                 ["", "symmetry-aware, two full computations per map", f"{t_full:.2f}", "1.00", ""],
+                 ["", "symmetry-aware, symmetric_geodesic_errors(errors=plain), stacked", f"{t_cap:.2f}",
+                  f"{t_cap / t_full:.2f}", f"{np.abs(cap - full).max():.1e}"]]
+        notes.append(f"{label}: " + ", ".join(f"{100 * stk[i].mean():.2f} / {100 * full[i].mean():.2f}"
+                                              for i in range(2)))
+    return [f"Two maps against the truth of {a} -> {b} ({a}'s .sym.vts gives the flip); plain / symmetry-aware "
+            f"mean errors x100 of the two maps: " + "; ".join(notes), "",
+            cm.markdown_table(["maps", "computation", "seconds", "ratio to its reference row", "max |difference|"],
+                              rows)]
 
 if __name__ == "__main__":
     sys.exit(main())

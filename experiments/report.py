@@ -180,6 +180,27 @@ def table_s1(before="faust_unsup_dgcnn_vanilla", after="faust_unsup_dgcnn_ours",
                      f"ours after (`{after}{tag}`)"], rows)
 
 
+def symmetric_table() -> str:
+    """The results that hold symmetry-aware errors (``run.py eval`` on FAUST_r): plain and
+    with a left-right swap forgiven point by point, and the share of the plain error that
+    the swap explains."""
+    rows = []
+    for _, names in TABLES:
+        for name, tag in entries(names):
+            res = load(name, tag)
+            if res is None or "fm_error_sym" not in res["mean"]:
+                continue
+            m = res["mean"]
+            rows.append([f"`{name}{tag}`", ROWS[name][0], _fmt(m["fm_error"], 2), _fmt(m["nn_error"], 2),
+                         _fmt(m["fm_error_sym"], 2), _fmt(m["nn_error_sym"], 2),
+                         f"{100 * (1 - m['fm_error_sym'] / m['fm_error']):.0f}% / "
+                         f"{100 * (1 - m['nn_error_sym'] / m['nn_error']):.0f}%", _pairs(res["meta"])])
+    if not rows:
+        return "No results with symmetry-aware errors yet (`run.py eval` records them on FAUST_r)."
+    return markdown(["result", "paper row", "FM", "NN", "FM, swap forgiven", "NN, swap forgiven",
+                     "share of FM / NN removed", "pairs"], rows)
+
+
 def report() -> str:
     parts = []
     for title, names in TABLES:
@@ -201,6 +222,8 @@ def report() -> str:
               "shape and our properness `||C - C_proper||_F^2` with the adjoint `C_proper`; the paper does "
               "not give its normalisation, so compare the before/after ratio, not the absolute values.", ""]
     parts += ["### Distribution of the per-pair errors", "", distribution(), ""]
+    parts += ["### Symmetry-aware errors (a left-right swap forgiven, point by point: a diagnostic, not a score)",
+              "", symmetric_table(), ""]
     return "\n".join(parts)
 
 

@@ -38,7 +38,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from run import DATA, RESULTS, RUNS, _unpark, config_for  # noqa: E402
+from run import DATA, RESULTS, RUNS, load_row  # noqa: E402
 
 #: Test shapes that face as most FAUST_r shapes do, and the pose-8 test shapes.
 CONTROL = ("tr_reg_080", "tr_reg_081", "tr_reg_082", "tr_reg_083", "tr_reg_084", "tr_reg_085")
@@ -92,12 +92,9 @@ class _Turned:
 
 def probe(name: str, progress: bool = False) -> dict:
     from geofmap_learn.evaluate import evaluate_model
-    from geofmap_learn.training import ShapeStore, load_checkpoint, load_model, open_dataset
+    from geofmap_learn.training import ShapeStore, open_dataset
 
-    _unpark(name)
-    cfg = config_for(name)
-    state = load_checkpoint(Path(cfg.out_dir) / "checkpoint.pt")
-    model, saved = load_model(state)
+    state, model, saved = load_row(name)
     if saved.input != "xyz":
         raise SystemExit(f"{name} reads {saved.input!r}, not xyz: a rotation does not change its input")
     ds = open_dataset(saved)

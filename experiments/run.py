@@ -16,7 +16,9 @@ another checkout is parked (``park``: its checkpoint, optimiser included, and it
 go to ``experiments/checkpoints/``, to commit), and ``train``/``eval`` of a row whose run
 folder is missing start from the parked copy. Evaluation writes ``experiments/results/ROW.json`` (per-pair FM
 and NN errors and diagnostics, the training steps, wall time and seed) and copies the run's
-training log to ``experiments/results/ROW.metrics.csv``. A row that validates during training
+training log to ``experiments/results/ROW.metrics.csv``; on a dataset with a flipped truth
+(``.sym.vts``: FAUST_r) the results also hold the symmetry-aware errors ``fm_error_sym`` and
+``nn_error_sym`` (a left-right swap forgiven point by point). A row that validates during training
 (``val_every``, e.g. ``faust_unsup_dgcnn_ours_val``) is evaluated at its ``best.pt``, the step
 of its lowest validation FM error, and its ``validation.csv`` is copied beside; ``report.py``
 turns those files into the tables of ``docs/results.md``.
@@ -228,11 +230,23 @@ def generalisation_pairs(dataset, pairs):
     return pairs
 
 
+def load_row(name, checkpoint=None):
+    """``(state, model, saved config)`` of a row's checkpoint (default: its run's last one;
+    a parked run is unparked first)."""
+    from geofmap_learn.training import load_checkpoint, load_model
+
+    _unpark(name)
+    path = Path(checkpoint) if checkpoint is not None else Path(config_for(name).out_dir) / "checkpoint.pt"
+    state = load_checkpoint(path)
+    model, saved = load_model(state)
+    return state, model, saved
+
+
 def do_eval(name, limit=0, progress=True, split="test", dataset=None, tag="", snapshot=0):
     from geofmap.io import atomic_write
     from geofmap_learn.evaluate import evaluate_model
     from geofmap_learn.pretrained import portable_config
-    from geofmap_learn.training import ShapeStore, load_checkpoint, load_model, open_dataset
+    from geofmap_learn.training import ShapeStore, load_checkpoint, open_dataset
 
     _unpark(name)
     cfg = config_for(name)
@@ -246,8 +260,7 @@ def do_eval(name, limit=0, progress=True, split="test", dataset=None, tag="", sn
         if not best.is_file():
             raise SystemExit(f"eval: {name} validates during training but has no {best} yet")
         ckpt = best
-    state = load_checkpoint(ckpt)
-    model, saved = load_model(state)
+    state, model, saved = load_row(name, ckpt)
     if dataset is not None:
         saved = saved.replace(dataset=dataset, root=str(DATA / dataset))
     ds = open_dataset(saved)
@@ -279,7 +292,9 @@ def do_eval(name, limit=0, progress=True, split="test", dataset=None, tag="", sn
         meta["selection"] = {"checkpoint": "best.pt", "val_fm": state["metrics"].get("val_fm"),
                              "val_nn": state["metrics"].get("val_nn"), "trained_to": int(last["step"]),
                              "train_seconds_total": float(last.get("metrics", {}).get("elapsed", float("nan")))}
-    res = evaluate_model(model, store, pairs, progress=progress, meta=meta)
+    # with a flipped truth (.sym.vts, FAUST_r): also the symmetry-aware errors, which tell a
+    # left-right swap from a wrong map (reported beside the plain errors, never instead)
+    res = evaluate_model(model, store, pairs, progress=progress, meta=meta, symmetric=ds.has_symmetry)
     RESULTS.mkdir(parents=True, exist_ok=True)
     out = RESULTS / f"{name}{tag}.json"
     atomic_write(out, lambda fh: fh.write(res.to_json()), mode="w")

@@ -14,7 +14,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
 
-from geofmap._validation import check_choice, check_p2p, check_positive_int
+from geofmap._validation import check_array, check_choice, check_p2p, check_positive_int
 from geofmap.mesh import Mesh
 
 __all__ = [
@@ -63,8 +63,23 @@ def edge_graph(mesh: Mesh) -> sp.csr_matrix:
     return g.tocsr()
 
 
-def _distance_rows(mesh, method, sources, targets_per_source):
-    """Yield ``(source_index, distances to its targets)`` for each source."""
+def _distance_rows(mesh, method, sources, targets_per_source, limits=None):
+    """Yield ``(source_index, distances to its targets)`` for each source.
+
+    ``limits`` (Dijkstra only; one per source): a target farther than its source's limit
+    may come back as ``inf`` (the search stops there); the others are exact.
+    """
+    if method == "dijkstra" and limits is not None:
+        graph = edge_graph(mesh)
+        order = np.argsort(limits, kind="stable")  # batches of similar limits
+        for start in range(0, order.size, _BATCH):
+            idx = order[start:start + _BATCH]
+            # a little slack: a limit computed from a normalised distance may round down
+            cap = float(limits[idx].max()) * (1 + 1e-9) + 1e-12
+            dist = dijkstra(graph, directed=False, indices=sources[idx], limit=cap)
+            for local, i in enumerate(idx):
+                yield i, dist[local, targets_per_source[i]]
+        return
     if method == "dijkstra":
         graph = edge_graph(mesh)
         # a first pass stops each search at a radius that holds most errors of a decent map;
@@ -117,8 +132,10 @@ def geodesic_errors(mesh: Mesh, pred, gt, *, method: str = "dijkstra", normalize
     ----------
     mesh : Mesh
         Shape 1, on which both maps land.
-    pred : (p,) int array
-        Predicted vertices of shape 1 (e.g. ``p2p_21[vts2]``).
+    pred : (p,) or (m, p) int array
+        Predicted vertices of shape 1 (e.g. ``p2p_21[vts2]``); ``(m, p)``: ``m`` maps scored
+        against the same truth (an fmap's and a feature map's, say), which share one distance
+        computation from the ground-truth vertices (``m`` times cheaper than ``m`` calls).
     gt : (p,) int array
         True vertices of shape 1.
     method : {'dijkstra', 'exact', 'heat'}, default='dijkstra'
@@ -132,7 +149,8 @@ def geodesic_errors(mesh: Mesh, pred, gt, *, method: str = "dijkstra", normalize
 
     Returns
     -------
-    errors : (p,) float array
+    errors : (p,) or (m, p) float array
+        The shape of ``pred``.
 
     Examples
     --------
@@ -140,47 +158,109 @@ def geodesic_errors(mesh: Mesh, pred, gt, *, method: str = "dijkstra", normalize
     >>> m = icosphere(2)
     >>> geodesic_errors(m, [0, 1], [0, 1]).tolist()
     [0.0, 0.0]
+    >>> geodesic_errors(m, [[0, 1], [1, 1]], [0, 1], normalize=False)[0].tolist()
+    [0.0, 0.0]
     """
     check_choice(method, "method", _METHODS)
+    preds, gt, single = _check_pred_gt(mesh, pred, gt)
+    out = _stacked_distances(mesh, method, preds, gt)
+    if normalize:
+        out /= np.sqrt(mesh.area)
+    return out[0] if single else out
+
+
+def _check_pred_gt(mesh, pred, gt, gt_name="gt"):
+    """``pred`` as an ``(m, p)`` index array, ``gt`` as ``(p,)``, and whether ``pred`` was 1-D."""
+    _check_mesh(mesh)
+    n = mesh.n_vertices
+    gt = check_p2p(gt, n, name=gt_name)
+    single = np.ndim(pred) == 1
+    if single:
+        preds = check_p2p(pred, n, name="pred")[None]
+    else:
+        preds = check_array(pred, "pred", ndim=2, dtype_kind="i")
+        for j, row in enumerate(preds):
+            check_p2p(row, n, name=f"pred[{j}]")
+    if preds.shape[1] != gt.shape[0]:
+        raise ValueError(f"`pred` and `{gt_name}` must have the same length, got {preds.shape[1]} and {gt.shape[0]}")
+    return preds, gt, single
+
+
+def _check_mesh(mesh):
     if not isinstance(mesh, Mesh):
         raise TypeError(f"`mesh` must be a geofmap.Mesh, got {type(mesh).__name__}")
     if mesh.is_point_cloud:
         raise ValueError("`mesh` is a point cloud: geodesic distances need faces")
-    n = mesh.n_vertices
-    pred = check_p2p(pred, n, name="pred")
-    gt = check_p2p(gt, n, name="gt")
-    if pred.shape != gt.shape:
-        raise ValueError(f"`pred` and `gt` must have the same length, got {pred.shape[0]} and {gt.shape[0]}")
+
+
+def _stacked_distances(mesh, method, preds, gt, caps=None):
+    """Unnormalised ``d(preds[j, i], gt[i])``, ``(m, p)``, from one pass over the distinct
+    ``gt`` vertices. ``caps`` ``(m, p)`` (Dijkstra): a distance above its cap may be ``inf``."""
+    m = preds.shape[0]
     sources, inverse = np.unique(gt, return_inverse=True)
     inverse = inverse.ravel()
     order = np.argsort(inverse, kind="stable")
     bounds = np.searchsorted(inverse[order], np.arange(sources.size + 1))
     rows_of = [order[bounds[i]:bounds[i + 1]] for i in range(sources.size)]
-    out = np.empty(pred.shape[0])
-    for i, dist in _distance_rows(mesh, method, sources, [pred[r] for r in rows_of]):
-        out[rows_of[i]] = dist
+    out = np.empty(preds.shape)
+    # every map's targets of a source in one row lookup: (m, r) flattened, split back below
+    targets = [preds[:, r].ravel() for r in rows_of]
+    limits = None if caps is None else np.array([caps[:, r].max() for r in rows_of])
+    for i, dist in _distance_rows(mesh, method, sources, targets, limits):
+        out[:, rows_of[i]] = np.asarray(dist).reshape(m, -1)
     # a vertex's distance to itself is 0 whatever the method's round-off
-    out[pred == gt] = 0.0
-    if normalize:
-        out /= np.sqrt(mesh.area)
+    out[preds == gt[None]] = 0.0
     return out
 
 
 def symmetric_geodesic_errors(mesh: Mesh, pred, gt, gt_sym, *, method: str = "dijkstra",
-                              normalize: bool = True) -> np.ndarray:
+                              normalize: bool = True, errors=None) -> np.ndarray:
     """Symmetry-aware error: the smaller of the errors against ``gt`` and against its
     left-right flip ``gt_sym`` (from ``.sym.vts`` files), point by point.
 
     This forgives maps that swap left and right; report it separately from
     :func:`geodesic_errors`, never in its place.
 
+    With Dijkstra, the search from each flipped truth vertex stops at the plain error it
+    must beat, so a mostly right map costs little more than its plain errors; the result is
+    the same as two full computations.
+
+    Parameters
+    ----------
+    mesh : Mesh
+        Shape 1.
+    pred : (p,) or (m, p) int array
+        Predicted vertices of shape 1, as in :func:`geodesic_errors`.
+    gt, gt_sym : (p,) int array
+        True vertices of shape 1 and their left-right flip.
+    method : {'dijkstra', 'exact', 'heat'}, default='dijkstra'
+    normalize : bool, default=True
+        Divide by ``sqrt(mesh.area)``.
+    errors : (p,) or (m, p) float array, optional
+        ``geodesic_errors(mesh, pred, gt, method=method, normalize=normalize)`` if already
+        computed: they are not computed again.
+
     Returns
     -------
-    errors : (p,) float array
+    errors : (p,) or (m, p) float array
     """
-    a = geodesic_errors(mesh, pred, gt, method=method, normalize=normalize)
-    b = geodesic_errors(mesh, pred, gt_sym, method=method, normalize=normalize)
-    return np.minimum(a, b)
+    check_choice(method, "method", _METHODS)
+    preds, gt, single = _check_pred_gt(mesh, pred, gt)
+    gt_sym = _check_pred_gt(mesh, preds, gt_sym, gt_name="gt_sym")[1]
+    scale = np.sqrt(mesh.area) if normalize else 1.0
+    if errors is None:
+        plain = _stacked_distances(mesh, method, preds, gt)
+    else:
+        given = check_array(errors, "errors", ndim=(1, 2))
+        want = (preds.shape[1],) if single else preds.shape
+        if given.shape != want:
+            raise ValueError(f"`errors` must have the shape of `pred`, {want}, got {given.shape}")
+        if np.any(given < 0):
+            raise ValueError("`errors` must be non-negative distances")
+        plain = given.reshape(preds.shape) * scale
+    flipped = _stacked_distances(mesh, method, preds, gt_sym, caps=plain if method == "dijkstra" else None)
+    out = np.minimum(plain, flipped) / scale
+    return out[0] if single else out
 
 
 def error_curve(errors, thresholds=None):

@@ -4,7 +4,7 @@ For every pair: the learned features, the fmap from the fmap layer, the **FM** m
 adjoint map of the fmap, :func:`geofmap.conversion.fmap_to_p2p`) and the **NN** map
 (nearest neighbours in feature space, :func:`geofmap.conversion.features_to_p2p`), their
 mean geodesic errors (x100, normalised by the square root of shape 1's area,
-:func:`geofmap.evaluation.pair_errors`), and the diagnostics of :mod:`geofmap.diagnostics`
+:func:`geofmap.evaluation.pair_errors`; both maps share one geodesic pass), and the diagnostics of :mod:`geofmap.diagnostics`
 on the fmap (properness, basis alignment) and the features (completeness).
 """
 
@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from geofmap import conversion, diagnostics
-from geofmap.evaluation import error_curve, geodesic_errors, pair_errors
+from geofmap.evaluation import error_curve, geodesic_errors, symmetric_geodesic_errors
 from geofmap_learn.modules import DeepFmapNet
 from geofmap_learn.operators import Operators, core_basis
 
@@ -137,15 +137,17 @@ def evaluate_model(model: DeepFmapNet, store, pairs, *, geodesic: str = "dijkstr
         b1, b2 = bases[n1], bases[n2]
         p2p_fm = conversion.fmap_to_p2p(c12, b1, b2)
         p2p_nn = conversion.features_to_p2p(descr[n1], descr[n2])
-        err_fm = pair_errors(store.dataset, n1, n2, p2p_fm, method=geodesic)
-        err_nn = pair_errors(store.dataset, n1, n2, p2p_nn, method=geodesic)
+        # both maps against the same truth: one geodesic computation serves the two
+        mesh1 = store.dataset.mesh(n1)
+        vts1, vts2 = store.dataset.ground_truth(n1, n2)
+        preds = np.stack([p2p_fm[vts2], p2p_nn[vts2]])
+        err_fm, err_nn = geodesic_errors(mesh1, preds, vts1, method=geodesic)
         fm, nn = 100 * float(np.mean(err_fm)), 100 * float(np.mean(err_nn))
         sym = {}
         if symmetric:  # the plain errors are at hand: only the flipped truth costs geodesics
-            mesh1, sym1 = store.dataset.mesh(n1), store.dataset.vts(n1, symmetric=True)
-            vts2 = store.dataset.ground_truth(n1, n2)[1]
-            sym = {key: 100 * float(np.mean(np.minimum(err, geodesic_errors(mesh1, p2p[vts2], sym1, method=geodesic))))
-                   for key, p2p, err in zip(SYMMETRIC_COLUMNS, (p2p_fm, p2p_nn), (err_fm, err_nn))}
+            both = symmetric_geodesic_errors(mesh1, preds, vts1, store.dataset.vts(n1, symmetric=True),
+                                             method=geodesic, errors=np.stack([err_fm, err_nn]))
+            sym = {key: 100 * float(np.mean(e)) for key, e in zip(SYMMETRIC_COLUMNS, both)}
         thresholds, frac_fm = error_curve(err_fm)
         curve_fm = curve_fm + frac_fm if curve_fm is not None else frac_fm
         frac_nn = error_curve(err_nn, thresholds)[1]

@@ -96,6 +96,41 @@ def test_exact_and_heat_methods_bound_dijkstra(rng):
     np.testing.assert_allclose(h, arc, rtol=0.1, atol=0.05)  # the heat method is approximate
 
 
+@pytest.mark.parametrize("method", ["dijkstra", "exact", "heat"])
+def test_stacked_predictions_equal_one_call_each(rng, method):
+    """(m, p) predictions share one distance computation and equal m separate calls, with
+    repeated truth vertices and targets beyond Dijkstra's first search radius."""
+    if method == "exact":
+        pytest.importorskip("igl")
+    if method == "heat":
+        pytest.importorskip("potpourri3d")
+    m = icosphere(2)
+    gt = rng.integers(0, m.n_vertices, 60)
+    gt[:10] = gt[10:20]  # repeated sources
+    preds = rng.integers(0, m.n_vertices, (3, 60))
+    preds[1, :5] = gt[:5]  # exact hits: zero whatever the method's round-off
+    got = geodesic_errors(m, preds, gt, method=method)
+    assert got.shape == (3, 60)
+    for j in range(3):
+        np.testing.assert_allclose(got[j], geodesic_errors(m, preds[j], gt, method=method), rtol=1e-12, atol=0)
+    assert np.all(got[1, :5] == 0.0)
+    # a list of lists is a stack too; a stack of one is not squeezed
+    np.testing.assert_allclose(geodesic_errors(m, preds.tolist(), gt, method=method), got, rtol=1e-12)
+    assert geodesic_errors(m, preds[:1], gt, method=method).shape == (1, 60)
+
+
+def test_stacked_predictions_bad_input():
+    m = icosphere(1)
+    with pytest.raises(ValueError, match="same length"):
+        geodesic_errors(m, [[0, 1], [1, 0]], [0])
+    with pytest.raises(ValueError, match=r"pred\[1\].*\[0, 42\)"):
+        geodesic_errors(m, [[0, 1], [0, 42]], [0, 1])
+    with pytest.raises(ValueError, match="pred"):
+        geodesic_errors(m, np.zeros((2, 2, 2), dtype=int), [0, 1])
+    with pytest.raises(TypeError, match="pred"):
+        geodesic_errors(m, [[0.5, 1.0]], [0, 1])
+
+
 def test_symmetric_errors_take_the_minimum(rng):
     from geofmap.evaluation import symmetric_geodesic_errors
 
@@ -104,6 +139,62 @@ def test_symmetric_errors_take_the_minimum(rng):
     got = symmetric_geodesic_errors(m, pred, gt, sym)
     np.testing.assert_allclose(got, np.minimum(geodesic_errors(m, pred, gt), geodesic_errors(m, pred, sym)))
     np.testing.assert_array_equal(symmetric_geodesic_errors(m, sym, gt, sym), 0.0)
+    stacked = symmetric_geodesic_errors(m, np.stack([pred, sym]), gt, sym)
+    np.testing.assert_allclose(stacked[0], got, rtol=1e-12)
+    np.testing.assert_array_equal(stacked[1], 0.0)
+
+
+@pytest.mark.parametrize("normalize", [True, False])
+def test_symmetric_errors_capped_search_equals_full(rng, normalize):
+    """The flipped search stops at the plain error (Dijkstra): the same values as two full
+    computations, for maps near the truth (most searches stop early), random maps, exact
+    hits and maps that land on the flipped truth; precomputed plain errors give the same."""
+    from scipy.sparse.csgraph import dijkstra
+
+    from geofmap.evaluation import edge_graph, symmetric_geodesic_errors
+
+    m = icosphere(3)
+    n = m.n_vertices
+    gt = rng.integers(0, n, 300)
+    sym = rng.integers(0, n, 300)
+    graph = edge_graph(m)
+    near = np.array([graph[g].indices[0] for g in gt])  # a neighbour of each true vertex
+    preds = np.stack([near, rng.integers(0, n, 300), gt, sym])
+    full = dijkstra(graph, directed=False)
+    ref = np.minimum(full[preds, gt[None]], full[preds, sym[None]]) / (np.sqrt(m.area) if normalize else 1.0)
+    got = symmetric_geodesic_errors(m, preds, gt, sym, normalize=normalize)
+    np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-15)
+    plain = geodesic_errors(m, preds, gt, normalize=normalize)
+    np.testing.assert_allclose(symmetric_geodesic_errors(m, preds, gt, sym, normalize=normalize, errors=plain),
+                               ref, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(symmetric_geodesic_errors(m, preds[1], gt, sym, normalize=normalize,
+                                                         errors=plain[1]), ref[1], rtol=1e-12, atol=1e-15)
+    assert np.all(np.isfinite(got))
+    # a near map alone: its searches stop after about one edge (the capped pass leaves most
+    # flipped distances unknown), and the minimum is still exact
+    from geofmap.evaluation import _stacked_distances
+
+    scale = np.sqrt(m.area) if normalize else 1.0
+    capped = _stacked_distances(m, "dijkstra", preds[:1], sym, caps=plain[:1] * scale)
+    assert np.mean(np.isinf(capped)) > 0.5
+    np.testing.assert_allclose(symmetric_geodesic_errors(m, preds[0], gt, sym, normalize=normalize), ref[0],
+                               rtol=1e-12, atol=1e-15)
+
+
+def test_symmetric_errors_bad_input():
+    from geofmap.evaluation import symmetric_geodesic_errors
+
+    m = icosphere(1)
+    with pytest.raises(ValueError, match="gt_sym.*same length"):
+        symmetric_geodesic_errors(m, [0, 1], [0, 1], [0])
+    with pytest.raises(ValueError, match=r"gt_sym.*\[0, 42\)"):
+        symmetric_geodesic_errors(m, [0, 1], [0, 1], [0, 42])
+    with pytest.raises(ValueError, match=r"`errors` must have the shape of `pred`, \(2,\)"):
+        symmetric_geodesic_errors(m, [0, 1], [0, 1], [1, 0], errors=[0.0, 0.0, 0.0])
+    with pytest.raises(ValueError, match="`errors` must be non-negative"):
+        symmetric_geodesic_errors(m, [0, 1], [0, 1], [1, 0], errors=[0.0, -1.0])
+    with pytest.raises(ValueError, match="method"):
+        symmetric_geodesic_errors(m, [0, 1], [0, 1], [1, 0], method="fast")
 
 
 def test_error_curve_and_auc():

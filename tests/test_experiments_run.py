@@ -192,6 +192,7 @@ def test_eval_of_a_validated_row_uses_best_pt_and_keeps_its_validation_log(
     monkeypatch.setattr(runpy_mod, "config_for", lambda name, *a, **k: cfg)
     runpy_mod.do_eval("row_v", progress=False)
     out = json.loads((results / "row_v.json").read_text())
+    assert "fm_error_sym" not in out["mean"]  # no .sym.vts: plain errors only
     best = load_checkpoint(runs / "row_v" / "best.pt")
     assert out["meta"]["step"] == res["best_step"] == int(best["step"])
     sel = out["meta"]["selection"]
@@ -211,6 +212,36 @@ def test_eval_of_a_validated_row_uses_best_pt_and_keeps_its_validation_log(
         runpy_mod.do_eval("row_v", progress=False)
 
 
+def test_eval_adds_symmetry_aware_errors_when_the_dataset_has_a_flipped_truth(
+        tiny_dataset_root, tmp_path, monkeypatch):
+    """With ``.sym.vts`` beside every shape, ``do_eval`` records fm_error_sym / nn_error_sym;
+    with the identity as the "flip" they equal the plain errors pair by pair."""
+    import json
+    import shutil
+
+    from geofmap_learn.training import train
+
+    root = tmp_path / "ds"
+    shutil.copytree(tiny_dataset_root, root)
+    for vts in sorted((root / "corres").glob("*.vts")):  # a.vts .. c.vts (no .sym.vts yet)
+        shutil.copy(vts, vts.with_suffix(".sym.vts"))
+    runs, results = tmp_path / "runs", tmp_path / "results"
+    cfg = TrainConfig(dataset="folder", root=str(root / "shapes"), corres_dir=str(root / "corres"), split="all",
+                      width=8, n_blocks=1, n_eig=32, k=10, out_channels=8, iterations=2, checkpoint_every=2,
+                      threads=1, out_dir=str(runs / "row_s"), cache_dir=str(tmp_path / "cache"))
+    train(cfg, progress=False)
+    monkeypatch.setattr(runpy_mod, "RUNS", runs)
+    monkeypatch.setattr(runpy_mod, "RESULTS", results)
+    monkeypatch.setattr(runpy_mod, "PARKED", tmp_path / "checkpoints")
+    monkeypatch.setitem(runpy_mod.ROWS, "row_s", ("tiny", {"loss": "unsupervised"}, 2, (1.0, 1.0)))
+    monkeypatch.setattr(runpy_mod, "config_for", lambda name, *a, **k: cfg)
+    runpy_mod.do_eval("row_s", progress=False)
+    out = json.loads((results / "row_s.json").read_text())
+    assert out["pairs"] and all(r["fm_error_sym"] == pytest.approx(r["fm_error"]) and
+                                r["nn_error_sym"] == pytest.approx(r["nn_error"]) for r in out["pairs"])
+    assert out["mean"]["fm_error_sym"] == pytest.approx(out["mean"]["fm_error"])
+
+
 def test_rotation_probe_yaw_is_the_inverse_of_the_turn():
     import rotation_probe as rp
 
@@ -223,3 +254,20 @@ def test_rotation_probe_yaw_is_the_inverse_of_the_turn():
         yaw = rp.yaw_of(turned, ref)
         assert yaw == pytest.approx(-angle, abs=1e-9)
         assert np.allclose(rp.rotate_y(turned, yaw), ref)  # turning back by the yaw aligns
+
+
+def test_report_symmetric_table_lists_only_results_with_symmetry_aware_errors(tmp_path, monkeypatch):
+    import json
+
+    import report
+
+    monkeypatch.setattr(report, "RESULTS", tmp_path)
+    assert "No results with symmetry-aware errors" in report.symmetric_table()
+    meta = {"n_pairs": 190, "n_pairs_total": 190}
+    (tmp_path / "faust_unsup_dgcnn_ours.json").write_text(json.dumps(
+        {"mean": {"fm_error": 20.0, "nn_error": 10.0, "fm_error_sym": 5.0, "nn_error_sym": 10.0}, "meta": meta}))
+    (tmp_path / "faust_unsup_dgcnn_vanilla.json").write_text(json.dumps(
+        {"mean": {"fm_error": 20.0, "nn_error": 10.0}, "meta": meta}))
+    text = report.symmetric_table()
+    assert "`faust_unsup_dgcnn_ours`" in text and "vanilla" not in text
+    assert "| 20.00 | 10.00 | 5.00 | 10.00 | 75% / 0% | 190 pairs |" in text

@@ -150,3 +150,20 @@ def test_evaluate_model_symmetric_errors(tiny_dataset_root, tmp_path):
         assert r["fm_error_sym"] <= p["fm_error"] + 1e-9 and r["nn_error_sym"] <= p["nn_error"] + 1e-9
     assert sum(r["fm_error_sym"] < p["fm_error"] - 1e-6 for r, p in zip(other.rows, plain.rows)) >= 1
     assert other.mean()["fm_error_sym"] == pytest.approx(np.mean([r["fm_error_sym"] for r in other.rows]))
+    # against the core's per-map reference (one pair_errors call per map and truth)
+    from geofmap import conversion
+    from geofmap.evaluation import pair_errors
+    from geofmap_learn.evaluate import descriptors, extract_features
+    from geofmap_learn.operators import core_basis
+
+    st = ShapeStore(ds, ["a", "b", "c"], cfg, cache_dir=tmp_path / "cache")
+    for (n1, n2), r in zip(pairs, other.rows):
+        f = {n: extract_features(model, st.network_input(n), st.ops[n]) for n in (n1, n2)}
+        with torch.no_grad():
+            c12 = model.fmap_12(f[n1], f[n2], st.ops[n1], st.ops[n2]).double().numpy()
+        maps = {"fm": conversion.fmap_to_p2p(c12, core_basis(st.ops[n1], model.k), core_basis(st.ops[n2], model.k)),
+                "nn": conversion.features_to_p2p(descriptors(model, f[n1]), descriptors(model, f[n2]))}
+        for key, p2p in maps.items():
+            assert r[f"{key}_error"] == pytest.approx(100 * np.mean(pair_errors(ds, n1, n2, p2p)), rel=1e-12)
+            assert r[f"{key}_error_sym"] == pytest.approx(
+                100 * np.mean(pair_errors(ds, n1, n2, p2p, symmetric=True)), rel=1e-12)
