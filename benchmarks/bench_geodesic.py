@@ -14,8 +14,8 @@ For the pair's WKS + fmap + ZoomOut map (``geofmap.pipeline.match``, not timed),
   which keeps the slow exact method within a minute): how much Dijkstra overestimates;
 - two maps against the same truth, as a learned model's evaluation has them (FM and NN):
   the ZoomOut map and its left-right swap (through shape 1's ``.sym.vts``), and two swapped
-  maps: one call per map against one stacked ``(2, p)`` call, and the symmetry-aware errors
-  as two full computations per map (``min`` of the errors against both truths) against
+  maps: one call per map against one stacked ``(2, p)`` call; and, the plain errors at hand,
+  the symmetry-aware errors from a full search against the flipped truth per map against
   ``symmetric_geodesic_errors`` with the plain errors given (its flipped search stops at
   the plain error). The results must be equal; the table prints the largest difference.
 
@@ -114,17 +114,17 @@ def _stacked_section(d, a, b, pred, gt, m1):
         t_sep, _, sep = _measure(lambda maps=maps: np.stack([evaluation.geodesic_errors(m1, p, gt) for p in maps]))
         t_stk, _, stk = _measure(lambda maps=maps: evaluation.geodesic_errors(m1, maps, gt))
 
-        def two_full(maps=maps):
-            return np.stack([np.minimum(evaluation.geodesic_errors(m1, p, gt), evaluation.geodesic_errors(m1, p, sym))
-                             for p in maps])
+        def flipped_full(maps=maps, stk=stk):  # the plain errors are at hand in both rows
+            return np.minimum(stk, np.stack([evaluation.geodesic_errors(m1, p, sym) for p in maps]))
 
-        t_full, _, full = _measure(two_full)
+        t_full, _, full = _measure(flipped_full)
         t_cap, _, cap = _measure(lambda maps=maps, stk=stk: evaluation.symmetric_geodesic_errors(m1, maps, gt, sym,
                                                                                                errors=stk))
         rows += [[label, "plain, one geodesic_errors call per map", f"{t_sep:.2f}", "1.00", ""],
                  ["", "plain, one stacked (2, p) call", f"{t_stk:.2f}", f"{t_stk / t_sep:.2f}",
                   f"{np.abs(stk - sep).max():.1e}"],
-                 ["", "symmetry-aware, two full computations per map", f"{t_full:.2f}", "1.00", ""],
+                 ["", "symmetry-aware from the plain errors: a full search against the flipped truth per map",
+                  f"{t_full:.2f}", "1.00", ""],
                  ["", "symmetry-aware, symmetric_geodesic_errors(errors=plain), stacked", f"{t_cap:.2f}",
                   f"{t_cap / t_full:.2f}", f"{np.abs(cap - full).max():.1e}"]]
         notes.append(f"{label}: " + ", ".join(f"{100 * stk[i].mean():.2f} / {100 * full[i].mean():.2f}"

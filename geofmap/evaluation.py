@@ -74,7 +74,9 @@ def _distance_rows(mesh, method, sources, targets_per_source, limits=None):
         order = np.argsort(limits, kind="stable")  # batches of similar limits
         for start in range(0, order.size, _BATCH):
             idx = order[start:start + _BATCH]
-            # a little slack: a limit computed from a normalised distance may round down
+            # scipy's limit is inclusive, and a limit is the very value the distance competes
+            # with, so a cut-off target always loses the minimum; the margin only guards the
+            # zero limit of an exact hit
             cap = float(limits[idx].max()) * (1 + 1e-9) + 1e-12
             dist = dijkstra(graph, directed=False, indices=sources[idx], limit=cap)
             for local, i in enumerate(idx):
@@ -135,7 +137,8 @@ def geodesic_errors(mesh: Mesh, pred, gt, *, method: str = "dijkstra", normalize
     pred : (p,) or (m, p) int array
         Predicted vertices of shape 1 (e.g. ``p2p_21[vts2]``); ``(m, p)``: ``m`` maps scored
         against the same truth (an fmap's and a feature map's, say), which share one distance
-        computation from the ground-truth vertices (``m`` times cheaper than ``m`` calls).
+        computation from the ground-truth vertices (up to ``m`` times cheaper than ``m``
+        calls; less when one map's far targets send a source to the unbounded search).
     gt : (p,) int array
         True vertices of shape 1.
     method : {'dijkstra', 'exact', 'heat'}, default='dijkstra'
@@ -173,14 +176,16 @@ def _check_pred_gt(mesh, pred, gt, gt_name="gt"):
     """``pred`` as an ``(m, p)`` index array, ``gt`` as ``(p,)``, and whether ``pred`` was 1-D."""
     _check_mesh(mesh)
     n = mesh.n_vertices
-    gt = check_p2p(gt, n, name=gt_name)
     single = np.ndim(pred) == 1
     if single:
         preds = check_p2p(pred, n, name="pred")[None]
     else:
-        preds = check_array(pred, "pred", ndim=2, dtype_kind="i")
+        preds = check_array(pred, "pred", ndim=(1, 2), dtype_kind="i")
+        if preds.shape[0] == 0:
+            raise ValueError(f"`pred` must hold at least one map, got shape {preds.shape}")
         for j, row in enumerate(preds):
             check_p2p(row, n, name=f"pred[{j}]")
+    gt = check_p2p(gt, n, name=gt_name)
     if preds.shape[1] != gt.shape[0]:
         raise ValueError(f"`pred` and `{gt_name}` must have the same length, got {preds.shape[1]} and {gt.shape[0]}")
     return preds, gt, single
@@ -251,15 +256,22 @@ def symmetric_geodesic_errors(mesh: Mesh, pred, gt, gt_sym, *, method: str = "di
     if errors is None:
         plain = _stacked_distances(mesh, method, preds, gt)
     else:
-        given = check_array(errors, "errors", ndim=(1, 2))
+        if np.asarray(errors).dtype == bool:
+            raise TypeError("`errors` must be float distances, got dtype bool")
+        # +inf is a legitimate plain error (a target in another component of the mesh)
+        given = check_array(errors, "errors", ndim=(1, 2), finite=False)
         want = (preds.shape[1],) if single else preds.shape
         if given.shape != want:
             raise ValueError(f"`errors` must have the shape of `pred`, {want}, got {given.shape}")
-        if np.any(given < 0):
-            raise ValueError("`errors` must be non-negative distances")
-        plain = given.reshape(preds.shape) * scale
+        if np.any(np.isnan(given)) or np.any(given < 0):
+            raise ValueError("`errors` must be non-negative distances (NaN or negative values found)")
+        given = given.reshape(preds.shape)
+        plain = given * scale
     flipped = _stacked_distances(mesh, method, preds, gt_sym, caps=plain if method == "dijkstra" else None)
-    out = np.minimum(plain, flipped) / scale
+    if errors is None:
+        out = np.minimum(plain, flipped) / scale
+    else:  # the given values where they win, bit for bit
+        out = np.where(flipped < plain, flipped / scale, given)
     return out[0] if single else out
 
 

@@ -67,6 +67,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--pairs", default="unordered", help="pair protocol: unordered, ordered or file")
     p.add_argument("--limit", type=int, default=0, help="evaluate only the first N pairs")
     p.add_argument("--geodesic", default="dijkstra", choices=("dijkstra", "exact", "heat"))
+    p.add_argument("--symmetric", action="store_true",
+                   help="also the symmetry-aware errors fm_error_sym / nn_error_sym (a left-right swap "
+                        "forgiven; needs a .sym.vts beside every shape's .vts)")
     p.add_argument("--cache-dir", help="operator cache (default: beside the checkpoint)")
     p.add_argument("-o", "--output", help="JSON with per-pair rows and means")
     p.add_argument("--csv", help="per-pair CSV")
@@ -99,7 +102,7 @@ def _train(args) -> int:
 
 def _evaluate(args) -> int:
     from geofmap.io import atomic_write
-    from geofmap_learn.evaluate import COLUMNS, evaluate_model
+    from geofmap_learn.evaluate import COLUMNS, SYMMETRIC_COLUMNS, evaluate_model
     from geofmap_learn.training import ShapeStore, load_checkpoint, load_model, open_dataset, resolve_checkpoint
 
     if args.limit < 0:
@@ -115,6 +118,9 @@ def _evaluate(args) -> int:
     if changes:
         cfg = cfg.replace(**changes)
     dataset = open_dataset(cfg)
+    if args.symmetric and not dataset.has_symmetry:
+        raise ValueError(f"`--symmetric` needs the flipped ground truth (a NAME.sym.vts beside every NAME.vts); "
+                         f"{cfg.dataset} at {cfg.root} has {len(dataset.sym_paths)} of {len(dataset.shape_paths)}")
     pairs = dataset.pairs(args.split, args.pairs)
     if args.limit:
         pairs = pairs[:args.limit]
@@ -125,7 +131,8 @@ def _evaluate(args) -> int:
     store = ShapeStore(dataset, names, cfg, progress=not args.no_progress, cache_dir=cache)
     meta = {"checkpoint": str(args.checkpoint), "step": int(state["step"]), "dataset": cfg.dataset,
             "split": args.split, "protocol": args.pairs, "n_pairs": len(pairs), "config": cfg.to_dict()}
-    result = evaluate_model(model, store, pairs, geodesic=args.geodesic, progress=not args.no_progress, meta=meta)
+    result = evaluate_model(model, store, pairs, geodesic=args.geodesic, progress=not args.no_progress, meta=meta,
+                            symmetric=args.symmetric)
     print(result.table())
     if args.output:
         atomic_write(args.output, lambda fh: fh.write(result.to_json()), mode="w")
@@ -133,7 +140,7 @@ def _evaluate(args) -> int:
         import csv
 
         buf = io.StringIO()
-        w = csv.DictWriter(buf, fieldnames=("shape1", "shape2") + COLUMNS)
+        w = csv.DictWriter(buf, fieldnames=("shape1", "shape2") + COLUMNS + (SYMMETRIC_COLUMNS if args.symmetric else ()))
         w.writeheader()
         w.writerows(result.rows)
         atomic_write(args.csv, lambda fh: fh.write(buf.getvalue()), mode="w")

@@ -79,6 +79,9 @@ class LearnedEvaluation:
         head = f"{'pairs':>6} {'FM err':>8} {'NN err':>8} {'proper':>8} {'align':>8} {'compl1':>8} {'s/pair':>8}"
         line = (f"{len(self.rows):>6} {m['fm_error']:8.2f} {m['nn_error']:8.2f} {m['properness']:8.3f} "
                 f"{m['basis_alignment']:8.3f} {m['completeness1']:8.3f} {m['seconds']:8.2f}")
+        if "fm_error_sym" in m:  # symmetry-aware errors, labelled as such
+            head += f" {'FM sym':>8} {'NN sym':>8}"
+            line += f" {m['fm_error_sym']:8.2f} {m['nn_error_sym']:8.2f}"
         return head + "\n" + line
 
     def to_dict(self) -> dict:

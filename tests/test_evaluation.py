@@ -125,8 +125,12 @@ def test_stacked_predictions_bad_input():
         geodesic_errors(m, [[0, 1], [1, 0]], [0])
     with pytest.raises(ValueError, match=r"pred\[1\].*\[0, 42\)"):
         geodesic_errors(m, [[0, 1], [0, 42]], [0, 1])
-    with pytest.raises(ValueError, match="pred"):
+    with pytest.raises(ValueError, match="`pred` must be 1-D or 2-D"):
         geodesic_errors(m, np.zeros((2, 2, 2), dtype=int), [0, 1])
+    with pytest.raises(ValueError, match="`pred` must be 1-D or 2-D"):
+        geodesic_errors(m, 3, [0, 1])
+    with pytest.raises(ValueError, match="`pred` must hold at least one map"):
+        geodesic_errors(m, np.zeros((0, 2), dtype=int), [0, 1])
     with pytest.raises(TypeError, match="pred"):
         geodesic_errors(m, [[0.5, 1.0]], [0, 1])
 
@@ -144,8 +148,9 @@ def test_symmetric_errors_take_the_minimum(rng):
     np.testing.assert_array_equal(stacked[1], 0.0)
 
 
+@pytest.mark.parametrize("batch", [7, 256])
 @pytest.mark.parametrize("normalize", [True, False])
-def test_symmetric_errors_capped_search_equals_full(rng, normalize):
+def test_symmetric_errors_capped_search_equals_full(rng, normalize, batch, monkeypatch):
     """The flipped search stops at the plain error (Dijkstra): the same values as two full
     computations, for maps near the truth (most searches stop early), random maps, exact
     hits and maps that land on the flipped truth; precomputed plain errors give the same."""
@@ -153,6 +158,9 @@ def test_symmetric_errors_capped_search_equals_full(rng, normalize):
 
     from geofmap.evaluation import edge_graph, symmetric_geodesic_errors
 
+    import geofmap.evaluation as ev
+
+    monkeypatch.setattr(ev, "_BATCH", batch)  # 7: many batches, each with its own cap
     m = icosphere(3)
     n = m.n_vertices
     gt = rng.integers(0, n, 300)
@@ -181,6 +189,29 @@ def test_symmetric_errors_capped_search_equals_full(rng, normalize):
                                rtol=1e-12, atol=1e-15)
 
 
+def test_symmetric_errors_at_the_cap_and_with_given_errors_bit_for_bit(rng):
+    """Given errors equal to the flipped distances (a tie at every cap) or just above them:
+    the result is exactly ``min(errors, flipped)``, the given values where they win; +inf
+    plain errors (another component) are allowed."""
+    from scipy.sparse.csgraph import dijkstra
+
+    from geofmap.evaluation import edge_graph, symmetric_geodesic_errors
+
+    m = icosphere(2)
+    n = m.n_vertices
+    pred, gt, sym = rng.integers(0, n, (3, 200))
+    full = dijkstra(edge_graph(m), directed=False)
+    flipped = full[pred, sym] / np.sqrt(m.area)
+    flipped[pred == sym] = 0.0
+    for given in (flipped.copy(), flipped * (1 + 1e-6), flipped * (1 - 1e-6), np.full(200, np.inf)):
+        got = symmetric_geodesic_errors(m, pred, gt, sym, errors=given)
+        want = np.where(flipped < given, flipped, given)
+        np.testing.assert_allclose(got, want, rtol=1e-14, atol=0)
+    # given values below the flipped distances come back bit for bit
+    below = flipped * (1 - 1e-6)
+    np.testing.assert_array_equal(symmetric_geodesic_errors(m, pred, gt, sym, errors=below), below)
+
+
 def test_symmetric_errors_bad_input():
     from geofmap.evaluation import symmetric_geodesic_errors
 
@@ -193,6 +224,12 @@ def test_symmetric_errors_bad_input():
         symmetric_geodesic_errors(m, [0, 1], [0, 1], [1, 0], errors=[0.0, 0.0, 0.0])
     with pytest.raises(ValueError, match="`errors` must be non-negative"):
         symmetric_geodesic_errors(m, [0, 1], [0, 1], [1, 0], errors=[0.0, -1.0])
+    with pytest.raises(ValueError, match="`errors` must be non-negative.*NaN"):
+        symmetric_geodesic_errors(m, [0, 1], [0, 1], [1, 0], errors=[0.0, np.nan])
+    with pytest.raises(TypeError, match="`errors` must be float"):
+        symmetric_geodesic_errors(m, [0, 1], [0, 1], [1, 0], errors=[True, False])
+    with pytest.raises(ValueError, match="`pred` must hold at least one map"):
+        symmetric_geodesic_errors(m, np.zeros((0, 2), dtype=int), [0, 1], [1, 0])
     with pytest.raises(ValueError, match="method"):
         symmetric_geodesic_errors(m, [0, 1], [0, 1], [1, 0], method="fast")
 

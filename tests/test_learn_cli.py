@@ -192,6 +192,29 @@ def test_evaluate_writes_json_and_csv(trained, tiny_ds, tmp_path, capsys):
         assert float(r["fm_error"]) == pytest.approx(j["fm_error"]) and float(r["nn_error"]) == pytest.approx(j["nn_error"])
 
 
+def test_evaluate_symmetric_adds_the_symmetry_aware_columns(tiny_ds, tmp_path, capsys):
+    """With a .sym.vts beside every .vts (here the identity "flip"), ``--symmetric`` adds
+    fm_error_sym / nn_error_sym to the JSON, the CSV and the table, equal to the plain errors."""
+    import shutil
+
+    root = tmp_path / "ds"
+    shutil.copytree(tiny_ds / "shapes", root / "shapes")
+    shutil.copytree(tiny_ds / "corres", root / "corres")
+    for vts in sorted((root / "corres").glob("*.vts")):
+        shutil.copy(vts, vts.with_suffix(".sym.vts"))
+    assert main(tiny_flags(root, tmp_path / "run")) == 0
+    js, table = tmp_path / "e.json", tmp_path / "e.csv"
+    capsys.readouterr()
+    assert main(["evaluate", "--checkpoint", str(tmp_path / "run" / "checkpoint.pt"), "--symmetric", "--no-progress",
+                 "-o", str(js), "--csv", str(table)]) == 0
+    assert "FM sym" in capsys.readouterr().out
+    res = json.loads(js.read_text())
+    for r in res["pairs"]:
+        assert r["fm_error_sym"] == pytest.approx(r["fm_error"]) and r["nn_error_sym"] == pytest.approx(r["nn_error"])
+    rows = read_csv(table)
+    assert list(rows[0])[-2:] == ["fm_error_sym", "nn_error_sym"] and len(rows) == 3
+
+
 def test_evaluate_pair_protocol_and_limit(trained, tiny_ds, tmp_path):
     table = tmp_path / "eval.csv"
     assert main(["evaluate", "--checkpoint", str(trained), "--no-progress", "--pairs", "ordered", "--limit", "4",
@@ -216,6 +239,8 @@ def test_evaluate_errors(trained, tmp_path, capsys):
     run_error(capsys, ["evaluate", "--checkpoint", str(trained), "--limit", "-1", *out],
               "`--limit` must be >= 0", "-1")
     run_error(capsys, ["evaluate", "--checkpoint", "pretrained:nope", *out], "`--checkpoint`: no shipped model 'nope'")
+    run_error(capsys, ["evaluate", "--checkpoint", str(trained), "--symmetric", *out],
+              "`--symmetric` needs the flipped ground truth", "has 0 of 3")
     assert list(tmp_path.glob("*.json")) == []
 
 
