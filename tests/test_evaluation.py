@@ -156,9 +156,8 @@ def test_symmetric_errors_capped_search_equals_full(rng, normalize, batch, monke
     hits and maps that land on the flipped truth; precomputed plain errors give the same."""
     from scipy.sparse.csgraph import dijkstra
 
-    from geofmap.evaluation import edge_graph, symmetric_geodesic_errors
-
     import geofmap.evaluation as ev
+    from geofmap.evaluation import edge_graph, symmetric_geodesic_errors
 
     monkeypatch.setattr(ev, "_BATCH", batch)  # 7: many batches, each with its own cap
     m = icosphere(3)
