@@ -121,6 +121,12 @@ ROWS = {
                                             "loss": "unsupervised"}, 1000, (3.9, 4.7)),
     "abl_dgcnn_adjoint_smooth": ("DGCNN - adjoint + smooth", {**_FAUST, **_DGCNN, "properness": "adjoint",
                                                               "smooth": True, "loss": "unsupervised"}, 1000, (3.5, 3.6)),
+    # the orientation test (docs/results.md, rotation probe): the modified DGCNN without rotation
+    # augmentation, so that it sees every shape, pose 8 included, in the orientation of the data;
+    # compared with the step-1000 snapshot of faust_unsup_dgcnn_ours (same seed and sampler)
+    "abl_dgcnn_ours_norot": ("DGCNN - Ours, no rotation augmentation",
+                             {**_FAUST, **_DGCNN, **_OURS_DGCNN, "loss": "unsupervised", "rotate": "none"}, 1000,
+                             (3.9, 2.8)),
     # model selection without the test set: train on 000-069, validate on 20 pairs of 070-079
     # every 250 steps, evaluate best.pt (the step of the lowest validation FM error)
     "faust_unsup_dgcnn_ours_val": ("DGCNN - Ours, selected on validation",
