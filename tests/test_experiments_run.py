@@ -172,6 +172,15 @@ def test_ship_rerecord_rewrites_the_record_and_only_a_results_file_of_the_same_s
     assert (results / "row_t.json").read_text() == other
 
 
+def _as_row(monkeypatch, name, cfg, runs, results, parked):
+    """Make ``cfg`` (trained in ``runs/name``) row ``name`` of run.py, with its folders in tmp."""
+    monkeypatch.setattr(runpy_mod, "RUNS", runs)
+    monkeypatch.setattr(runpy_mod, "RESULTS", results)
+    monkeypatch.setattr(runpy_mod, "PARKED", parked)
+    monkeypatch.setitem(runpy_mod.ROWS, name, (f"tiny {name}", {"loss": "unsupervised"}, cfg.iterations, (1.0, 1.0)))
+    monkeypatch.setattr(runpy_mod, "config_for", lambda row, *a, **k: cfg)
+
+
 def test_eval_of_a_validated_row_uses_best_pt_and_keeps_its_validation_log(
         four_dataset_root, tmp_path, monkeypatch):
     import json
@@ -185,11 +194,7 @@ def test_eval_of_a_validated_row_uses_best_pt_and_keeps_its_validation_log(
                       threads=1, val_shapes=2, val_every=2, out_dir=str(runs / "row_v"),
                       cache_dir=str(tmp_path / "cache"))
     res = train(cfg, progress=False)
-    monkeypatch.setattr(runpy_mod, "RUNS", runs)
-    monkeypatch.setattr(runpy_mod, "RESULTS", results)
-    monkeypatch.setattr(runpy_mod, "PARKED", tmp_path / "checkpoints")
-    monkeypatch.setitem(runpy_mod.ROWS, "row_v", ("tiny validated", {"loss": "unsupervised"}, 4, (1.0, 1.0)))
-    monkeypatch.setattr(runpy_mod, "config_for", lambda name, *a, **k: cfg)
+    _as_row(monkeypatch, "row_v", cfg, runs, results, tmp_path / "checkpoints")
     runpy_mod.do_eval("row_v", progress=False)
     out = json.loads((results / "row_v.json").read_text())
     assert "fm_error_sym" not in out["mean"]  # no .sym.vts: plain errors only
@@ -230,11 +235,7 @@ def test_eval_adds_symmetry_aware_errors_when_the_dataset_has_a_flipped_truth(
                       width=8, n_blocks=1, n_eig=32, k=10, out_channels=8, iterations=2, checkpoint_every=2,
                       threads=1, out_dir=str(runs / "row_s"), cache_dir=str(tmp_path / "cache"))
     train(cfg, progress=False)
-    monkeypatch.setattr(runpy_mod, "RUNS", runs)
-    monkeypatch.setattr(runpy_mod, "RESULTS", results)
-    monkeypatch.setattr(runpy_mod, "PARKED", tmp_path / "checkpoints")
-    monkeypatch.setitem(runpy_mod.ROWS, "row_s", ("tiny", {"loss": "unsupervised"}, 2, (1.0, 1.0)))
-    monkeypatch.setattr(runpy_mod, "config_for", lambda name, *a, **k: cfg)
+    _as_row(monkeypatch, "row_s", cfg, runs, results, tmp_path / "checkpoints")
     runpy_mod.do_eval("row_s", progress=False)
     out = json.loads((results / "row_s.json").read_text())
     assert out["pairs"] and all(r["fm_error_sym"] == pytest.approx(r["fm_error"]) and
