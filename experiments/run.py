@@ -249,6 +249,8 @@ def load_row(name, checkpoint=None):
 
 
 def do_eval(name, limit=0, progress=True, split="test", dataset=None, tag="", snapshot=0):
+    import torch
+
     from geofmap.io import atomic_write
     from geofmap_learn.evaluate import evaluate_model
     from geofmap_learn.pretrained import portable_config
@@ -285,6 +287,9 @@ def do_eval(name, limit=0, progress=True, split="test", dataset=None, tag="", sn
             "warm_start_step": state.get("metrics", {}).get("warm_start_step"),
             "seed": saved.seed, "dataset": saved.dataset, "split": split, "n_pairs": len(pairs),
             "n_pairs_total": n_total,
+            # float32 reductions (the smoothing's projections) depend on the thread count: a
+            # result is reproduced bit for bit with the same count (docs/results.md)
+            "eval_threads": torch.get_num_threads(),
             "protocol": {"TOSCA_r": "file, human pairs",
                          "SCAPE": f"unordered, test split, {SCAPE_TEMPLATE} FPS template points"}.get(dataset, "unordered"),
             "config": portable_config(saved.to_dict())}

@@ -241,6 +241,7 @@ def test_eval_adds_symmetry_aware_errors_when_the_dataset_has_a_flipped_truth(
     assert out["pairs"] and all(r["fm_error_sym"] == pytest.approx(r["fm_error"]) and
                                 r["nn_error_sym"] == pytest.approx(r["nn_error"]) for r in out["pairs"])
     assert out["mean"]["fm_error_sym"] == pytest.approx(out["mean"]["fm_error"])
+    assert out["meta"]["eval_threads"] == torch.get_num_threads()
 
 
 def test_rotation_probe_yaw_is_the_inverse_of_the_turn():

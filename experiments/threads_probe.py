@@ -1,0 +1,76 @@
+"""Does a row's evaluation depend on the thread count? (a reproducibility diagnostic)
+
+Evaluates the first ``--pairs`` test pairs of a row's checkpoint with each thread count of
+``--threads`` (one process per count, so that BLAS and torch start with it) and prints the
+per-pair FM / NN errors beside those of ``experiments/results/ROW.json``. Float32 reductions
+(the smoothing's projections, for one) depend on the thread count, so a result is reproduced
+bit for bit only with the count it was computed with (``meta["eval_threads"]``). Writes
+nothing. Usage::
+
+    python experiments/threads_probe.py faust_unsup_dgcnn_ours [--pairs 1] [--threads 1 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+
+from run import RESULTS, RUNS, load_row  # noqa: E402
+
+
+def errors(name: str, n_pairs: int) -> list:
+    """``[(shape1, shape2, fm_error, nn_error)]`` of the first test pairs, in this process."""
+    from geofmap_learn.evaluate import evaluate_model
+    from geofmap_learn.training import ShapeStore, open_dataset
+
+    _, model, saved = load_row(name)
+    ds = open_dataset(saved)
+    pairs = ds.pairs("test", "unordered")[:n_pairs]
+    store = ShapeStore(ds, sorted({n for p in pairs for n in p}), saved, cache_dir=RUNS / "cache")
+    return [(r["shape1"], r["shape2"], r["fm_error"], r["nn_error"]) for r in evaluate_model(model, store, pairs).rows]
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("row")
+    p.add_argument("--pairs", type=int, default=1)
+    p.add_argument("--threads", type=int, nargs="+", default=[1, 2])
+    p.add_argument("--child", type=int, help=argparse.SUPPRESS)  # one thread count, in a fresh process
+    a = p.parse_args(argv)
+    if a.pairs < 1 or any(t < 1 for t in a.threads):
+        raise SystemExit("--pairs and --threads must be >= 1")
+    if a.child:
+        import torch
+
+        torch.set_num_threads(a.child)
+        print(json.dumps(errors(a.row, a.pairs)))
+        return 0
+    saved = json.loads((RESULTS / f"{a.row}.json").read_text()) if (RESULTS / f"{a.row}.json").is_file() else None
+    runs = {}
+    for t in a.threads:
+        env = {**os.environ, "OPENBLAS_NUM_THREADS": str(t), "OMP_NUM_THREADS": str(t)}
+        out = subprocess.run([sys.executable, __file__, a.row, "--pairs", str(a.pairs), "--child", str(t)],
+                             env=env, check=True, capture_output=True, text=True).stdout
+        runs[t] = json.loads(out.strip().splitlines()[-1])
+    if saved:
+        print(f"results file: {a.row}.json, evaluated with {saved['meta'].get('eval_threads', 'an unrecorded number of')} "
+              "thread(s)")
+    for i in range(a.pairs):
+        s1, s2 = runs[a.threads[0]][i][:2]
+        cells = [f"{t} thread(s): {runs[t][i][2]:.6f} / {runs[t][i][3]:.6f}" for t in a.threads]
+        if saved:
+            r = saved["pairs"][i]
+            cells.append(f"file: {r['fm_error']:.6f} / {r['nn_error']:.6f}")
+        print(f"{s1} {s2}  " + "  ".join(cells))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
