@@ -273,3 +273,11 @@ def test_report_symmetric_table_lists_only_results_with_symmetry_aware_errors(tm
     text = report.symmetric_table()
     assert "`faust_unsup_dgcnn_ours`" in text and "vanilla" not in text
     assert "| 20.00 | 10.00 | 5.00 | 10.00 | 75% / 0% | 190 pairs |" in text
+
+
+def test_threads_probe_refuses_bad_counts():
+    import threads_probe
+
+    for argv in (["row", "--pairs", "0"], ["row", "--threads", "1", "0"]):
+        with pytest.raises(SystemExit, match="must be >= 1"):
+            threads_probe.main(argv)
