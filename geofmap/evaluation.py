@@ -49,10 +49,7 @@ def edge_graph(mesh: Mesh) -> sp.csr_matrix:
     -------
     graph : (n, n) scipy.sparse.csr_matrix
     """
-    if not isinstance(mesh, Mesh):
-        raise TypeError(f"`mesh` must be a geofmap.Mesh, got {type(mesh).__name__}")
-    if mesh.is_point_cloud:
-        raise ValueError("`mesh` is a point cloud: geodesic distances need faces")
+    _check_mesh(mesh)
     f = mesh.faces
     e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
     e = np.unique(np.sort(e, axis=1), axis=0)
@@ -251,7 +248,9 @@ def symmetric_geodesic_errors(mesh: Mesh, pred, gt, gt_sym, *, method: str = "di
     """
     check_choice(method, "method", _METHODS)
     preds, gt, single = _check_pred_gt(mesh, pred, gt)
-    gt_sym = _check_pred_gt(mesh, preds, gt_sym, gt_name="gt_sym")[1]
+    gt_sym = check_p2p(gt_sym, mesh.n_vertices, name="gt_sym")  # pred is checked above
+    if gt_sym.shape != gt.shape:
+        raise ValueError(f"`pred` and `gt_sym` must have the same length, got {preds.shape[1]} and {gt_sym.shape[0]}")
     scale = np.sqrt(mesh.area) if normalize else 1.0
     if errors is None:
         plain = _stacked_distances(mesh, method, preds, gt)
