@@ -38,7 +38,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from run import DATA, RESULTS, RUNS, load_row  # noqa: E402
+from run import DATA, RESULTS, load_row, store_for  # noqa: E402
 
 #: Test shapes that face as most FAUST_r shapes do, and the pose-8 test shapes.
 CONTROL = ("tr_reg_080", "tr_reg_081", "tr_reg_082", "tr_reg_083", "tr_reg_084", "tr_reg_085")
@@ -92,17 +92,17 @@ class _Turned:
 
 def probe(name: str, progress: bool = False) -> dict:
     from geofmap_learn.evaluate import evaluate_model
-    from geofmap_learn.training import ShapeStore, open_dataset
+    from geofmap_learn.training import open_dataset
 
     state, model, saved = load_row(name)
     if saved.input != "xyz":
         raise SystemExit(f"{name} reads {saved.input!r}, not xyz: a rotation does not change its input")
     ds = open_dataset(saved)
-    store = ShapeStore(ds, CONTROL + POSE8, saved, cache_dir=RUNS / "cache")
     ref = template_points(ds, "tr_reg_000")
     yaws = {n: yaw_of(template_points(ds, n), ref) for n in CONTROL + POSE8}
     control_pairs = [(a, b) for i, a in enumerate(CONTROL) for b in CONTROL[i + 1:]]
     pose8_pairs = [(a, b) for a in CONTROL for b in POSE8]
+    store = store_for(ds, control_pairs + pose8_pairs, saved)
     rows = []
     print(f"{'case':48s} {'pairs':>3s} " + " ".join(f"{k[:7]:>7s}" for k in KEYS))
 

@@ -4,7 +4,7 @@ Usage (from the repository root, with ``../shared/data`` beside it)::
 
     python experiments/run.py list
     python experiments/run.py train  faust_unsup_dfn_feature [--iterations N] [--threads T]
-    python experiments/run.py eval   faust_unsup_dfn_feature [--limit N] [--snapshot STEP]
+    python experiments/run.py eval   faust_unsup_dfn_feature [--limit N] [--snapshot STEP]  # --limit: ROW_firstN.json
     python experiments/run.py all    faust_unsup_dfn_feature          # train (resuming) then eval
     python experiments/run.py all    ROW --warm-start pretrained:NAME # a new run from shipped weights
     python experiments/run.py park   ROW    # copy the run's checkpoint + log to experiments/checkpoints/
@@ -121,6 +121,11 @@ ROWS = {
                                             "loss": "unsupervised"}, 1000, (3.9, 4.7)),
     "abl_dgcnn_adjoint_smooth": ("DGCNN - adjoint + smooth", {**_FAUST, **_DGCNN, "properness": "adjoint",
                                                               "smooth": True, "loss": "unsupervised"}, 1000, (3.5, 3.6)),
+    # is the adjoint variant's weak fmap properness the problem? eq. 8 on the proper maps plus an
+    # explicit ||C - C_proper||^2, as faust_unsup_dfn_wks_feature_pw1 does for the feature variant
+    "abl_dgcnn_adjoint_pw1": ("DGCNN - adjoint, + properness term",
+                              {**_FAUST, **_DGCNN, **_ADJ, "loss": "unsupervised", "proper_weight": 1.0}, 1000,
+                              (3.5, 5.6)),
     # the orientation test (docs/results.md, rotation probe): the modified DGCNN without rotation
     # augmentation, so that it sees every shape, pose 8 included, in the orientation of the data;
     # compared with the step-1000 snapshot of faust_unsup_dgcnn_ours (same seed and sampler)
@@ -248,13 +253,24 @@ def load_row(name, checkpoint=None):
     return state, model, saved
 
 
+def store_for(ds, pairs, cfg, progress=False, cache_dir=None):
+    """The ``ShapeStore`` of the shapes in ``pairs``, its operators cached in ``runs/cache``
+    (the same cache for every script, so that each shape's operators are computed once)."""
+    from geofmap_learn.training import ShapeStore
+
+    names = sorted({n for p in pairs for n in p})
+    return ShapeStore(ds, names, cfg, progress=progress, cache_dir=cache_dir or RUNS / "cache")
+
+
 def do_eval(name, limit=0, progress=True, split="test", dataset=None, tag="", snapshot=0):
+    """Evaluate a row and write ``results/ROW{tag}.json``; ``limit`` (the first N pairs, a
+    quick look) writes ``ROW{tag}_firstN.json``, so that it never replaces a full result."""
     import torch
 
     from geofmap.io import atomic_write
     from geofmap_learn.evaluate import evaluate_model
     from geofmap_learn.pretrained import portable_config
-    from geofmap_learn.training import ShapeStore, load_checkpoint, open_dataset
+    from geofmap_learn.training import load_checkpoint, open_dataset
 
     _unpark(name)
     cfg = config_for(name)
@@ -278,10 +294,12 @@ def do_eval(name, limit=0, progress=True, split="test", dataset=None, tag="", sn
         ds = scape(saved.root, n_template=SCAPE_TEMPLATE)
     pairs = generalisation_pairs(dataset, ds.pairs(split, "file" if dataset == "TOSCA_r" else "unordered"))
     n_total = len(pairs)
-    if limit:
+    if limit < 0:
+        raise SystemExit(f"eval: --limit must be >= 0, got {limit}")
+    if limit and limit < n_total:  # a partial result has its own file
         pairs = pairs[:limit]
-    store = ShapeStore(ds, sorted({n for p in pairs for n in p}), saved, progress=progress,
-                       cache_dir=RUNS / "cache")
+        tag += f"_first{limit}"
+    store = store_for(ds, pairs, saved, progress=progress)
     meta = {"row": name, "paper_row": ROWS[name][0], "paper_fm_nn": ROWS[name][3], "step": int(state["step"]),
             "train_seconds": float(state.get("metrics", {}).get("elapsed", float("nan"))),
             "warm_start_step": state.get("metrics", {}).get("warm_start_step"),
@@ -325,7 +343,8 @@ def main(argv=None):
     p.add_argument("rows", nargs="*")
     p.add_argument("--iterations", type=int)
     p.add_argument("--threads", type=int, default=0)
-    p.add_argument("--limit", type=int, default=0, help="evaluate only the first N test pairs")
+    p.add_argument("--limit", type=int, default=0,
+                   help="evaluate only the first N test pairs (writes ROW_firstN.json, never over ROW.json)")
     p.add_argument("--on", choices=("SCAPE", "TOSCA_r"), help="evaluate a FAUST_r model on another dataset")
     p.add_argument("--snapshot", type=int, default=0, metavar="STEP",
                    help="evaluate the run's snapshot of this step (writes ROW_stepSTEP.json) instead of its checkpoint")

@@ -21,21 +21,21 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from run import BATCHNORM_EXTRACTORS, DATA, RESULTS, ROWS, RUNS  # noqa: E402
+from run import BATCHNORM_EXTRACTORS, DATA, RESULTS, ROWS, RUNS, store_for  # noqa: E402
 
 
 def rerecord(name):
     from geofmap.io import atomic_write
     from geofmap_learn import pretrained
     from geofmap_learn.evaluate import evaluate_model
-    from geofmap_learn.training import ShapeStore, open_dataset
+    from geofmap_learn.training import open_dataset
 
     net = pretrained.load(name)
     meta = dict(net.metadata)
     cfg = net.config.replace(root=str(DATA / meta["dataset"]))
     ds = open_dataset(cfg)
     pairs = [tuple(p[:2]) for p in meta["pairs"]]
-    store = ShapeStore(ds, sorted({n for p in pairs for n in p}), cfg, progress=True, cache_dir=RUNS / "cache")
+    store = store_for(ds, pairs, cfg, progress=True, cache_dir=RUNS / "cache")
     res = evaluate_model(net.model, store, pairs, progress=True)
     mean = res.mean()
     print(name, res.table(), sep="\n")

@@ -22,18 +22,18 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from run import RESULTS, RUNS, load_row  # noqa: E402
+from run import RESULTS, load_row, store_for  # noqa: E402
 
 
 def errors(name: str, n_pairs: int) -> list:
     """``[(shape1, shape2, fm_error, nn_error)]`` of the first test pairs, in this process."""
     from geofmap_learn.evaluate import evaluate_model
-    from geofmap_learn.training import ShapeStore, open_dataset
+    from geofmap_learn.training import open_dataset
 
     _, model, saved = load_row(name)
     ds = open_dataset(saved)
     pairs = ds.pairs("test", "unordered")[:n_pairs]
-    store = ShapeStore(ds, sorted({n for p in pairs for n in p}), saved, cache_dir=RUNS / "cache")
+    store = store_for(ds, pairs, saved)
     return [(r["shape1"], r["shape2"], r["fm_error"], r["nn_error"]) for r in evaluate_model(model, store, pairs).rows]
 
 

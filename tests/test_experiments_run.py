@@ -242,6 +242,29 @@ def test_eval_adds_symmetry_aware_errors_when_the_dataset_has_a_flipped_truth(
                                 r["nn_error_sym"] == pytest.approx(r["nn_error"]) for r in out["pairs"])
     assert out["mean"]["fm_error_sym"] == pytest.approx(out["mean"]["fm_error"])
     assert out["meta"]["eval_threads"] == torch.get_num_threads()
+    # a quick look at the first pair has its own file: the full result stays as it was
+    full = (results / "row_s.json").read_text()
+    runpy_mod.do_eval("row_s", limit=1, progress=False)
+    assert (results / "row_s.json").read_text() == full
+    first = json.loads((results / "row_s_first1.json").read_text())
+    assert first["meta"]["n_pairs"] == 1 and first["meta"]["n_pairs_total"] == len(out["pairs"]) == 3
+    assert first["pairs"][0]["fm_error"] == pytest.approx(out["pairs"][0]["fm_error"])
+    assert not (results / "row_s_first1.metrics.csv").exists()
+    runpy_mod.do_eval("row_s", limit=3, progress=False)  # all the pairs: the full result, untagged
+    assert not (results / "row_s_first3.json").exists()
+    with pytest.raises(SystemExit, match="--limit must be >= 0, got -1"):
+        runpy_mod.do_eval("row_s", limit=-1, progress=False)
+
+
+def test_store_for_holds_each_shape_of_the_pairs_once(tiny_dataset_root, tmp_path):
+    from geofmap_learn.training import open_dataset
+
+    root = tiny_dataset_root
+    cfg = TrainConfig(dataset="folder", root=str(root / "shapes"), corres_dir=str(root / "corres"), split="all",
+                      width=8, n_blocks=1, n_eig=32, k=10, out_channels=8)
+    store = runpy_mod.store_for(open_dataset(cfg), [("c", "a"), ("a", "c")], cfg, cache_dir=tmp_path / "cache")
+    assert sorted(store.ops) == ["a", "c"]
+    assert any((tmp_path / "cache").iterdir())  # the operators went to the cache asked for
 
 
 def test_rotation_probe_yaw_is_the_inverse_of_the_turn():
