@@ -126,6 +126,12 @@ ROWS = {
     "abl_dgcnn_adjoint_pw1": ("DGCNN - adjoint, + properness term",
                               {**_FAUST, **_DGCNN, **_ADJ, "loss": "unsupervised", "proper_weight": 1.0}, 1000,
                               (3.5, 5.6)),
+    # eq. 6 as the adjoint method means it: a softmax of minus the distances (the nearest row of
+    # Phi1), not of the scalar products, whose hard map on the ground-truth fmap is twice as wrong
+    # (experiments/adjoint_probe.py)
+    "abl_dgcnn_adjoint_euclidean": ("DGCNN - adjoint, euclidean soft map",
+                                    {**_FAUST, **_DGCNN, **_ADJ, "loss": "unsupervised", "similarity": "euclidean"},
+                                    1000, (3.5, 5.6)),
     # the orientation test (docs/results.md, rotation probe): the modified DGCNN without rotation
     # augmentation, so that it sees every shape, pose 8 included, in the orientation of the data;
     # compared with the step-1000 snapshot of faust_unsup_dgcnn_ours (same seed and sampler)

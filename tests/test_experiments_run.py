@@ -304,3 +304,37 @@ def test_threads_probe_refuses_bad_counts():
     for argv in (["row", "--pairs", "0"], ["row", "--threads", "1", "0"]):
         with pytest.raises(SystemExit, match="must be >= 1"):
             threads_probe.main(argv)
+
+
+def test_adjoint_probe_hard_maps_against_brute_force():
+    import adjoint_probe as ap
+
+    from geofmap.conversion import nearest_neighbors
+
+    rng = np.random.default_rng(3)
+    e1, e2 = rng.normal(size=(40, 5)) * rng.uniform(0.2, 3.0, size=(40, 1)), rng.normal(size=(33, 5))
+    dot = [int(np.argmax([e2[i] @ e1[j] for j in range(40)])) for i in range(33)]
+    near = [int(np.argmin([np.sum((e2[i] - e1[j]) ** 2) for j in range(40)])) for i in range(33)]
+    assert ap.hard_map(e1, e2, "dot", block=7).tolist() == dot
+    assert ap.hard_map(e1, e2, "euclidean", block=7).tolist() == near
+    assert np.array_equal(ap.hard_map(e1, e2, "euclidean"), nearest_neighbors(e1, e2))
+    assert dot != near  # rows of unequal norms: the scalar product is not the nearest neighbour
+    with pytest.raises(ValueError, match="`similarity` must be one of"):
+        ap.hard_map(e1, e2, "cosine")
+
+
+def test_adjoint_probe_of_the_identity_fmap_on_one_shape():
+    """C = I between a shape and itself: the nearest-neighbour map is the identity (error 0,
+    every vertex reached); the scalar product's is not, and its soft proper fmap is further from C."""
+    import adjoint_probe as ap
+
+    from geofmap.shapes import bumpy_shape
+    from geofmap_learn.operators import compute_operators
+
+    mesh = bumpy_shape(2, seed=0)
+    ops = compute_operators(mesh, k=12, gradients=False, dtype=torch.float64)
+    ident = np.arange(mesh.n_vertices)
+    cols = ap.pair_probe(np.eye(8), ops, ops, mesh, ident, ident, temperature=0.07)
+    assert cols["error_euclidean"] == 0.0 and cols["reach_euclidean"] == 1.0
+    assert cols["reach_dot"] < 1.0 and cols["error_dot"] > 0.0
+    assert cols["properness_euclidean"] < cols["properness_dot"]
