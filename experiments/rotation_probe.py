@@ -21,6 +21,7 @@ input does. Usage::
 
     python experiments/rotation_probe.py faust_unsup_dgcnn_ours [--threads 1]
     python experiments/rotation_probe.py --yaws        # the yaw of every FAUST_r shape
+    python experiments/rotation_probe.py --extents     # which axis is up: FAUST_r vs TOSCA_r humans
 
 Writes ``experiments/results/ROW_rotation.json`` and prints a table.
 """
@@ -38,7 +39,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from run import DATA, RESULTS, load_row, store_for  # noqa: E402
+from run import DATA, RESULTS, TOSCA_HUMANS, load_row, store_for  # noqa: E402
 
 #: Test shapes that face as most FAUST_r shapes do, and the pose-8 test shapes.
 CONTROL = ("tr_reg_080", "tr_reg_081", "tr_reg_082", "tr_reg_083", "tr_reg_084", "tr_reg_085")
@@ -130,15 +131,40 @@ def print_yaws():
         print(f"{n} {yaw_of(template_points(ds, n), ref):7.1f}")
 
 
+def extents(vertices) -> np.ndarray:
+    """``(3,)``: the bounding-box extent of a shape along x, y and z."""
+    v = np.asarray(vertices, dtype=np.float64)
+    return v.max(axis=0) - v.min(axis=0)
+
+
+def print_extents():
+    """Median extent along each axis (relative to the largest) of FAUST_r's shapes and of
+    TOSCA_r's humans: the largest is the standing figure's vertical axis."""
+    from geofmap.datasets import load_dataset
+
+    for dataset, keep in (("FAUST_r", lambda n: True), ("TOSCA_r", lambda n: n.rstrip("0123456789") in TOSCA_HUMANS)):
+        ds = load_dataset(dataset, str(DATA / dataset))
+        names = [n for n in ds.names if keep(n)]
+        ext = np.median([extents(ds.mesh(n).vertices) for n in names], axis=0)
+        rel = ext / ext.max()
+        print(f"{dataset:8s} {len(names):3d} shapes  median extent x {rel[0]:.2f}  y {rel[1]:.2f}  z {rel[2]:.2f}"
+              f"  (largest: {'xyz'[int(np.argmax(ext))]}, smallest: {'xyz'[int(np.argmin(ext))]})")
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("rows", nargs="*")
     p.add_argument("--yaws", action="store_true", help="print the yaw of every FAUST_r shape and stop")
+    p.add_argument("--extents", action="store_true",
+                   help="print the median extent along x, y, z of FAUST_r and TOSCA_r's humans and stop")
     p.add_argument("--threads", type=int, default=0)
     p.add_argument("--progress", action="store_true")
     a = p.parse_args(argv)
     if a.yaws:
         print_yaws()
+        return 0
+    if a.extents:
+        print_extents()
         return 0
     if a.threads:
         import torch

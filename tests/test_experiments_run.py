@@ -281,6 +281,13 @@ def test_rotation_probe_yaw_is_the_inverse_of_the_turn():
         assert np.allclose(rp.rotate_y(turned, yaw), ref)  # turning back by the yaw aligns
 
 
+def test_rotation_probe_extents_of_a_box():
+    import rotation_probe as rp
+
+    corners = np.array([[x, y, z] for x in (-1.0, 1.0) for y in (0.0, 3.0) for z in (2.0, 2.5)])
+    assert rp.extents(corners).tolist() == [2.0, 3.0, 0.5]
+
+
 def test_report_symmetric_table_lists_only_results_with_symmetry_aware_errors(tmp_path, monkeypatch):
     import json
 
