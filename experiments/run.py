@@ -311,8 +311,8 @@ def do_eval(name, limit=0, progress=True, split="test", dataset=None, tag="", sn
             "warm_start_step": state.get("metrics", {}).get("warm_start_step"),
             "seed": saved.seed, "dataset": saved.dataset, "split": split, "n_pairs": len(pairs),
             "n_pairs_total": n_total,
-            # float32 reductions (the smoothing's projections) depend on the thread count: a
-            # result is reproduced bit for bit with the same count (docs/results.md)
+            # float32 results depend on the thread count: a result is reproduced bit for bit
+            # with the same count (docs/results.md, threads_probe.py)
             "eval_threads": torch.get_num_threads(),
             "protocol": {"TOSCA_r": "file, human pairs",
                          "SCAPE": f"unordered, test split, {SCAPE_TEMPLATE} FPS template points"}.get(dataset, "unordered"),

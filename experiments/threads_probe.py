@@ -2,10 +2,10 @@
 
 Evaluates the first ``--pairs`` test pairs of a row's checkpoint with each thread count of
 ``--threads`` (one process per count, so that BLAS and torch start with it) and prints the
-per-pair FM / NN errors beside those of ``experiments/results/ROW.json``. Float32 reductions
-(the smoothing's projections, for one) depend on the thread count, so a result is reproduced
-bit for bit only with the count it was computed with (``meta["eval_threads"]``). Writes
-nothing. Usage::
+per-pair FM / NN errors beside those of ``experiments/results/ROW.json``. Float32 results
+depend on the thread count (every DGCNN row probed, smoothed or not: docs/results.md), so a
+result is reproduced bit for bit only with the count it was computed with
+(``meta["eval_threads"]``). Writes nothing. Usage::
 
     python experiments/threads_probe.py faust_unsup_dgcnn_ours [--pairs 1] [--threads 1 2]
 """
