@@ -5,9 +5,13 @@ Evaluates the first ``--pairs`` test pairs of a row's checkpoint with each threa
 per-pair FM / NN errors beside those of ``experiments/results/ROW.json``. Float32 results
 depend on the thread count (every DGCNN row probed, smoothed or not: docs/results.md), so a
 result is reproduced bit for bit only with the count it was computed with
-(``meta["eval_threads"]``). Writes nothing. Usage::
+(``meta["eval_threads"]``). ``--layers`` finds where the counts part: it runs the
+extractor on the first test shape once per count, in this process, and prints each inner
+layer's largest difference from the first count (and, for DGCNN's layers 0 and 1, whose
+outputs build the next EdgeConv's graph, how many vertices' k-NN rows differ). Writes nothing. Usage::
 
     python experiments/threads_probe.py faust_unsup_dgcnn_ours [--pairs 1] [--threads 1 2]
+    python experiments/threads_probe.py faust_unsup_dgcnn_vanilla --layers
 """
 
 from __future__ import annotations
@@ -37,15 +41,63 @@ def errors(name: str, n_pairs: int) -> list:
     return [(r["shape1"], r["shape2"], r["fm_error"], r["nn_error"]) for r in evaluate_model(model, store, pairs).rows]
 
 
+def layers(name: str, counts) -> list:
+    """``[(layer, max |difference| from counts[0] per count, k-NN rows differing per count)]``
+    of the extractor's inner layers (then its output) on the first test shape."""
+    import torch
+
+    from geofmap_learn.models import DGCNN, Smoothed, knn_graph
+    from geofmap_learn.training import open_dataset
+
+    _, model, saved = load_row(name)
+    ds = open_dataset(saved)
+    shape = ds.pairs("test", "unordered")[0][0]
+    store = store_for(ds, [(shape, shape)], saved)
+    ops, x = store.ops[shape], store.network_input(shape)
+    ex, smooth = model.extractor, (lambda i, h, o: h)
+    if isinstance(ex, Smoothed):  # record each layer after its smoothing
+        ex, smooth = ex.extractor, ex.smooth
+    dynamic = isinstance(ex, DGCNN)
+    was, before = model.training, torch.get_num_threads()
+    model.eval()
+    outs = {}
+    try:
+        for t in counts:
+            torch.set_num_threads(t)
+            seen = []
+            with torch.no_grad():
+                out = ex(x, ops, hook=lambda i, h, o: (seen.append(smooth(i, h, o).clone()), seen[-1])[1])
+            outs[t] = seen + [out]
+    finally:
+        model.train(was)
+        torch.set_num_threads(before)
+    ref = outs[counts[0]]
+    rows = []
+    for i in range(len(ref)):
+        diffs = [float((outs[t][i] - ref[i]).abs().max()) for t in counts]
+        graphs = [int((knn_graph(outs[t][i], ex.k) != knn_graph(ref[i], ex.k)).any(1).sum()) for t in counts] \
+            if dynamic and i < 2 else None  # EdgeConv 2 and 3 build their graphs from layers 0 and 1
+        rows.append(("output" if i == len(ref) - 1 else f"layer {i}", diffs, graphs))
+    return rows
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("row")
     p.add_argument("--pairs", type=int, default=1)
     p.add_argument("--threads", type=int, nargs="+", default=[1, 2])
+    p.add_argument("--layers", action="store_true", help="where the counts part: each inner layer's difference")
     p.add_argument("--child", type=int, help=argparse.SUPPRESS)  # one thread count, in a fresh process
     a = p.parse_args(argv)
     if a.pairs < 1 or any(t < 1 for t in a.threads):
         raise SystemExit("--pairs and --threads must be >= 1")
+    if a.layers:
+        print(f"{a.row}, first test shape: largest difference from {a.threads[0]} thread(s)")
+        for label, diffs, graphs in layers(a.row, a.threads):
+            cells = [f"{t} thread(s): {d:.3g}" + (f" (k-NN rows differing: {g})" if graphs is not None else "")
+                     for t, d, g in zip(a.threads, diffs, graphs or [None] * len(diffs))]
+            print(f"{label:8s} " + "  ".join(cells))
+        return 0
     if a.child:
         import torch
 

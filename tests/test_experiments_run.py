@@ -345,3 +345,24 @@ def test_adjoint_probe_of_the_identity_fmap_on_one_shape():
     assert cols["error_euclidean"] == 0.0 and cols["reach_euclidean"] == 1.0
     assert cols["reach_dot"] < 1.0 and cols["error_dot"] > 0.0
     assert cols["properness_euclidean"] < cols["properness_dot"]
+
+
+@pytest.mark.parametrize("smooth", [False, True])
+def test_threads_probe_layers_is_zero_for_the_same_count(tiny_dataset_root, tmp_path, monkeypatch, smooth):
+    """Each inner layer of a DGCNN (smoothed or not) and its output, with 1 thread twice:
+    nothing differs, and the k-NN rows are counted for the two layers that build graphs."""
+    import threads_probe
+
+    root = tiny_dataset_root
+    runs = tmp_path / "runs"
+    cfg = TrainConfig(dataset="folder", root=str(root / "shapes"), corres_dir=str(root / "corres"), split="all",
+                      extractor="dgcnn", smooth=smooth, n_eig=32, k=10, out_channels=8, iterations=1,
+                      out_dir=str(runs / "row_d"), cache_dir=str(tmp_path / "cache"))
+    torch.manual_seed(0)
+    model = build_model(cfg)
+    save_checkpoint(runs / "row_d" / "checkpoint.pt", model, None, cfg, 1, None)
+    _as_row(monkeypatch, "row_d", cfg, runs, tmp_path / "results", tmp_path / "checkpoints")
+    rows = threads_probe.layers("row_d", [1, 1])
+    assert [r[0] for r in rows] == [f"layer {i}" for i in range(6)] + ["output"]
+    assert all(d == [0.0, 0.0] for _, d, _ in rows)
+    assert [g for _, _, g in rows] == [[0, 0], [0, 0]] + [None] * 5
