@@ -43,7 +43,8 @@ def errors(name: str, n_pairs: int) -> list:
 
 def layers(name: str, counts) -> list:
     """``[(layer, max |difference| from counts[0] per count, k-NN rows differing per count)]``
-    of the extractor's inner layers (then its output) on the first test shape."""
+    of the extractor's inner layers (then its output) on the first test shape; a DGCNN's
+    list starts with the k-NN search alone (one input searched with each count)."""
     import torch
 
     from geofmap_learn.models import DGCNN, Smoothed, knn_graph
@@ -73,6 +74,14 @@ def layers(name: str, counts) -> list:
         torch.set_num_threads(before)
     ref = outs[counts[0]]
     rows = []
+    if dynamic:  # the k-NN search alone: layer 0's output of the first count, searched with each count
+        graphs = []
+        for t in counts:
+            torch.set_num_threads(t)
+            graphs.append(knn_graph(ref[0], ex.k))
+        torch.set_num_threads(before)
+        rows.append(("k-NN of the same input", [0.0] * len(counts),
+                     [int((g != graphs[0]).any(1).sum()) for g in graphs]))
     for i in range(len(ref)):
         diffs = [float((outs[t][i] - ref[i]).abs().max()) for t in counts]
         graphs = [int((knn_graph(outs[t][i], ex.k) != knn_graph(ref[i], ex.k)).any(1).sum()) for t in counts] \

@@ -363,6 +363,6 @@ def test_threads_probe_layers_is_zero_for_the_same_count(tiny_dataset_root, tmp_
     save_checkpoint(runs / "row_d" / "checkpoint.pt", model, None, cfg, 1, None)
     _as_row(monkeypatch, "row_d", cfg, runs, tmp_path / "results", tmp_path / "checkpoints")
     rows = threads_probe.layers("row_d", [1, 1])
-    assert [r[0] for r in rows] == [f"layer {i}" for i in range(6)] + ["output"]
+    assert [r[0] for r in rows] == ["k-NN of the same input"] + [f"layer {i}" for i in range(6)] + ["output"]
     assert all(d == [0.0, 0.0] for _, d, _ in rows)
-    assert [g for _, _, g in rows] == [[0, 0], [0, 0]] + [None] * 5
+    assert [g for _, _, g in rows] == [[0, 0]] * 3 + [None] * 5
