@@ -202,6 +202,35 @@ def symmetric_table() -> str:
                      "share of FM / NN removed", "pairs"], rows)
 
 
+#: FAUST_r's test shapes in pose 8, which face about 90 degrees away from the others
+#: (``rotation_probe.py --yaws``)
+POSE8_TEST = ("tr_reg_088", "tr_reg_098")
+
+
+def pose8_table() -> str:
+    """Per FAUST_r result of the tables: mean errors of the pairs with a pose-8 test shape and
+    of the other pairs (plain, and with a swap forgiven where the result has them)."""
+    def means(pairs, sym):
+        keys = ("fm_error_sym", "nn_error_sym") if sym else ("fm_error", "nn_error")
+        if not pairs or keys[0] not in pairs[0]:
+            return ""
+        return " / ".join(f"{statistics.mean(p[k] for p in pairs):.2f}" for k in keys)
+
+    rows = []
+    for _, names in TABLES:
+        for name, tag in entries(names):
+            res = load(name, tag)
+            if res is None or res["meta"].get("dataset") != "FAUST_r":
+                continue
+            pairs = res["pairs"]
+            p8 = [p for p in pairs if p["shape1"] in POSE8_TEST or p["shape2"] in POSE8_TEST]
+            rest = [p for p in pairs if p not in p8]
+            rows.append([f"`{name}{tag}`", ROWS[name][0], f"{len(p8)} / {len(rest)}", means(p8, False),
+                         means(rest, False), means(p8, True), means(rest, True)])
+    return markdown(["result", "paper row", "pairs: pose 8 / other", "FM / NN, pose 8", "FM / NN, other",
+                     "swap forgiven, pose 8", "swap forgiven, other"], rows)
+
+
 def report() -> str:
     parts = []
     for title, names in TABLES:
@@ -225,6 +254,8 @@ def report() -> str:
     parts += ["### Distribution of the per-pair errors", "", distribution(), ""]
     parts += ["### Symmetry-aware errors (a left-right swap forgiven, point by point: a diagnostic, not a score)",
               "", symmetric_table(), ""]
+    parts += [f"### FAUST_r: the pairs with a pose-8 test shape ({', '.join(POSE8_TEST)}) against the others "
+              "(a diagnostic of where the failures sit, not a score)", "", pose8_table(), ""]
     return "\n".join(parts)
 
 

@@ -366,3 +366,21 @@ def test_threads_probe_layers_is_zero_for_the_same_count(tiny_dataset_root, tmp_
     assert [r[0] for r in rows] == ["k-NN of the same input"] + [f"layer {i}" for i in range(6)] + ["output"]
     assert all(d == [0.0, 0.0] for _, d, _ in rows)
     assert [g for _, _, g in rows] == [[0, 0]] * 3 + [None] * 5
+
+
+def test_report_pose8_table_splits_the_pairs_by_pose_8(tmp_path, monkeypatch):
+    import json
+
+    import report
+
+    monkeypatch.setattr(report, "RESULTS", tmp_path)
+    pairs = [{"shape1": "tr_reg_080", "shape2": "tr_reg_088", "fm_error": 40.0, "nn_error": 30.0},
+             {"shape1": "tr_reg_098", "shape2": "tr_reg_099", "fm_error": 20.0, "nn_error": 10.0},
+             {"shape1": "tr_reg_080", "shape2": "tr_reg_081", "fm_error": 3.0, "nn_error": 2.0}]
+    (tmp_path / "faust_unsup_dgcnn_vanilla.json").write_text(json.dumps(
+        {"pairs": pairs, "meta": {"dataset": "FAUST_r"}}))
+    (tmp_path / "smal_sup_dfn_vanilla.json").write_text(json.dumps(  # not FAUST_r: left out
+        {"pairs": pairs, "meta": {"dataset": "SMAL_r"}}))
+    text = report.pose8_table()
+    assert "| `faust_unsup_dgcnn_vanilla` | DGCNN | 2 / 1 | 30.00 / 20.00 | 3.00 / 2.00 |  |  |" in text
+    assert "smal" not in text
