@@ -41,16 +41,19 @@ SIMILARITIES = ("dot", "euclidean")
 
 
 def hard_map(emb1, emb2, similarity: str, block: int = 2048) -> np.ndarray:
-    """``p2p_21``: for each row of ``emb2``, the row of ``emb1`` of the highest score
+    """``p2p_21`` ``(n2,)``: for each row of ``emb2``, the row of ``emb1`` of the highest score
     (``dot``: ``<e2, e1>``; ``euclidean``: ``<e2, e1> - ||e1||^2 / 2``, the nearest row)."""
+    from geofmap.conversion import nearest_neighbors
+
     if similarity not in SIMILARITIES:
         raise ValueError(f"`similarity` must be one of {SIMILARITIES}, got {similarity!r}")
+    if similarity == "euclidean":  # the adjoint method's map: the core's nearest neighbours
+        return nearest_neighbors(emb1, emb2)
     emb1, emb2 = np.asarray(emb1, dtype=np.float64), np.asarray(emb2, dtype=np.float64)
-    shift = 0.5 * np.einsum("ij,ij->i", emb1, emb1) if similarity == "euclidean" else 0.0
-    out = np.empty(emb2.shape[0], dtype=np.int64)
+    p2p_21 = np.empty(emb2.shape[0], dtype=np.int64)
     for lo in range(0, emb2.shape[0], block):
-        out[lo:lo + block] = np.argmax(emb2[lo:lo + block] @ emb1.T - shift, axis=1)
-    return out
+        p2p_21[lo:lo + block] = np.argmax(emb2[lo:lo + block] @ emb1.T, axis=1)
+    return p2p_21
 
 
 def pair_probe(c12, ops1, ops2, mesh1, vts1, vts2, temperature: float) -> dict:
@@ -66,9 +69,9 @@ def pair_probe(c12, ops1, ops2, mesh1, vts1, vts2, temperature: float) -> dict:
     g1, g2 = Fm.adjoint_embeddings(c, phi1, phi2)
     preds, out = [], {}
     for sim in SIMILARITIES:
-        p2p = hard_map(g1.numpy(), g2.numpy(), sim)
-        preds.append(p2p[vts2])
-        out[f"reach_{sim}"] = float(np.unique(p2p).size / phi1.shape[0])
+        p2p_21 = hard_map(g1.numpy(), g2.numpy(), sim)
+        preds.append(p2p_21[vts2])
+        out[f"reach_{sim}"] = float(np.unique(p2p_21).size / phi1.shape[0])
         with torch.no_grad():
             proper = Fm.soft_proper_fmap(g1, g2, phi1, phi2, ops2.mass.double(), temperature=temperature,
                                          similarity=sim)

@@ -18,7 +18,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from run import BATCHNORM_EXTRACTORS, RESULTS, ROWS  # noqa: E402
+from run import BATCHNORM_EXTRACTORS, FAUST_POSE8_TEST, RESULTS, ROWS  # noqa: E402
 
 TABLES = [
     ("Table 1: FAUST_r unsupervised (train 000-079, test 080-099, 190 unordered pairs)",
@@ -202,11 +202,6 @@ def symmetric_table() -> str:
                      "share of FM / NN removed", "pairs"], rows)
 
 
-#: FAUST_r's test shapes in pose 8, which face about 90 degrees away from the others
-#: (``rotation_probe.py --yaws``)
-POSE8_TEST = ("tr_reg_088", "tr_reg_098")
-
-
 def pose8_table() -> str:
     """Per FAUST_r result of the tables: mean errors of the pairs with a pose-8 test shape and
     of the other pairs (plain, and with a swap forgiven where the result has them)."""
@@ -223,8 +218,8 @@ def pose8_table() -> str:
             if res is None or res["meta"].get("dataset") != "FAUST_r":
                 continue
             pairs = res["pairs"]
-            p8 = [p for p in pairs if p["shape1"] in POSE8_TEST or p["shape2"] in POSE8_TEST]
-            rest = [p for p in pairs if p not in p8]
+            p8 = [p for p in pairs if p["shape1"] in FAUST_POSE8_TEST or p["shape2"] in FAUST_POSE8_TEST]
+            rest = [p for p in pairs if p["shape1"] not in FAUST_POSE8_TEST and p["shape2"] not in FAUST_POSE8_TEST]
             rows.append([f"`{name}{tag}`", ROWS[name][0], f"{len(p8)} / {len(rest)}", means(p8, False),
                          means(rest, False), means(p8, True), means(rest, True)])
     return markdown(["result", "paper row", "pairs: pose 8 / other", "FM / NN, pose 8", "FM / NN, other",
@@ -254,7 +249,7 @@ def report() -> str:
     parts += ["### Distribution of the per-pair errors", "", distribution(), ""]
     parts += ["### Symmetry-aware errors (a left-right swap forgiven, point by point: a diagnostic, not a score)",
               "", symmetric_table(), ""]
-    parts += [f"### FAUST_r: the pairs with a pose-8 test shape ({', '.join(POSE8_TEST)}) against the others "
+    parts += [f"### FAUST_r: the pairs with a pose-8 test shape ({', '.join(FAUST_POSE8_TEST)}) against the others "
               "(a diagnostic of where the failures sit, not a score)", "", pose8_table(), ""]
     return "\n".join(parts)
 

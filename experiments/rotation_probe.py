@@ -39,11 +39,11 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from run import DATA, RESULTS, TOSCA_HUMANS, load_row, store_for  # noqa: E402
+from run import DATA, FAUST_POSE8_TEST, RESULTS, is_tosca_human, load_row, store_for  # noqa: E402
 
 #: Test shapes that face as most FAUST_r shapes do, and the pose-8 test shapes.
 CONTROL = ("tr_reg_080", "tr_reg_081", "tr_reg_082", "tr_reg_083", "tr_reg_084", "tr_reg_085")
-POSE8 = ("tr_reg_088", "tr_reg_098")
+POSE8 = FAUST_POSE8_TEST
 ANGLES = (0, 30, 60, 90, 180)
 #: Columns: plain and symmetry-aware (left-right flips forgiven, point by point) mean errors.
 KEYS = ("fm_error", "nn_error", "fm_error_sym", "nn_error_sym")
@@ -142,7 +142,7 @@ def print_extents():
     TOSCA_r's humans: the largest is the standing figure's vertical axis."""
     from geofmap.datasets import load_dataset
 
-    for dataset, keep in (("FAUST_r", lambda n: True), ("TOSCA_r", lambda n: n.rstrip("0123456789") in TOSCA_HUMANS)):
+    for dataset, keep in (("FAUST_r", lambda n: True), ("TOSCA_r", is_tosca_human)):
         ds = load_dataset(dataset, str(DATA / dataset))
         names = [n for n in ds.names if keep(n)]
         ext = np.median([extents(ds.mesh(n).vertices) for n in names], axis=0)

@@ -237,13 +237,21 @@ def do_train(name, iterations=None, threads=0, progress=True, warm_start=""):
 #: ``SCAPE_TEMPLATE`` farthest-point samples of ``mesh000`` (``geofmap.datasets.scape``).
 SCAPE_TEMPLATE = 1000
 TOSCA_HUMANS = ("david", "michael", "victoria")
+#: FAUST_r's test shapes in pose 8, which face about 90 degrees away from the others
+#: (``rotation_probe.py --yaws``; ``report.py``'s pose-8 table)
+FAUST_POSE8_TEST = ("tr_reg_088", "tr_reg_098")
+
+
+def is_tosca_human(name: str) -> bool:
+    """Whether a TOSCA_r shape (``david3``, ``cat0``, ...) is one of :data:`TOSCA_HUMANS`."""
+    return name.rstrip("0123456789") in TOSCA_HUMANS
 
 
 def generalisation_pairs(dataset, pairs):
     """The pairs a FAUST_r-trained model is evaluated on for ``dataset`` (TOSCA_r: humans
     only; any other dataset: all the pairs given)."""
     if dataset == "TOSCA_r":
-        return [p for p in pairs if all(n.rstrip("0123456789") in TOSCA_HUMANS for n in p)]
+        return [p for p in pairs if all(is_tosca_human(n) for n in p)]
     return pairs
 
 
