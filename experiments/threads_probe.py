@@ -47,7 +47,7 @@ def layers(name: str, counts) -> list:
     list starts with the k-NN search alone (one input searched with each count)."""
     import torch
 
-    from geofmap_learn.models import DGCNN, Smoothed, knn_graph
+    from geofmap_learn.models import DGCNN, Smoothed, knn_graph, layer_outputs
     from geofmap_learn.training import open_dataset
 
     _, model, saved = load_row(name)
@@ -55,20 +55,18 @@ def layers(name: str, counts) -> list:
     shape = ds.pairs("test", "unordered")[0][0]
     store = store_for(ds, [(shape, shape)], saved)
     ops, x = store.ops[shape], store.network_input(shape)
-    ex, smooth = model.extractor, (lambda i, h, o: h)
-    if isinstance(ex, Smoothed):  # record each layer after its smoothing
-        ex, smooth = ex.extractor, ex.smooth
-    dynamic = isinstance(ex, DGCNN)
+    ex = model.extractor
+    inner = ex.extractor if isinstance(ex, Smoothed) else ex
+    dynamic = isinstance(inner, DGCNN)
     was, before = model.training, torch.get_num_threads()
     model.eval()
     outs = {}
     try:
         for t in counts:
             torch.set_num_threads(t)
-            seen = []
-            with torch.no_grad():
-                out = ex(x, ops, hook=lambda i, h, o: (seen.append(smooth(i, h, o).clone()), seen[-1])[1])
-            outs[t] = seen + [out]
+            with torch.no_grad():  # each layer after its smoothing: what the next layer reads
+                layers, out = layer_outputs(ex, x, ops)
+            outs[t] = [after for _, after in layers] + [out]
     finally:
         model.train(was)
         torch.set_num_threads(before)
@@ -78,13 +76,13 @@ def layers(name: str, counts) -> list:
         graphs = []
         for t in counts:
             torch.set_num_threads(t)
-            graphs.append(knn_graph(ref[0], ex.k))
+            graphs.append(knn_graph(ref[0], inner.k))
         torch.set_num_threads(before)
         rows.append(("k-NN of the same input", [0.0] * len(counts),
                      [int((g != graphs[0]).any(1).sum()) for g in graphs]))
     for i in range(len(ref)):
         diffs = [float((outs[t][i] - ref[i]).abs().max()) for t in counts]
-        graphs = [int((knn_graph(outs[t][i], ex.k) != knn_graph(ref[i], ex.k)).any(1).sum()) for t in counts] \
+        graphs = [int((knn_graph(outs[t][i], inner.k) != knn_graph(ref[i], inner.k)).any(1).sum()) for t in counts] \
             if dynamic and i < 2 else None  # EdgeConv 2 and 3 build their graphs from layers 0 and 1
         rows.append(("output" if i == len(ref) - 1 else f"layer {i}", diffs, graphs))
     return rows

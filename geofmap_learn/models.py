@@ -15,7 +15,8 @@ per-vertex input (:func:`input_features`) and ``ops`` the shape's
 :class:`~geofmap_learn.operators.Operators`, and returns ``(n, c_out)`` features. A
 *layered* extractor also accepts ``hook=``: a callable ``hook(i, h, ops) -> h`` applied to
 the per-vertex output of each of its ``n_hooks`` inner layers (this is how
-:class:`Smoothed` wraps it).
+:class:`Smoothed` wraps it); :func:`layer_outputs` records them, before and after the
+smoothing.
 
 Positive learned times are ``|theta|`` (never an in-place edit of ``.data``, unlike the
 public DiffusionNet, which breaks on torch >= 1.13).
@@ -34,7 +35,8 @@ from geofmap_learn._checks import check_choice, check_positive
 from geofmap_learn.operators import Operators, core_basis, sparse_mm
 
 __all__ = ["DiffusionNet", "DGCNN", "DeltaConv", "Smoothed", "tangent_grad", "tangent_div", "tangent_curl",
-           "hodge_laplacian", "rotate_j", "gradient_operator_norm", "input_features", "INPUTS", "build_extractor", "EXTRACTORS"]
+           "hodge_laplacian", "rotate_j", "gradient_operator_norm", "input_features", "INPUTS", "build_extractor", "EXTRACTORS",
+           "layer_outputs"]
 
 INPUTS = ("xyz", "hks", "wks")
 
@@ -766,6 +768,46 @@ class Smoothed(nn.Module):
     def diffusion_times(self) -> list:
         """The current positive times, one per inner layer."""
         return [float(_positive(t).detach().mean()) for t in self.times]
+
+
+def layer_outputs(extractor: nn.Module, x, ops: Operators):
+    """Record the inner layers of a layered extractor on one shape.
+
+    Parameters
+    ----------
+    extractor : nn.Module
+        A layered extractor (``n_hooks`` and ``hook=``) or a :class:`Smoothed` one.
+    x : (n, c_in) float tensor
+        The network input.
+    ops : Operators
+        The shape's operators.
+
+    Returns
+    -------
+    layers : list of (before, after) pairs of (n, c_i) float tensors
+        One pair per inner layer, in order: the layer's output before and after the
+        smoothing (``after`` is what the next layer reads; without :class:`Smoothed` it is
+        ``before`` itself). Detached copies.
+    out : (n, c_out) float tensor
+        The extractor's output, the same as ``extractor(x, ops)``.
+    """
+    smooth = lambda i, h, o: h  # noqa: E731
+    inner = extractor
+    if isinstance(extractor, Smoothed):
+        inner, smooth = extractor.extractor, extractor.smooth
+    if not hasattr(inner, "n_hooks"):
+        raise TypeError(f"`extractor` must be a layered extractor with `n_hooks` and a `hook=` argument, "
+                        f"got {type(inner).__name__}")
+    layers = []
+
+    def record(i, h, o):
+        after = smooth(i, h, o)
+        before = h.detach().clone()
+        layers.append((before, before if after is h else after.detach().clone()))
+        return after
+
+    out = inner(x, ops, hook=record)
+    return layers, out
 
 
 EXTRACTORS = ("diffusionnet", "dgcnn", "deltaconv")

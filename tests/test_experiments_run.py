@@ -384,3 +384,47 @@ def test_report_pose8_table_splits_the_pairs_by_pose_8(tmp_path, monkeypatch):
     text = report.pose8_table()
     assert "| `faust_unsup_dgcnn_vanilla` | DGCNN | 2 / 1 | 30.00 / 20.00 | 3.00 / 2.00 |  |  |" in text
     assert "smal" not in text
+
+
+def test_figures_dirichlet_ratio_of_two_eigenfunctions_is_their_eigenvalue_ratio():
+    import figures
+
+    from geofmap.shapes import bumpy_shape
+    from geofmap.spectral import laplacian_basis
+
+    mesh = bumpy_shape(2, seed=1)
+    basis = laplacian_basis(mesh, 12)
+    phi, lam = basis.evecs, basis.evals
+    # eigenfunctions have zero mean (M-orthogonal to the constant), so the centring leaves them
+    assert figures.dirichlet_ratio(mesh, phi[:, 8], phi[:, 2]) == pytest.approx(lam[2] / lam[8], rel=1e-8)
+    assert figures.dirichlet_ratio(mesh, phi[:, 3] + 5.0, 2.0 * phi[:, 3]) == pytest.approx(1.0, rel=1e-8)
+
+
+def test_figures_smoothing_renders_a_smoothed_row_and_skips_the_others(tiny_dataset_root, tmp_path, monkeypatch,
+                                                                       capsys):
+    import figures
+
+    root = tiny_dataset_root
+    runs, img = tmp_path / "runs", tmp_path / "img"
+    rows = {}
+    for name, smooth in (("row_s", True), ("row_p", False)):
+        rows[name] = TrainConfig(dataset="folder", root=str(root / "shapes"), corres_dir=str(root / "corres"),
+                                 split="all", extractor="dgcnn", smooth=smooth, n_eig=32, k=10, out_channels=8,
+                                 iterations=1, out_dir=str(runs / name), cache_dir=str(tmp_path / "cache"))
+        torch.manual_seed(0)
+        save_checkpoint(runs / name / "checkpoint.pt", build_model(rows[name]), None, rows[name], 1, None)
+    rows["row_none"] = TrainConfig(out_dir=str(runs / "row_none"))  # never trained
+    _as_row(monkeypatch, "row_s", rows["row_s"], runs, tmp_path / "results", tmp_path / "checkpoints")
+    monkeypatch.setattr(runpy_mod, "config_for", lambda row, *a, **k: rows[row])
+    monkeypatch.setattr(figures, "config_for", lambda row, *a, **k: rows[row])
+    monkeypatch.setattr(figures, "PARKED", tmp_path / "checkpoints")
+    monkeypatch.setattr(figures, "IMG", img)
+    figures.smoothing(["row_s", "row_p", "row_none"], layer=1, shapes=("a", "b"))
+    out = capsys.readouterr().out
+    assert (img / "smoothing_row_s_layer1.png").stat().st_size > 0
+    assert not (img / "smoothing_row_p_layer1.png").exists()
+    assert "skip row_p: its extractor is not smoothed" in out and "skip row_none" in out
+    ratios = [float(line.rsplit(" ", 1)[1]) for line in out.splitlines() if "Dirichlet energy" in line]
+    assert len(ratios) == 2 and all(0.0 < r < 1.0 for r in ratios)  # diffusion lowers the energy
+    with pytest.raises(SystemExit, match="--layer must lie in"):
+        figures.smoothing(["row_s"], layer=6, shapes=("a", "b"))

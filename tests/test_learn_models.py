@@ -19,6 +19,7 @@ from geofmap_learn.models import (  # noqa: E402
     build_extractor,
     input_features,
     knn_graph,
+    layer_outputs,
     spectral_diffusion,
 )
 from geofmap_learn.operators import compute_operators  # noqa: E402
@@ -430,3 +431,33 @@ def test_fast_dropout_statistics(p):
     d.eval()
     assert torch.equal(d(x), x)
     assert torch.equal(_Dropout(0.0).train()(x), x)
+
+
+@pytest.mark.parametrize("make", [lambda: _small_dnet(), _small_dgcnn], ids=["dnet", "dgcnn"])
+def test_layer_outputs_records_every_inner_layer_before_and_after_smoothing(bumpy_ops, make):
+    ops, _ = bumpy_ops
+    plain = make().double().eval()
+    with torch.no_grad():
+        layers, out = layer_outputs(plain, ops.vertices, ops)
+        torch.testing.assert_close(out, plain(ops.vertices, ops))
+    assert len(layers) == plain.n_hooks
+    assert all(b is a for b, a in layers)  # nothing smooths them
+    wrapped = Smoothed(plain, n_eig=10, init_time=1e-2)
+    with torch.no_grad():
+        layers, out = layer_outputs(wrapped, ops.vertices, ops)
+        torch.testing.assert_close(out, wrapped(ops.vertices, ops))
+    assert len(layers) == plain.n_hooks
+    for i, (before, after) in enumerate(layers):
+        torch.testing.assert_close(after, wrapped.smooth(i, before, ops))
+        assert (after - before).abs().max() > 1e-6 * before.abs().max()  # the smoothing did something
+    # `after` of layer i is what layer i + 1 read: replaying the hooks by hand gives the same
+    seen = []
+    with torch.no_grad():
+        plain(ops.vertices, ops, hook=lambda i, h, o: (seen.append(h.clone()), wrapped.smooth(i, h, o))[1])
+    for (before, _), ref in zip(layers, seen):
+        torch.testing.assert_close(before, ref)
+
+
+def test_layer_outputs_refuses_an_extractor_without_hooks(ico_ops):
+    with pytest.raises(TypeError, match="`extractor` must be a layered extractor"):
+        layer_outputs(nn.Linear(3, 4), ico_ops.vertices, ico_ops)
