@@ -69,6 +69,8 @@ def rotate_y(vertices, degrees: float):
 
 
 def template_points(ds, name):
+    """``(n_template, 3)``: the shape's vertices at the template points of its ``.vts`` (so
+    that two shapes' rows correspond, as :func:`yaw_of` needs)."""
     return ds.mesh(name).vertices[ds.vts(name)]
 
 
