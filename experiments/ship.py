@@ -3,8 +3,9 @@
     python experiments/ship.py ROW NAME      # e.g. faust_unsup_dfn_feature faust_unsup_diffusionnet_feature
     python experiments/ship.py --rerecord NAME
 
-Reads ``experiments/runs/ROW/checkpoint.pt`` and ``experiments/results/ROW.json`` (the
-evaluation of that very checkpoint: the steps must agree) and writes
+Reads ``experiments/runs/ROW/checkpoint.pt`` (``best.pt`` for a row selected on validation,
+whose results say so) and ``experiments/results/ROW.json`` (the evaluation of that very
+checkpoint: the steps must agree) and writes
 ``geofmap_learn/pretrained_models/NAME.pt`` and ``NAME.json``.
 
 ``--rerecord NAME`` evaluates a shipped model again on the pairs of its record (after a
@@ -69,17 +70,21 @@ def main(argv=None):
     from geofmap_learn import pretrained
     from geofmap_learn.training import load_checkpoint
 
-    ckpt = RUNS / row / "checkpoint.pt"
-    state = load_checkpoint(ckpt)
     res = json.loads((RESULTS / f"{row}.json").read_text())
     meta = res["meta"]
+    selection = meta.get("selection")  # a row evaluated at its best validation step
+    ckpt = RUNS / row / (selection["checkpoint"] if selection else "checkpoint.pt")
+    state = load_checkpoint(ckpt)
     if int(meta["step"]) != int(state["step"]):
         raise SystemExit(f"results of {row} are for step {meta['step']}, the checkpoint is at {state['step']}: "
                          f"rerun `python experiments/run.py eval {row}` first")
     cfg = meta["config"]
+    training_data = f"{cfg['dataset']} split '{cfg['split']}'"
+    if cfg.get("val_shapes"):
+        training_data += f", its last {cfg['val_shapes']} shapes held out for validation"
     metadata = {
         "name": name, "row": row, "paper_row": ROWS[row][0], "dataset": cfg["dataset"],
-        "training_data": f"{cfg['dataset']} split '{cfg['split']}'", "loss": cfg["loss"],
+        "training_data": training_data, "loss": cfg["loss"],
         "extractor": cfg["extractor"], "properness": cfg["properness"], "smooth": cfg["smooth"],
         "iterations": int(state["step"]), "train_seconds": meta["train_seconds"], "seed": cfg["seed"],
         "split": meta["split"], "protocol": meta["protocol"], "n_pairs": meta["n_pairs"],
@@ -89,6 +94,8 @@ def main(argv=None):
         # per pair, so that a partial re-evaluation (bench_pretrained.py --limit N) has a record to match
         "pairs": [[r["shape1"], r["shape2"], r["fm_error"], r["nn_error"]] for r in res["pairs"]],
     }
+    if selection:
+        metadata["selection"] = selection
     out = pretrained.export(ckpt, name, metadata)
     print(f"wrote {out} and {out.with_suffix('.json')}")
 

@@ -428,3 +428,46 @@ def test_figures_smoothing_renders_a_smoothed_row_and_skips_the_others(tiny_data
     assert len(ratios) == 2 and all(0.0 < r < 1.0 for r in ratios)  # diffusion lowers the energy
     with pytest.raises(SystemExit, match="--layer must lie in"):
         figures.smoothing(["row_s"], layer=6, shapes=("a", "b"))
+
+
+def test_ship_takes_best_pt_for_a_row_selected_on_validation(tiny_dataset_root, tmp_path, monkeypatch):
+    import json
+
+    import ship
+
+    from geofmap_learn import pretrained
+
+    root = tiny_dataset_root
+    cfg = TrainConfig(dataset="folder", root=str(root / "shapes"), corres_dir=str(root / "corres"), split="all",
+                      width=8, n_blocks=1, n_eig=32, k=10, out_channels=8, iterations=4, val_shapes=2)
+    runs, results, models = tmp_path / "runs", tmp_path / "results", tmp_path / "models"
+    results.mkdir()
+    models.mkdir()
+    weights = {}
+    for step, fname in ((2, "best.pt"), (4, "checkpoint.pt")):
+        torch.manual_seed(step)
+        model = build_model(cfg)
+        weights[step] = next(iter(model.state_dict().values())).clone()
+        save_checkpoint(runs / "row_v" / fname, model, None, cfg, step, None)
+    monkeypatch.setattr(pretrained, "MODEL_DIR", models)
+    monkeypatch.setattr(ship, "RESULTS", results)
+    monkeypatch.setattr(ship, "RUNS", runs)
+    monkeypatch.setitem(runpy_mod.ROWS, "row_v", ("tiny validated", {}, 4, (1.0, 1.0)))
+    selection = {"checkpoint": "best.pt", "val_fm": 3.0, "val_nn": 2.5, "trained_to": 4}
+    meta = {"step": 2, "train_seconds": 1.0, "split": "test", "protocol": "unordered", "n_pairs": 1,
+            "config": cfg.to_dict(), "selection": selection}
+    res = {"meta": meta, "mean": {"fm_error": 5.0, "nn_error": 4.0, "properness": 1.0, "basis_alignment": 2.0,
+                                  "completeness1": 0.9},
+           "pairs": [{"shape1": "a", "shape2": "b", "fm_error": 5.0, "nn_error": 4.0}]}
+    (results / "row_v.json").write_text(json.dumps(res))
+    ship.main(["row_v", "tiny_v"])
+    rec = json.loads((models / "tiny_v.json").read_text())
+    assert rec["iterations"] == 2 and rec["selection"] == selection
+    assert rec["training_data"] == "folder split 'all', its last 2 shapes held out for validation"
+    net = pretrained.load("tiny_v")
+    torch.testing.assert_close(next(iter(net.model.state_dict().values())), weights[2])  # best.pt's weights
+    # without the selection the results (step 2) do not describe checkpoint.pt (step 4): refused
+    res["meta"] = {k: v for k, v in meta.items() if k != "selection"}
+    (results / "row_v.json").write_text(json.dumps(res))
+    with pytest.raises(SystemExit, match="results of row_v are for step 2, the checkpoint is at 4"):
+        ship.main(["row_v", "tiny_w"])
