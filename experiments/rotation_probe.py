@@ -140,11 +140,15 @@ def extents(vertices) -> np.ndarray:
 
 
 def print_extents():
-    """Median extent along each axis (relative to the largest) of FAUST_r's shapes and of
-    TOSCA_r's humans: the largest is the standing figure's vertical axis."""
+    """Median extent along each axis (relative to the largest) of FAUST_r's shapes, of
+    TOSCA_r's humans and of SCAPE's shapes (those present): the largest is the standing
+    figure's vertical axis."""
     from geofmap.datasets import load_dataset
 
-    for dataset, keep in (("FAUST_r", lambda n: True), ("TOSCA_r", is_tosca_human)):
+    for dataset, keep in (("FAUST_r", lambda n: True), ("TOSCA_r", is_tosca_human), ("SCAPE", lambda n: True)):
+        if not (DATA / dataset).is_dir():
+            print(f"{dataset:8s} absent from {DATA}")
+            continue
         ds = load_dataset(dataset, str(DATA / dataset))
         names = [n for n in ds.names if keep(n)]
         ext = np.median([extents(ds.mesh(n).vertices) for n in names], axis=0)
@@ -158,7 +162,7 @@ def main(argv=None):
     p.add_argument("rows", nargs="*")
     p.add_argument("--yaws", action="store_true", help="print the yaw of every FAUST_r shape and stop")
     p.add_argument("--extents", action="store_true",
-                   help="print the median extent along x, y, z of FAUST_r and TOSCA_r's humans and stop")
+                   help="print the median extent along x, y, z of FAUST_r, TOSCA_r's humans and SCAPE and stop")
     p.add_argument("--threads", type=int, default=0)
     p.add_argument("--progress", action="store_true")
     a = p.parse_args(argv)
