@@ -23,7 +23,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from run import PARKED, RESULTS, ROWS, config_for, load_row, store_for  # noqa: E402
+from run import RESULTS, ROWS, has_checkpoint, load_row, store_for  # noqa: E402
 
 IMG = Path(__file__).resolve().parents[1] / "docs" / "img"
 DEFAULT_CURVES = ["faust_unsup_dfn_vanilla", "faust_unsup_dfn_feature", "faust_unsup_dgcnn_vanilla",
@@ -84,9 +84,8 @@ def features(rows, shapes=("tr_reg_080", "tr_reg_085", "tr_reg_090", "tr_reg_095
 
 def _load(name):
     """``(model, config)`` of a row's last checkpoint, or ``None`` (said) where it has none."""
-    ckpt = Path(config_for(name).out_dir) / "checkpoint.pt"
-    if not ckpt.is_file() and not (PARKED / f"{name}.pt").is_file():
-        print(f"skip {name}: no {ckpt} and nothing parked")
+    if not has_checkpoint(name):
+        print(f"skip {name}: no checkpoint, in its run folder or parked")
         return None
     _, model, cfg = load_row(name)
     return model, cfg

@@ -195,6 +195,11 @@ def _step_of(path):
     return int(load_checkpoint(path)["step"])
 
 
+def has_checkpoint(name) -> bool:
+    """Whether a row has a checkpoint to load: in its run folder, or parked."""
+    return (Path(config_for(name).out_dir) / "checkpoint.pt").is_file() or (PARKED / f"{name}.pt").is_file()
+
+
 def _unpark(name):
     """A parked run whose folder is absent (a new checkout) goes back to ``runs/ROW``."""
     parked, ckpt = PARKED / f"{name}.pt", RUNS / name / "checkpoint.pt"

@@ -416,8 +416,6 @@ def test_figures_smoothing_renders_a_smoothed_row_and_skips_the_others(tiny_data
     rows["row_none"] = TrainConfig(out_dir=str(runs / "row_none"))  # never trained
     _as_row(monkeypatch, "row_s", rows["row_s"], runs, tmp_path / "results", tmp_path / "checkpoints")
     monkeypatch.setattr(runpy_mod, "config_for", lambda row, *a, **k: rows[row])
-    monkeypatch.setattr(figures, "config_for", lambda row, *a, **k: rows[row])
-    monkeypatch.setattr(figures, "PARKED", tmp_path / "checkpoints")
     monkeypatch.setattr(figures, "IMG", img)
     figures.smoothing(["row_s", "row_p", "row_none"], layer=1, shapes=("a", "b"))
     out = capsys.readouterr().out
