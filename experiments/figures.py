@@ -111,9 +111,9 @@ def dirichlet_ratio(mesh, before, after) -> float:
 
 def smoothing(rows, layer=0, shapes=("tr_reg_080", "tr_reg_085")):
     import numpy as np
-    import torch
 
     from geofmap import viz
+    from geofmap_learn.evaluate import evaluating
     from geofmap_learn.models import Smoothed, layer_outputs
     from geofmap_learn.training import open_dataset
 
@@ -130,16 +130,11 @@ def smoothing(rows, layer=0, shapes=("tr_reg_080", "tr_reg_085")):
             raise SystemExit(f"--layer must lie in [0, {n_layers - 1}] for {name}, got {layer}")
         ds = open_dataset(cfg)
         store = store_for(ds, [shapes], cfg)
-        was = model.training
-        model.eval()
         recorded = []
-        try:
-            with torch.no_grad():
-                for s in shapes:
-                    layers, _ = layer_outputs(model.extractor, store.network_input(s), store.ops[s])
-                    recorded.append(tuple(t.double().numpy() for t in layers[layer]))
-        finally:
-            model.train(was)
+        with evaluating(model):
+            for s in shapes:
+                layers, _ = layer_outputs(model.extractor, store.network_input(s), store.ops[s])
+                recorded.append(tuple(t.double().numpy() for t in layers[layer]))
         channel = int(np.argmax(np.mean([b.std(axis=0) for b, _ in recorded], axis=0)))
         meshes, values, titles = [], [], []
         for s, (b, a) in zip(shapes, recorded):

@@ -47,6 +47,7 @@ def layers(name: str, counts) -> list:
     list starts with the k-NN search alone (one input searched with each count)."""
     import torch
 
+    from geofmap_learn.evaluate import evaluating
     from geofmap_learn.models import DGCNN, Smoothed, knn_graph, layer_outputs
     from geofmap_learn.training import open_dataset
 
@@ -58,17 +59,15 @@ def layers(name: str, counts) -> list:
     ex = model.extractor
     inner = ex.extractor if isinstance(ex, Smoothed) else ex
     dynamic = isinstance(inner, DGCNN)
-    was, before = model.training, torch.get_num_threads()
-    model.eval()
+    before = torch.get_num_threads()
     outs = {}
     try:
-        for t in counts:
-            torch.set_num_threads(t)
-            with torch.no_grad():  # each layer after its smoothing: what the next layer reads
-                layers, out = layer_outputs(ex, x, ops)
-            outs[t] = [after for _, after in layers] + [out]
+        with evaluating(model):
+            for t in counts:
+                torch.set_num_threads(t)
+                layers, out = layer_outputs(ex, x, ops)  # each layer after its smoothing: what the next reads
+                outs[t] = [after for _, after in layers] + [out]
     finally:
-        model.train(was)
         torch.set_num_threads(before)
     ref = outs[counts[0]]
     rows = []

@@ -10,6 +10,7 @@ on the fmap (properness, basis alignment) and the features (completeness).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import time
 from dataclasses import dataclass
@@ -22,7 +23,7 @@ from geofmap.evaluation import error_curve, geodesic_errors, symmetric_geodesic_
 from geofmap_learn.modules import DeepFmapNet
 from geofmap_learn.operators import Operators, core_basis
 
-__all__ = ["core_basis", "extract_features", "evaluate_model", "LearnedEvaluation", "descriptors", "COLUMNS",
+__all__ = ["core_basis", "evaluating", "extract_features", "evaluate_model", "LearnedEvaluation", "descriptors", "COLUMNS",
            "SYMMETRIC_COLUMNS"]
 
 COLUMNS = ("fm_error", "nn_error", "properness", "basis_alignment", "completeness1", "completeness2", "seconds")
@@ -33,15 +34,38 @@ COLUMNS = ("fm_error", "nn_error", "properness", "basis_alignment", "completenes
 SYMMETRIC_COLUMNS = ("fm_error_sym", "nn_error_sym")
 
 
-@torch.no_grad()
-def extract_features(model: DeepFmapNet, x, ops: Operators) -> torch.Tensor:
-    """Features of one shape in eval mode (no dropout; BatchNorm layers use the shape's own statistics)."""
-    was = model.training
+@contextlib.contextmanager
+def evaluating(model: torch.nn.Module):
+    """Run a block with ``model`` in eval mode and without gradients, then put back the mode
+    each of its submodules was in (also when the block raises).
+
+    Parameters
+    ----------
+    model : torch.nn.Module
+        Any module; a submodule left in eval mode inside a training model stays so.
+
+    Examples
+    --------
+    >>> with evaluating(model):                                    # doctest: +SKIP
+    ...     feats = model.features(x, ops)
+    """
+    if not isinstance(model, torch.nn.Module):
+        raise TypeError(f"model must be a torch.nn.Module, got {type(model).__name__}")
+    modes = [(m, m.training) for m in model.modules()]
     model.eval()
     try:
-        return model.features(x, ops)
+        with torch.no_grad():
+            yield model
     finally:
-        model.train(was)
+        for m, was in modes:
+            m.training = was
+
+
+def extract_features(model: DeepFmapNet, x, ops: Operators) -> torch.Tensor:
+    """Features of one shape in eval mode (no dropout; BatchNorm layers use the shape's own
+    statistics), without gradients; the model's modes are left as they were (:func:`evaluating`)."""
+    with evaluating(model):
+        return model.features(x, ops)
 
 
 def descriptors(model: DeepFmapNet, features: torch.Tensor) -> np.ndarray:

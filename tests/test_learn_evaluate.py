@@ -167,3 +167,40 @@ def test_evaluate_model_symmetric_errors(tiny_dataset_root, tmp_path):
             assert r[f"{key}_error"] == pytest.approx(100 * np.mean(pair_errors(ds, n1, n2, p2p)), rel=1e-12)
             assert r[f"{key}_error_sym"] == pytest.approx(
                 100 * np.mean(pair_errors(ds, n1, n2, p2p, symmetric=True)), rel=1e-12)
+
+
+def test_evaluating_sets_eval_no_grad_and_restores_each_submodule_mode():
+    from geofmap_learn.evaluate import evaluating
+
+    model = torch.nn.Sequential(torch.nn.Linear(3, 4), torch.nn.Dropout(0.5), torch.nn.BatchNorm1d(4))
+    model.train()
+    model[2].eval()  # a frozen BatchNorm inside a training model must stay frozen
+    x = torch.randn(8, 3)
+    with evaluating(model) as m:
+        assert m is model
+        assert not any(mod.training for mod in model.modules())
+        y = model(x)
+        assert not y.requires_grad
+        assert torch.equal(model(x), y)  # dropout off: deterministic
+    assert [mod.training for mod in model.modules()] == [True, True, True, False]
+    assert model(x).requires_grad
+
+
+def test_evaluating_restores_the_mode_when_the_block_raises():
+    from geofmap_learn.evaluate import evaluating
+
+    model = torch.nn.Sequential(torch.nn.Linear(3, 4), torch.nn.Dropout(0.5))
+    model.train()
+    with pytest.raises(RuntimeError, match="boom"):
+        with evaluating(model):
+            raise RuntimeError("boom")
+    assert all(mod.training for mod in model.modules())
+    assert torch.is_grad_enabled()
+
+
+def test_evaluating_rejects_a_non_module():
+    from geofmap_learn.evaluate import evaluating
+
+    with pytest.raises(TypeError, match="model must be a torch.nn.Module"):
+        with evaluating(object()):
+            pass
