@@ -26,8 +26,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from run import RESULTS, ROWS, has_checkpoint, load_row, store_for  # noqa: E402
 
 IMG = Path(__file__).resolve().parents[1] / "docs" / "img"
-DEFAULT_CURVES = ["faust_unsup_dfn_vanilla", "faust_unsup_dfn_feature", "faust_unsup_dgcnn_vanilla",
-                  "faust_unsup_dgcnn_ours"]
+DEFAULT_CURVES = ["faust_unsup_dfn_wks_feature", "faust_unsup_dgcnn_vanilla", "faust_unsup_dgcnn_ours",
+                  "faust_unsup_dgcnn_ours_val"]
 DEFAULT_FEATURES = ["faust_unsup_dgcnn_vanilla", "faust_unsup_dgcnn_ours"]
 
 

@@ -252,7 +252,8 @@ def plot_error_curves(curves: dict, path=None, *, title: str = "cumulative geode
     if not isinstance(curves, dict) or not curves:
         raise ValueError("`curves` must be a non-empty dict of name -> (thresholds, fractions)")
     plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(6, 4))
+    many = len(curves) > 4  # then the legend goes right of the axes, where it hides no curve
+    fig, ax = plt.subplots(figsize=(9.5, 4) if many else (6, 4))
     for name, curve in curves.items():
         arr = np.asarray(curve, dtype=float)
         t, f = (arr[:, 0], arr[:, 1]) if arr.ndim == 2 and arr.shape[1] == 2 else (arr[0], arr[1])
@@ -261,7 +262,10 @@ def plot_error_curves(curves: dict, path=None, *, title: str = "cumulative geode
     ax.set_ylabel("fraction of points")
     ax.set_ylim(0, 1.01)
     ax.grid(alpha=0.3)
-    ax.legend()
+    if many:
+        ax.legend(loc="center left", bbox_to_anchor=(1.02, 0.5), fontsize="small")
+    else:
+        ax.legend(loc="lower right")  # cumulative curves rise to the upper left
     ax.set_title(title)
     fig.tight_layout()
     if path is not None:

@@ -64,6 +64,26 @@ def test_plot_fmap_and_curves(tmp_path, rng):
         plot_fmap(np.zeros(3))
 
 
+@pytest.mark.parametrize("n_curves, outside", [(2, False), (8, True)])
+def test_plot_error_curves_legend_hides_no_curve(rng, n_curves, outside):
+    import matplotlib.pyplot as plt
+
+    from geofmap.viz import plot_error_curves
+
+    curves = {f"row {i}": error_curve(rng.uniform(0, 0.1 + 0.02 * i, 400)) for i in range(n_curves)}
+    fig = plot_error_curves(curves)
+    fig.canvas.draw()
+    ax = fig.axes[0]
+    legend = ax.get_legend().get_window_extent()
+    axes = ax.get_window_extent()
+    assert len(ax.get_legend().get_texts()) == n_curves
+    if outside:  # many rows: the legend sits right of the axes, clear of every curve
+        assert legend.x0 > axes.x1
+    else:  # few rows: inside, in the lower right that cumulative curves leave empty
+        assert axes.x0 < legend.x0 and legend.x1 <= axes.x1 and legend.y0 < axes.y0 + 0.5 * axes.height
+    plt.close(fig)
+
+
 def test_render_scalar_fields(tmp_path, pair):
     pytest.importorskip("pyvista")
     from geofmap.viz import render_scalar_fields
