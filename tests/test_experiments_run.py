@@ -469,3 +469,12 @@ def test_ship_takes_best_pt_for_a_row_selected_on_validation(tiny_dataset_root, 
     (results / "row_v.json").write_text(json.dumps(res))
     with pytest.raises(SystemExit, match="results of row_v are for step 2, the checkpoint is at 4"):
         ship.main(["row_v", "tiny_w"])
+
+
+def test_figures_default_rows_are_rows_and_have_results_files():
+    import figures
+
+    for name in figures.DEFAULT_CURVES + figures.DEFAULT_FEATURES:
+        assert name in runpy_mod.ROWS, name
+    for name in figures.DEFAULT_CURVES:  # the committed curves figure is drawn from these files
+        assert (runpy_mod.RESULTS / f"{name}.json").is_file(), name
