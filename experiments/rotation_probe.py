@@ -22,8 +22,9 @@ input does. Usage::
     python experiments/rotation_probe.py faust_unsup_dgcnn_ours [--threads 1]
     python experiments/rotation_probe.py --yaws        # the yaw of every FAUST_r shape
     python experiments/rotation_probe.py --extents     # which axis is up: FAUST_r vs TOSCA_r humans
+    python experiments/rotation_probe.py smal_unsup_dgcnn_ours --align cow2   # any dataset: oracle yaw
 
-Writes ``experiments/results/ROW_rotation.json`` and prints a table.
+Writes ``experiments/results/ROW_rotation.json`` (``--align``: ``ROW_aligned.json``) and prints a table.
 """
 
 from __future__ import annotations
@@ -124,6 +125,60 @@ def probe(name: str, progress: bool = False) -> dict:
             "command": f"python experiments/rotation_probe.py {name}"}
 
 
+def facing_apart(yaws: dict, a: str, b: str) -> bool:
+    """Whether two shapes' measured yaws (degrees) differ by more than 90 degrees, on the circle."""
+    d = abs(yaws[a] - yaws[b]) % 360.0
+    return min(d, 360.0 - d) > 90.0
+
+
+def aligned(name: str, ref_shape: str | None = None, progress: bool = False) -> dict:
+    """Every test pair of a row's own dataset, as given and with every test shape turned back
+    by its measured yaw onto ``ref_shape`` (the first test shape by default): an **oracle**
+    alignment (it reads the ground truth), which says how much of the error is the test
+    shapes' orientation. The pairs are also split by whether their two shapes face more than
+    90 degrees apart."""
+    from geofmap_learn.evaluate import evaluate_model
+    from geofmap_learn.training import open_dataset
+
+    state, model, saved = load_row(name)
+    if saved.input != "xyz":
+        raise SystemExit(f"{name} reads {saved.input!r}, not xyz: a rotation does not change its input")
+    ds = open_dataset(saved)
+    pairs = ds.pairs("test", "unordered")
+    shapes = sorted({s for pair in pairs for s in pair})
+    ref_shape = ref_shape or shapes[0]
+    if ref_shape not in shapes:
+        raise SystemExit(f"--align: {ref_shape!r} is not a test shape of {saved.dataset} ({', '.join(shapes)})")
+    ref = template_points(ds, ref_shape)
+    yaws = {n: yaw_of(template_points(ds, n), ref) for n in shapes}
+    for n in shapes:
+        print(f"  yaw of {n} onto {ref_shape}: {yaws[n]:7.1f}")
+    store = store_for(ds, pairs, saved)
+    sym = ds.has_symmetry
+    keys = KEYS if sym else KEYS[:2]
+    apart = [facing_apart(yaws, a, b) for a, b in pairs]
+    cases = {"as given": evaluate_model(model, store, pairs, progress=progress, symmetric=sym),
+             "turned back by measured yaw (oracle)": evaluate_model(model, _Turned(store, yaws), pairs,
+                                                                    progress=progress, symmetric=sym)}
+    rows = []
+    print(f"{'case':40s} {'pairs':14s} {'n':>3s} " + " ".join(f"{k[:7]:>7s}" for k in keys))
+    for label, ev in cases.items():
+        for subset, keep in (("all", lambda f: True), ("facing apart", bool), ("facing alike", lambda f: not f)):
+            sel = [r for r, f in zip(ev.rows, apart) if keep(f)]
+            if not sel:
+                continue
+            mean = {k: float(np.mean([r[k] for r in sel])) for k in keys}
+            rows.append({"case": label, "pairs": subset, "n_pairs": len(sel), **mean})
+            print(f"{label:40s} {subset:14s} {len(sel):3d} " + " ".join(f"{mean[k]:7.2f}" for k in keys), flush=True)
+    return {"row": name, "step": int(state["step"]), "dataset": saved.dataset, "reference": ref_shape,
+            "yaws_deg": yaws, "rows": rows,
+            "pairs": [{"shape1": a, "shape2": b, "facing_apart": f,
+                       **{f"{k}_given": r1[k] for k in keys}, **{f"{k}_turned": r2[k] for k in keys}}
+                      for (a, b), f, r1, r2 in zip(pairs, apart, cases["as given"].rows,
+                                                   cases["turned back by measured yaw (oracle)"].rows)],
+            "command": f"python experiments/rotation_probe.py {name} --align {ref_shape}"}
+
+
 def print_yaws():
     from geofmap.datasets import load_dataset
 
@@ -163,6 +218,10 @@ def main(argv=None):
     p.add_argument("--yaws", action="store_true", help="print the yaw of every FAUST_r shape and stop")
     p.add_argument("--extents", action="store_true",
                    help="print the median extent along x, y, z of FAUST_r, TOSCA_r's humans and SCAPE and stop")
+    p.add_argument("--align", nargs="?", const="", default=None, metavar="SHAPE",
+                   help="evaluate every test pair of the row's dataset as given and with each test shape turned "
+                        "back by its measured yaw onto SHAPE (default: the first test shape); writes "
+                        "ROW_aligned.json")
     p.add_argument("--threads", type=int, default=0)
     p.add_argument("--progress", action="store_true")
     a = p.parse_args(argv)
@@ -179,9 +238,12 @@ def main(argv=None):
     from geofmap.io import atomic_write
 
     for name in a.rows:
-        out = probe(name, a.progress)
+        if a.align is not None:
+            out, path = aligned(name, a.align or None, a.progress), RESULTS / f"{name}_aligned.json"
+        else:
+            out, path = probe(name, a.progress), RESULTS / f"{name}_rotation.json"
         RESULTS.mkdir(parents=True, exist_ok=True)
-        atomic_write(RESULTS / f"{name}_rotation.json", lambda fh: fh.write(json.dumps(out, indent=2)), mode="w")
+        atomic_write(path, lambda fh: fh.write(json.dumps(out, indent=2)), mode="w")
     return 0
 
 

@@ -478,3 +478,67 @@ def test_figures_default_rows_are_rows_and_have_results_files():
         assert name in runpy_mod.ROWS, name
     for name in figures.DEFAULT_CURVES:  # the committed curves figure is drawn from these files
         assert (runpy_mod.RESULTS / f"{name}.json").is_file(), name
+
+
+def test_rotation_probe_facing_apart_on_the_circle():
+    import rotation_probe as rp
+
+    yaws = {"a": 170.0, "b": -170.0, "c": 40.0, "d": -60.0}
+    assert not rp.facing_apart(yaws, "a", "b")  # 20 degrees apart across +-180
+    assert rp.facing_apart(yaws, "a", "c") and rp.facing_apart(yaws, "c", "d")
+    assert rp.facing_apart(yaws, "b", "d")  # |-170 - -60| = 110
+    yaws["d"] = -81.0
+    assert not rp.facing_apart(yaws, "b", "d")
+
+
+def test_rotation_probe_aligned_measures_and_undoes_a_turn(tiny_dataset_root, tmp_path, monkeypatch):
+    """A dataset of a, b and a2, a rigid copy of a turned by 120 degrees about y: the probe
+    measures a2's yaw as -120, splits the pairs by facing, and its oracle input for a2 is a's
+    input again (up to a translation); its 'as given' rows are the plain evaluation's."""
+    import shutil
+
+    import rotation_probe as rp
+
+    from geofmap.io import load_mesh, save_mesh
+    from geofmap.mesh import Mesh
+    from geofmap_learn.evaluate import evaluate_model
+    from geofmap_learn.training import open_dataset
+
+    root = tmp_path / "ds"
+    (root / "shapes").mkdir(parents=True)
+    (root / "corres").mkdir()
+    for n in ("a", "b"):
+        shutil.copy(tiny_dataset_root / "shapes" / f"{n}.off", root / "shapes" / f"{n}.off")
+        shutil.copy(tiny_dataset_root / "corres" / f"{n}.vts", root / "corres" / f"{n}.vts")
+    a = load_mesh(root / "shapes" / "a.off")
+    save_mesh(Mesh(rp.rotate_y(a.vertices, 120.0), a.faces), root / "shapes" / "a2.off")
+    shutil.copy(root / "corres" / "a.vts", root / "corres" / "a2.vts")
+    runs = tmp_path / "runs"
+    cfg = TrainConfig(dataset="folder", root=str(root / "shapes"), corres_dir=str(root / "corres"), split="all",
+                      extractor="dgcnn", n_eig=32, k=10, out_channels=8, iterations=1,
+                      out_dir=str(runs / "row_r"), cache_dir=str(tmp_path / "cache"))
+    torch.manual_seed(0)
+    save_checkpoint(runs / "row_r" / "checkpoint.pt", build_model(cfg), None, cfg, 1, None)
+    _as_row(monkeypatch, "row_r", cfg, runs, tmp_path / "results", tmp_path / "checkpoints")
+
+    out = rp.aligned("row_r", "a")
+    assert out["yaws_deg"]["a2"] == pytest.approx(-120.0, abs=1e-6)
+    assert out["yaws_deg"]["a"] == pytest.approx(0.0, abs=1e-6)
+    apart = {(p["shape1"], p["shape2"]): p["facing_apart"] for p in out["pairs"]}
+    assert apart == {("a", "a2"): True, ("a", "b"): abs(out["yaws_deg"]["b"]) > 90,
+                     ("a2", "b"): abs(out["yaws_deg"]["b"] + 120.0) > 90}
+    by_case = {(r["case"], r["pairs"]): r for r in out["rows"]}
+    assert by_case[("as given", "all")]["n_pairs"] == 3
+
+    state, model, saved = runpy_mod.load_row("row_r")
+    ds = open_dataset(saved)
+    pairs = ds.pairs("test", "unordered")
+    store = runpy_mod.store_for(ds, pairs, saved)
+    plain = evaluate_model(model, store, pairs).rows
+    assert [p["fm_error_given"] for p in out["pairs"]] == pytest.approx([r["fm_error"] for r in plain])
+    turned = rp._Turned(store, out["yaws_deg"]).network_input("a2").double().numpy()
+    given = store.network_input("a").double().numpy()
+    assert np.allclose(turned - turned.mean(0), given - given.mean(0), atol=1e-5)
+    assert not np.allclose(store.network_input("a2").double().numpy(), given, atol=1e-2)
+    with pytest.raises(SystemExit, match="not a test shape"):
+        rp.aligned("row_r", "zzz")
