@@ -12,7 +12,8 @@ from pathlib import Path
 __all__ = ["TrainConfig", "load_config"]
 
 _DATASETS = ("FAUST_r", "SMAL_r", "TOSCA_r", "SCAPE", "folder")
-_FLOAT_KEYS = ("lr", "temperature", "lap_weight", "resolvent_weight", "noise", "scale_min", "scale_max", "proper_weight")
+_FLOAT_KEYS = ("lr", "temperature", "lap_weight", "resolvent_weight", "commute_weight", "noise", "scale_min", "scale_max",
+               "proper_weight")
 
 
 @dataclass(frozen=True)
@@ -41,6 +42,14 @@ class TrainConfig:
         unsupervised (the paper applies eq. 8 to the proper maps instead).
     lap_weight, resolvent_weight : float
         Regularisation of the fmap layer.
+    commute_weight : float
+        Weight of a Laplacian-commutativity term ``||C12 L1 - L2 C12||^2 + ||C21 L2 - L1 C21||^2``
+        (:func:`geofmap_learn.functional.laplacian_commutativity_loss`, eigenvalues scaled by the
+        largest of the pair) added to the fmap loss, on the same fmaps as the loss (the proper
+        ones for unsupervised training with properness). It penalises maps that do not commute
+        with the Laplacians, which bijectivity and orthogonality alone allow (a head-to-tail
+        reversal, for one). Default 0: the paper's losses. Its value is part of ``fmap_loss``
+        in ``metrics.csv``.
     iterations, lr, seed : int, float, int
     k : int
         Fmap size (30).
@@ -118,6 +127,7 @@ class TrainConfig:
     proper_weight: float | None = None
     lap_weight: float = 0.0
     resolvent_weight: float = 1e-3
+    commute_weight: float = 0.0
     iterations: int = 1000
     lr: float = 1e-3
     seed: int = 0
@@ -191,7 +201,7 @@ class TrainConfig:
         for key in ("lr", "temperature"):
             if not 0 < getattr(self, key) < math.inf:
                 raise ValueError(f"config `{key}` must be finite and > 0, got {getattr(self, key)}")
-        for key in ("lap_weight", "resolvent_weight", "noise"):
+        for key in ("lap_weight", "resolvent_weight", "commute_weight", "noise"):
             if not 0 <= getattr(self, key) < math.inf:
                 raise ValueError(f"config `{key}` must be finite and >= 0, got {getattr(self, key)}")
         if self.proper_weight is not None and not 0 <= self.proper_weight < math.inf:

@@ -144,8 +144,11 @@ def augment(vertices, cfg: TrainConfig, generator: torch.Generator) -> torch.Ten
     return v * scale
 
 
-def pair_losses(out: dict, cfg: TrainConfig, gt=None) -> dict:
-    """The training loss of one pair's forward output (and its parts)."""
+def pair_losses(out: dict, cfg: TrainConfig, gt=None, evals=None) -> dict:
+    """The training loss of one pair's forward output (and its parts).
+
+    ``evals``: the pair's eigenvalues ``(evals1, evals2)``, needed when ``cfg.commute_weight``
+    is positive (the Laplacian-commutativity term, part of ``fmap_loss``)."""
     w_p = cfg.effective_proper_weight
     c12, c21, p12, p21 = out["fmap_12"], out["fmap_21"], out["fmap_12_proper"], out["fmap_21_proper"]
     zero = c12.new_zeros(())
@@ -158,6 +161,13 @@ def pair_losses(out: dict, cfg: TrainConfig, gt=None) -> dict:
         fmap_loss = Fm.unsupervised_loss(p12, p21)
     else:
         fmap_loss = Fm.unsupervised_loss(c12, c21)
+    if cfg.commute_weight > 0:
+        if evals is None:
+            raise ValueError("`evals` (the pair's eigenvalues) is needed for config `commute_weight` > 0")
+        f12, f21 = (p12, p21) if cfg.loss == "unsupervised" and p12 is not None else (c12, c21)
+        e1, e2 = evals
+        fmap_loss = fmap_loss + cfg.commute_weight * (Fm.laplacian_commutativity_loss(f12, e1, e2)
+                                                      + Fm.laplacian_commutativity_loss(f21, e2, e1))
     return {"loss": fmap_loss + w_p * proper, "fmap_loss": fmap_loss, "proper_loss": proper}
 
 
@@ -519,7 +529,7 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True, stor
         if cfg.loss == "supervised":
             gt = (store.gt_fmap(n1, n2, cfg.k), store.gt_fmap(n2, n1, cfg.k))
         out = model(x1, x2, ops1, ops2)
-        losses = pair_losses(out, cfg, gt)
+        losses = pair_losses(out, cfg, gt, (ops1.evals, ops2.evals))
         optimizer.zero_grad(set_to_none=True)
         losses["loss"].backward()
         optimizer.step()

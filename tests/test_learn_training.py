@@ -12,6 +12,8 @@ import pytest
 torch = pytest.importorskip("torch")
 
 import csv  # noqa: E402
+import dataclasses  # noqa: E402
+import math  # noqa: E402
 import os  # noqa: E402
 from pathlib import Path  # noqa: E402
 
@@ -314,6 +316,17 @@ def test_seeded_training_is_reproducible(tiny_ds, tmp_path):
     assert without_seconds(read_metrics(tmp_path / "a")) == without_seconds(read_metrics(tmp_path / "b"))
     assert not same_weights(weights(a), weights(c))
     assert [l for _, l in la] != [l for _, l in lc]
+
+
+def test_training_with_commute_weight_adds_the_term_to_the_logged_fmap_loss(tiny_ds, tmp_path):
+    """The same seeded run with and without the Laplacian-commutativity term: the first
+    step's fmap loss (same weights, same pair) is larger by a positive amount with it."""
+    cfg = tiny_cfg(tiny_ds, tmp_path / "a", properness="feature", iterations=2)
+    _, la = run(cfg)
+    _, lb = run(cfg.replace(out_dir=str(tmp_path / "b"), commute_weight=1.0))
+    first_a, first_b = read_metrics(tmp_path / "a")[0], read_metrics(tmp_path / "b")[0]
+    assert float(first_b["fmap_loss"]) > float(first_a["fmap_loss"])
+    assert all(math.isfinite(l["loss"]) for _, l in lb)
 
 
 def test_dgcnn_single_thread_training_is_reproducible(tiny_ds, tmp_path):
@@ -802,6 +815,51 @@ def test_pair_losses_unsupervised(fake_out):
     prop = Fm.properness_loss(c12, p12) + Fm.properness_loss(c21, p21)
     assert torch.allclose(weighted["proper_loss"], prop)
     assert torch.allclose(weighted["loss"], unsup_p + 0.5 * prop)
+
+
+def _commute_loop(c, e1, e2):
+    """sum_ij C_ij^2 (e1_j - e2_i)^2 with both spectra scaled by their largest value (a loop)."""
+    k2, k1 = c.shape
+    scale = max(float(e1[:k1].max()), float(e2[:k2].max()))
+    return sum(float(c[i, j]) ** 2 * (float(e1[j]) / scale - float(e2[i]) / scale) ** 2
+               for i in range(k2) for j in range(k1))
+
+
+@pytest.mark.parametrize("loss, properness", [("unsupervised", False), ("unsupervised", True),
+                                              ("supervised", True)])
+def test_pair_losses_commute_weight_adds_laplacian_commutativity(fake_out, loss, properness):
+    c12, c21, (p12, p21) = fake_out["fmap_12"], fake_out["fmap_21"], fake_out["proper"]
+    g = torch.Generator().manual_seed(1)
+    e1, e2 = torch.sort(torch.rand(32, generator=g) * 40)[0], torch.sort(torch.rand(32, generator=g) * 30)[0]
+    base = losses_of(fake_out, properness=properness, loss=loss)
+    cfg = TrainConfig(n_eig=32, k=10, width=16, n_blocks=1, out_channels=16, loss=loss, commute_weight=0.3)
+    out = {"feat1": None, "feat2": None, "fmap_12": c12, "fmap_21": c21,
+           "fmap_12_proper": p12 if properness else None, "fmap_21_proper": p21 if properness else None}
+    gt = fake_out["gt"] if loss == "supervised" else None
+    res = pair_losses(out, cfg, gt, (e1, e2))
+    # on the maps eq. 8 reads: the proper ones for unsupervised + properness, else the network's
+    f12, f21 = (p12, p21) if loss == "unsupervised" and properness else (c12, c21)
+    term = _commute_loop(f12.detach(), e1, e2) + _commute_loop(f21.detach(), e2, e1)
+    assert float((res["fmap_loss"] - base["fmap_loss"]).detach()) == pytest.approx(0.3 * term, rel=1e-4)  # float32
+    assert float((res["loss"] - base["loss"]).detach()) == pytest.approx(0.3 * term, rel=1e-4)
+    assert torch.equal(res["proper_loss"], base["proper_loss"])
+    # a map diagonal in matching spectra commutes: the term vanishes
+    eye = torch.eye(10)
+    diag = pair_losses({**out, "fmap_12": eye, "fmap_21": eye, "fmap_12_proper": eye if properness else None,
+                        "fmap_21_proper": eye if properness else None},
+                       cfg, (torch.eye(10), torch.eye(10)) if gt else None, (e1, e1))
+    ref = pair_losses({**out, "fmap_12": eye, "fmap_21": eye, "fmap_12_proper": eye if properness else None,
+                       "fmap_21_proper": eye if properness else None},
+                      dataclasses.replace(cfg, commute_weight=0.0), (torch.eye(10), torch.eye(10)) if gt else None)
+    assert float(diag["loss"]) == pytest.approx(float(ref["loss"]), abs=1e-12)
+    with pytest.raises(ValueError, match="`evals`.*commute_weight"):
+        pair_losses(out, cfg, gt)
+
+
+@pytest.mark.parametrize("bad", [-0.1, float("inf"), float("nan")])
+def test_config_rejects_a_bad_commute_weight(bad):
+    with pytest.raises(ValueError, match="`commute_weight`"):
+        TrainConfig(commute_weight=bad)
 
 
 # --------------------------------------------------------------------------- every architecture
