@@ -231,6 +231,8 @@ def main(argv=None):
     if a.extents:
         print_extents()
         return 0
+    if not a.rows:
+        p.error("give at least one row (and put --align SHAPE after the row names)")
     if a.threads:
         import torch
 

@@ -45,7 +45,7 @@ class TrainConfig:
     commute_weight : float
         Weight of a Laplacian-commutativity term ``||C12 L1 - L2 C12||^2 + ||C21 L2 - L1 C21||^2``
         (:func:`geofmap_learn.functional.laplacian_commutativity_loss`, eigenvalues scaled by the
-        largest of the pair) added to the fmap loss, on the same fmaps as the loss (the proper
+        largest of the pair's first ``k``) added to the fmap loss, on the same fmaps as the loss (the proper
         ones for unsupervised training with properness). It penalises maps that do not commute
         with the Laplacians, which bijectivity and orthogonality alone allow (a head-to-tail
         reversal, for one). Default 0: the paper's losses. Its value is part of ``fmap_loss``

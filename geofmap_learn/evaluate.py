@@ -44,21 +44,26 @@ def evaluating(model: torch.nn.Module):
     model : torch.nn.Module
         Any module; a submodule left in eval mode inside a training model stays so.
 
+    Notes
+    -----
+    Do not ``yield`` from a generator inside the block: eval mode and no-grad would hold
+    for the consumer between the yields.
+
     Examples
     --------
     >>> with evaluating(model):                                    # doctest: +SKIP
     ...     feats = model.features(x, ops)
     """
     if not isinstance(model, torch.nn.Module):
-        raise TypeError(f"model must be a torch.nn.Module, got {type(model).__name__}")
+        raise TypeError(f"`model` must be a torch.nn.Module, got {type(model).__name__}")
     modes = [(m, m.training) for m in model.modules()]
     model.eval()
     try:
         with torch.no_grad():
             yield model
     finally:
-        for m, was in modes:
-            m.training = was
+        for m, was in modes:  # parents before children (modules() order): each ends in its own mode
+            m.train(was)
 
 
 def extract_features(model: DeepFmapNet, x, ops: Operators) -> torch.Tensor:

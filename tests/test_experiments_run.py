@@ -491,6 +491,14 @@ def test_rotation_probe_facing_apart_on_the_circle():
     assert not rp.facing_apart(yaws, "b", "d")
 
 
+def test_rotation_probe_without_rows_is_refused(capsys):
+    import rotation_probe as rp
+
+    with pytest.raises(SystemExit):
+        rp.main(["--align", "cow2"])  # cow2 is read as the SHAPE: no row is left
+    assert "give at least one row" in capsys.readouterr().err
+
+
 def test_rotation_probe_aligned_measures_and_undoes_a_turn(tiny_dataset_root, tmp_path, monkeypatch):
     """A dataset of a, b and a2, a rigid copy of a turned by 120 degrees about y: the probe
     measures a2's yaw as -120, splits the pairs by facing, and its oracle input for a2 is a's
@@ -539,6 +547,8 @@ def test_rotation_probe_aligned_measures_and_undoes_a_turn(tiny_dataset_root, tm
     turned = rp._Turned(store, out["yaws_deg"]).network_input("a2").double().numpy()
     given = store.network_input("a").double().numpy()
     assert np.allclose(turned - turned.mean(0), given - given.mean(0), atol=1e-5)
+    by_pair = {(p["shape1"], p["shape2"]): p for p in out["pairs"]}
+    assert by_pair[("a", "a2")]["fm_error_turned"] != by_pair[("a", "a2")]["fm_error_given"]  # the turn was used
     assert not np.allclose(store.network_input("a2").double().numpy(), given, atol=1e-2)
     with pytest.raises(SystemExit, match="not a test shape"):
         rp.aligned("row_r", "zzz")

@@ -201,6 +201,6 @@ def test_evaluating_restores_the_mode_when_the_block_raises():
 def test_evaluating_rejects_a_non_module():
     from geofmap_learn.evaluate import evaluating
 
-    with pytest.raises(TypeError, match="model must be a torch.nn.Module"):
+    with pytest.raises(TypeError, match="`model` must be a torch.nn.Module"):
         with evaluating(object()):
             pass

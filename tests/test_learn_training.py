@@ -324,9 +324,11 @@ def test_training_with_commute_weight_adds_the_term_to_the_logged_fmap_loss(tiny
     cfg = tiny_cfg(tiny_ds, tmp_path / "a", properness="feature", iterations=2)
     _, la = run(cfg)
     _, lb = run(cfg.replace(out_dir=str(tmp_path / "b"), commute_weight=1.0))
-    first_a, first_b = read_metrics(tmp_path / "a")[0], read_metrics(tmp_path / "b")[0]
-    assert float(first_b["fmap_loss"]) > float(first_a["fmap_loss"])
-    assert all(math.isfinite(l["loss"]) for _, l in lb)
+    _, lc = run(cfg.replace(out_dir=str(tmp_path / "c"), commute_weight=3.0))
+    fa, fb, fc = (la[0][1]["fmap_loss"], lb[0][1]["fmap_loss"], lc[0][1]["fmap_loss"])
+    assert fb > fa
+    assert fc - fa == pytest.approx(3.0 * (fb - fa), rel=1e-4)  # the term enters linearly in its weight
+    assert all(math.isfinite(l["loss"]) for _, l in lb + lc)
 
 
 def test_dgcnn_single_thread_training_is_reproducible(tiny_ds, tmp_path):

@@ -78,7 +78,7 @@ def test_plot_error_curves_legend_hides_no_curve(rng, n_curves, outside):
     axes = ax.get_window_extent()
     assert len(ax.get_legend().get_texts()) == n_curves
     if outside:  # many rows: the legend sits right of the axes, clear of every curve
-        assert legend.x0 > axes.x1
+        assert legend.x0 > axes.x1 and legend.x1 <= fig.bbox.width  # and not clipped
     else:  # few rows: inside, in the lower right that cumulative curves leave empty
         assert axes.x0 < legend.x0 and legend.x1 <= axes.x1 and legend.y0 < axes.y0 + 0.5 * axes.height
     plt.close(fig)
