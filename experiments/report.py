@@ -33,6 +33,7 @@ TABLES = [
      ["smal_sup_dfn_vanilla", "smal_sup_dfn_feature", "smal_unsup_dfn_vanilla", "smal_unsup_dfn_feature",
       "smal_unsup_dfn_wks_vanilla", "smal_unsup_dfn_wks_feature",
       "smal_sup_dgcnn_vanilla", "smal_sup_dgcnn_ours", "smal_unsup_dgcnn_vanilla", "smal_unsup_dgcnn_ours",
+      "smal_unsup_dgcnn_ours_commute",
       "smal_sup_deltaconv_vanilla", "smal_sup_deltaconv_ours", "smal_unsup_deltaconv_vanilla",
       "smal_unsup_deltaconv_ours"]),
     ("Ablation: DGCNN, FAUST_r unsupervised, 1000 iterations each (none and feature + smooth: the "

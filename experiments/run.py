@@ -102,6 +102,11 @@ ROWS = {
     "smal_sup_dgcnn_ours": ("DGCNN - Ours", {**_SMAL, **_DGCNN, **_OURS_DGCNN, "loss": "supervised"}, 3000, (5.0, 4.8)),
     "smal_unsup_dgcnn_vanilla": ("DGCNN", {**_SMAL, **_DGCNN, **_VANILLA, "loss": "unsupervised"}, 3000, (10.9, 19.1)),
     "smal_unsup_dgcnn_ours": ("DGCNN - Ours", {**_SMAL, **_DGCNN, **_OURS_DGCNN, "loss": "unsupervised"}, 3000, (5.3, 5.5)),
+    # the same plus a Laplacian-commutativity term (not the paper's; weight 10 is an untuned first
+    # guess): does it stop the features following the animals' heading (results.md, SMAL_r)?
+    "smal_unsup_dgcnn_ours_commute": ("DGCNN - Ours, + Laplacian commutativity",
+                                      {**_SMAL, **_DGCNN, **_OURS_DGCNN, "loss": "unsupervised",
+                                       "commute_weight": 10.0}, 3000, (5.3, 5.5)),
     "smal_sup_deltaconv_vanilla": ("DeltaConv", {**_SMAL, **_DELTA, **_VANILLA, "loss": "supervised"}, 3000,
                                    (5.4, 20.7)),
     "smal_sup_deltaconv_ours": ("DeltaConv - Ours", {**_SMAL, **_DELTA, **_OURS_DGCNN, "loss": "supervised"}, 3000,
