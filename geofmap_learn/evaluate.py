@@ -163,7 +163,7 @@ def evaluate_model(model: DeepFmapNet, store, pairs, *, geodesic: str = "dijkstr
                 feats[n] = extract_features(model, store.network_input(n), store.ops[n])
                 bases[n] = core_basis(store.ops[n], k)
                 descr[n] = descriptors(model, feats[n])
-        with torch.no_grad():
+        with evaluating(model):  # the fmap layer in eval mode too, as the features
             c12 = model.fmap_12(feats[n1], feats[n2], store.ops[n1], store.ops[n2])
         c12 = c12.double().cpu().numpy()
         b1, b2 = bases[n1], bases[n2]
