@@ -278,9 +278,21 @@ def eigenpairs(L, M, k: int, *, seed: int = 0, solver: str = "auto"):
     elif solver == "arpack":
         evals, evecs = _arpack(L, M, k, n, diag_mass, seed)
     order = np.argsort(evals, kind="stable")
-    evals = np.ascontiguousarray(evals[order])
+    evals = _clamp_roundoff(np.ascontiguousarray(evals[order]))
     evecs = np.ascontiguousarray(evecs[:, order])
     return evals, _fix_signs(evecs)
+
+
+def _clamp_roundoff(evals: np.ndarray, rtol: float = 1e-10) -> np.ndarray:
+    """``evals`` with the negative values of round-off size (``|lambda| <= rtol * max |lambda|``,
+    the solver's noise on a zero eigenvalue, and ``-0.0``) set to exactly ``+0.0``, so that a PSD
+    Laplacian's spectrum is never negative; a larger negative value (an operator that is not
+    PSD) is kept. Positive round-off is left as it is."""
+    out = np.array(evals, dtype=np.float64, copy=True)
+    if out.size:
+        tol = rtol * float(np.abs(out).max())
+        out[np.signbit(out) & (out >= -tol)] = 0.0  # signbit: -0.0 too
+    return out
 
 
 def _arpack(L, M, k, n, diag_mass, seed):

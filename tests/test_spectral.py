@@ -513,3 +513,24 @@ def test_slicing_on_the_smal_r_lion_needs_no_fallback():
     ref, _ = eigenpairs(L, M, 128, solver="arpack")
     assert np.max(np.abs(ev - ref)) / ref.max() < 1e-10
     np.testing.assert_allclose(vec.T @ (M @ vec), np.eye(128), atol=1e-10)
+
+
+def test_clamp_roundoff_zeroes_only_round_off_negatives():
+    from geofmap.spectral import _clamp_roundoff
+
+    got = _clamp_roundoff(np.array([-3e-13, -0.0, 2.0, 2.0 + 1e-9, 6.0]))
+    assert got.tolist() == [0.0, 0.0, 2.0, 2.0 + 1e-9, 6.0]
+    assert not np.signbit(got[:2]).any()  # exactly +0.0: prints as 0., not -0.
+    genuine = np.array([-0.5, 1.0, 3.0])  # an operator that is not PSD: kept as it is
+    assert _clamp_roundoff(genuine).tolist() == genuine.tolist()
+    assert _clamp_roundoff(np.array([-1e-7, 1e4])).tolist() == [0.0, 1e4]  # tolerance relative to the spectrum
+    assert _clamp_roundoff(np.array([-1e-5, 1e4])).tolist() == [-1e-5, 1e4]
+
+
+@pytest.mark.parametrize("solver", ["dense", "arpack"])
+def test_eigenpairs_spectrum_of_a_closed_mesh_is_never_negative(solver):
+    from geofmap.shapes import icosphere
+
+    basis = laplacian_basis(icosphere(2), 6, solver=solver)
+    assert not np.signbit(basis.evals).any()  # never negative, never -0.0
+    assert basis.evals[0] < 1e-10 and basis.evals[1] == pytest.approx(2.0, rel=0.05)
