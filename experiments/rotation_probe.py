@@ -157,9 +157,9 @@ def aligned(name: str, ref_shape: str | None = None, progress: bool = False) -> 
     sym = ds.has_symmetry
     keys = KEYS if sym else KEYS[:2]
     apart = [facing_apart(yaws, a, b) for a, b in pairs]
-    cases = {"as given": evaluate_model(model, store, pairs, progress=progress, symmetric=sym),
-             "turned back by measured yaw (oracle)": evaluate_model(model, _Turned(store, yaws), pairs,
-                                                                    progress=progress, symmetric=sym)}
+    given = evaluate_model(model, store, pairs, progress=progress, symmetric=sym)
+    turned = evaluate_model(model, _Turned(store, yaws), pairs, progress=progress, symmetric=sym)
+    cases = {"as given": given, "turned back by measured yaw (oracle)": turned}
     rows = []
     print(f"{'case':40s} {'pairs':14s} {'n':>3s} " + " ".join(f"{k[:7]:>7s}" for k in keys))
     for label, ev in cases.items():
@@ -174,8 +174,7 @@ def aligned(name: str, ref_shape: str | None = None, progress: bool = False) -> 
             "yaws_deg": yaws, "rows": rows,
             "pairs": [{"shape1": a, "shape2": b, "facing_apart": f,
                        **{f"{k}_given": r1[k] for k in keys}, **{f"{k}_turned": r2[k] for k in keys}}
-                      for (a, b), f, r1, r2 in zip(pairs, apart, cases["as given"].rows,
-                                                   cases["turned back by measured yaw (oracle)"].rows)],
+                      for (a, b), f, r1, r2 in zip(pairs, apart, given.rows, turned.rows)],
             "command": f"python experiments/rotation_probe.py {name} --align {ref_shape}"}
 
 

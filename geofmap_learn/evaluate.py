@@ -156,44 +156,44 @@ def evaluate_model(model: DeepFmapNet, store, pairs, *, geodesic: str = "dijkstr
         it = tqdm(pairs, desc="evaluate", leave=False)
     rows = []
     curve_fm = curve_nn = thresholds = None
-    for n1, n2 in it:
-        t0 = time.perf_counter()
-        for n in (n1, n2):
-            if n not in feats:
-                feats[n] = extract_features(model, store.network_input(n), store.ops[n])
-                bases[n] = core_basis(store.ops[n], k)
-                descr[n] = descriptors(model, feats[n])
-        with evaluating(model):  # the fmap layer in eval mode too, as the features
+    with evaluating(model):  # features and fmap layer in eval mode, once for every pair
+        for n1, n2 in it:
+            t0 = time.perf_counter()
+            for n in (n1, n2):
+                if n not in feats:
+                    feats[n] = extract_features(model, store.network_input(n), store.ops[n])
+                    bases[n] = core_basis(store.ops[n], k)
+                    descr[n] = descriptors(model, feats[n])
             c12 = model.fmap_12(feats[n1], feats[n2], store.ops[n1], store.ops[n2])
-        c12 = c12.double().cpu().numpy()
-        b1, b2 = bases[n1], bases[n2]
-        p2p_fm = conversion.fmap_to_p2p(c12, b1, b2)
-        p2p_nn = conversion.features_to_p2p(descr[n1], descr[n2])
-        # both maps against the same truth: one geodesic computation serves the two
-        mesh1 = store.dataset.mesh(n1)
-        vts1, vts2 = store.dataset.ground_truth(n1, n2)
-        preds = np.stack([p2p_fm[vts2], p2p_nn[vts2]])
-        err_fm, err_nn = geodesic_errors(mesh1, preds, vts1, method=geodesic)
-        fm, nn = 100 * float(np.mean(err_fm)), 100 * float(np.mean(err_nn))
-        sym = {}
-        if symmetric:  # the plain errors are at hand: only the flipped truth costs geodesics
-            both = symmetric_geodesic_errors(mesh1, preds, vts1, store.dataset.vts(n1, symmetric=True),
-                                             method=geodesic, errors=np.stack([err_fm, err_nn]))
-            sym = {key: 100 * float(np.mean(e)) for key, e in zip(SYMMETRIC_COLUMNS, both)}
-        thresholds, frac_fm = error_curve(err_fm)
-        curve_fm = curve_fm + frac_fm if curve_fm is not None else frac_fm
-        frac_nn = error_curve(err_nn, thresholds)[1]
-        curve_nn = curve_nn + frac_nn if curve_nn is not None else frac_nn
-        f1 = feats[n1].double().cpu().numpy()
-        f2 = feats[n2].double().cpu().numpy()
-        rows.append({
-            "shape1": n1, "shape2": n2, "fm_error": fm, "nn_error": nn,
-            "properness": float(diagnostics.properness(c12, b1, b2)),
-            "basis_alignment": float(diagnostics.basis_alignment(c12, b1, b2)),
-            "completeness1": float(diagnostics.completeness(f1, b1)),
-            "completeness2": float(diagnostics.completeness(f2, b2)),
-            "seconds": time.perf_counter() - t0, **sym,
-        })
+            c12 = c12.double().cpu().numpy()
+            b1, b2 = bases[n1], bases[n2]
+            p2p_fm = conversion.fmap_to_p2p(c12, b1, b2)
+            p2p_nn = conversion.features_to_p2p(descr[n1], descr[n2])
+            # both maps against the same truth: one geodesic computation serves the two
+            mesh1 = store.dataset.mesh(n1)
+            vts1, vts2 = store.dataset.ground_truth(n1, n2)
+            preds = np.stack([p2p_fm[vts2], p2p_nn[vts2]])
+            err_fm, err_nn = geodesic_errors(mesh1, preds, vts1, method=geodesic)
+            fm, nn = 100 * float(np.mean(err_fm)), 100 * float(np.mean(err_nn))
+            sym = {}
+            if symmetric:  # the plain errors are at hand: only the flipped truth costs geodesics
+                both = symmetric_geodesic_errors(mesh1, preds, vts1, store.dataset.vts(n1, symmetric=True),
+                                                 method=geodesic, errors=np.stack([err_fm, err_nn]))
+                sym = {key: 100 * float(np.mean(e)) for key, e in zip(SYMMETRIC_COLUMNS, both)}
+            thresholds, frac_fm = error_curve(err_fm)
+            curve_fm = curve_fm + frac_fm if curve_fm is not None else frac_fm
+            frac_nn = error_curve(err_nn, thresholds)[1]
+            curve_nn = curve_nn + frac_nn if curve_nn is not None else frac_nn
+            f1 = feats[n1].double().cpu().numpy()
+            f2 = feats[n2].double().cpu().numpy()
+            rows.append({
+                "shape1": n1, "shape2": n2, "fm_error": fm, "nn_error": nn,
+                "properness": float(diagnostics.properness(c12, b1, b2)),
+                "basis_alignment": float(diagnostics.basis_alignment(c12, b1, b2)),
+                "completeness1": float(diagnostics.completeness(f1, b1)),
+                "completeness2": float(diagnostics.completeness(f2, b2)),
+                "seconds": time.perf_counter() - t0, **sym,
+            })
     curves = {}
     if rows:
         curves = {"thresholds": thresholds.tolist(), "fm": (curve_fm / len(rows)).tolist(),

@@ -156,15 +156,14 @@ def pair_losses(out: dict, cfg: TrainConfig, gt=None, evals=None) -> dict:
     if p12 is not None and w_p > 0:
         proper = Fm.properness_loss(c12, p12) + Fm.properness_loss(c21, p21)
     if cfg.loss == "supervised":
+        f12, f21 = c12, c21
         fmap_loss = Fm.supervised_loss(c12, gt[0]) + Fm.supervised_loss(c21, gt[1])
-    elif p12 is not None:  # unsupervised with properness: eq. 8 on the proper maps
-        fmap_loss = Fm.unsupervised_loss(p12, p21)
-    else:
-        fmap_loss = Fm.unsupervised_loss(c12, c21)
-    if cfg.commute_weight > 0:
+    else:  # eq. 8, on the proper maps when there are
+        f12, f21 = (p12, p21) if p12 is not None else (c12, c21)
+        fmap_loss = Fm.unsupervised_loss(f12, f21)
+    if cfg.commute_weight > 0:  # on the maps the fmap loss reads
         if evals is None:
             raise ValueError("`evals` (the pair's eigenvalues) is needed for config `commute_weight` > 0")
-        f12, f21 = (p12, p21) if cfg.loss == "unsupervised" and p12 is not None else (c12, c21)
         e1, e2 = evals
         fmap_loss = fmap_loss + cfg.commute_weight * (Fm.laplacian_commutativity_loss(f12, e1, e2)
                                                       + Fm.laplacian_commutativity_loss(f21, e2, e1))
@@ -208,11 +207,9 @@ def validate(model: DeepFmapNet, store: ShapeStore, pairs) -> dict:
     from geofmap_learn.evaluate import evaluate_model
 
     rng = torch.get_rng_state()
-    was = model.training
-    try:
+    try:  # evaluate_model puts back each submodule's mode itself (evaluate.evaluating)
         mean = evaluate_model(model, store, pairs).mean()
     finally:
-        model.train(was)
         torch.set_rng_state(rng)
     return {"val_fm": mean["fm_error"], "val_nn": mean["nn_error"], "val_properness": mean["properness"]}
 
