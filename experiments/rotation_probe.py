@@ -23,8 +23,10 @@ input does. Usage::
     python experiments/rotation_probe.py --yaws        # the yaw of every FAUST_r shape
     python experiments/rotation_probe.py --extents     # which axis is up: FAUST_r vs TOSCA_r humans
     python experiments/rotation_probe.py smal_unsup_dgcnn_ours --align cow2   # any dataset: oracle yaw
+    python experiments/rotation_probe.py smal_unsup_dgcnn_ours --objective cow2   # what eq. 8 sees
 
-Writes ``experiments/results/ROW_rotation.json`` (``--align``: ``ROW_aligned.json``) and prints a table.
+Writes ``experiments/results/ROW_rotation.json`` (``--align``: ``ROW_aligned.json``,
+``--objective``: ``ROW_objective.json``) and prints a table.
 """
 
 from __future__ import annotations
@@ -131,13 +133,8 @@ def facing_apart(yaws: dict, a: str, b: str) -> bool:
     return min(d, 360.0 - d) > 90.0
 
 
-def aligned(name: str, ref_shape: str | None = None, progress: bool = False) -> dict:
-    """Every test pair of a row's own dataset, as given and with every test shape turned back
-    by its measured yaw onto ``ref_shape`` (the first test shape by default): an **oracle**
-    alignment (it reads the ground truth), which says how much of the error is the test
-    shapes' orientation. The pairs are also split by whether their two shapes face more than
-    90 degrees apart."""
-    from geofmap_learn.evaluate import evaluate_model
+def _oracle_setup(name: str, ref_shape: str | None):
+    """A row's model, its test pairs and every test shape's measured yaw onto ``ref_shape``."""
     from geofmap_learn.training import open_dataset
 
     state, model, saved = load_row(name)
@@ -148,12 +145,26 @@ def aligned(name: str, ref_shape: str | None = None, progress: bool = False) -> 
     shapes = sorted({s for pair in pairs for s in pair})
     ref_shape = ref_shape or shapes[0]
     if ref_shape not in shapes:
-        raise SystemExit(f"--align: {ref_shape!r} is not a test shape of {saved.dataset} ({', '.join(shapes)})")
+        raise SystemExit(f"{ref_shape!r} is not a test shape of {saved.dataset} ({', '.join(shapes)})")
     ref = template_points(ds, ref_shape)
     yaws = {n: yaw_of(template_points(ds, n), ref) for n in shapes}
     for n in shapes:
         print(f"  yaw of {n} onto {ref_shape}: {yaws[n]:7.1f}")
-    store = store_for(ds, pairs, saved)
+    return state, model, saved, ds, pairs, yaws, store_for(ds, pairs, saved), ref_shape
+
+
+_SUBSETS = (("all", lambda f: True), ("facing apart", bool), ("facing alike", lambda f: not f))
+
+
+def aligned(name: str, ref_shape: str | None = None, progress: bool = False) -> dict:
+    """Every test pair of a row's own dataset, as given and with every test shape turned back
+    by its measured yaw onto ``ref_shape`` (the first test shape by default): an **oracle**
+    alignment (it reads the ground truth), which says how much of the error is the test
+    shapes' orientation. The pairs are also split by whether their two shapes face more than
+    90 degrees apart."""
+    from geofmap_learn.evaluate import evaluate_model
+
+    state, model, saved, ds, pairs, yaws, store, ref_shape = _oracle_setup(name, ref_shape)
     sym = ds.has_symmetry
     keys = KEYS if sym else KEYS[:2]
     apart = [facing_apart(yaws, a, b) for a, b in pairs]
@@ -163,7 +174,7 @@ def aligned(name: str, ref_shape: str | None = None, progress: bool = False) -> 
     rows = []
     print(f"{'case':40s} {'pairs':14s} {'n':>3s} " + " ".join(f"{k[:7]:>7s}" for k in keys))
     for label, ev in cases.items():
-        for subset, keep in (("all", lambda f: True), ("facing apart", bool), ("facing alike", lambda f: not f)):
+        for subset, keep in _SUBSETS:
             sel = [r for r, f in zip(ev.rows, apart) if keep(f)]
             if not sel:
                 continue
@@ -176,6 +187,72 @@ def aligned(name: str, ref_shape: str | None = None, progress: bool = False) -> 
                        **{f"{k}_given": r1[k] for k in keys}, **{f"{k}_turned": r2[k] for k in keys}}
                       for (a, b), f, r1, r2 in zip(pairs, apart, given.rows, turned.rows)],
             "command": f"python experiments/rotation_probe.py {name} --align {ref_shape}"}
+
+
+#: The parts of :func:`objective`: eq. 8 and the Laplacian-commutativity term (both
+#: directions, the eigenvalues scaled as in training), and ``||C - C_gt||^2`` (both directions).
+OBJECTIVE_PARTS = ("eq8", "commute", "to_truth")
+#: Where :func:`objective` reads them: the model's maps as given, with the test shapes turned
+#: back by their measured yaw (oracle), and the ground-truth fmaps.
+OBJECTIVE_CASES = ("given", "turned", "truth")
+
+
+def objective_parts(fmap_12, fmap_21, gt_12, gt_21, evals1, evals2) -> dict:
+    """:data:`OBJECTIVE_PARTS` of one pair's maps ``(k, k)`` (floats)."""
+    from geofmap_learn import functional as Fm
+
+    return {"eq8": float(Fm.unsupervised_loss(fmap_12, fmap_21)),
+            "commute": float(Fm.laplacian_commutativity_loss(fmap_12, evals1, evals2)
+                             + Fm.laplacian_commutativity_loss(fmap_21, evals2, evals1)),
+            "to_truth": float(Fm.supervised_loss(fmap_12, gt_12) + Fm.supervised_loss(fmap_21, gt_21))}
+
+
+def objective(name: str, ref_shape: str | None = None) -> dict:
+    """What the unsupervised objective says about a row's maps on every test pair: eq. 8 and
+    the commutativity term on the maps eq. 8 reads in training (the proper fmaps of a model
+    with properness, else the fmap layer's), with the test shapes as given, turned back by
+    their measured yaw onto ``ref_shape`` (an oracle), and on the ground-truth fmaps; and each
+    map's distance to the truth. A failed pair whose map scores as well as the truth is a
+    failure the unsupervised loss cannot see. No geodesics: minutes, not an evaluation."""
+    from geofmap_learn.evaluate import evaluating
+
+    state, model, saved, ds, pairs, yaws, store, ref_shape = _oracle_setup(name, ref_shape)
+    inputs = {"given": store, "turned": _Turned(store, yaws)}
+    shapes = sorted({s for pair in pairs for s in pair})
+    k = model.k
+    rows = []
+    with evaluating(model):
+        feats = {(case, n): model.features(st.network_input(n), store.ops[n])
+                 for case, st in inputs.items() for n in shapes}
+        for a, b in pairs:
+            o1, o2 = store.ops[a], store.ops[b]
+            g12, g21 = store.gt_fmap(a, b, k), store.gt_fmap(b, a, k)
+            row = {"shape1": a, "shape2": b, "facing_apart": facing_apart(yaws, a, b)}
+            maps = {"truth": (g12, g21)}
+            for case in inputs:
+                f1, f2 = feats[case, a], feats[case, b]
+                c12, c21 = model.fmaps(f1, f2, o1, o2)
+                p12, p21 = model.proper_fmaps(f1, f2, c12, c21, o1, o2)
+                maps[case] = (p12, p21) if p12 is not None else (c12, c21)
+            for case in OBJECTIVE_CASES:
+                parts = objective_parts(*maps[case], g12, g21, o1.evals, o2.evals)
+                row.update({f"{part}_{case}": v for part, v in parts.items()})
+            rows.append(row)
+    cols = [f"{part}_{case}" for part in OBJECTIVE_PARTS for case in OBJECTIVE_CASES
+            if (part, case) != ("to_truth", "truth")]
+    summary = []
+    print(f"{'pairs':14s} {'n':>3s} " + " ".join(f"{c[:14]:>14s}" for c in cols))
+    for subset, keep in _SUBSETS:
+        sel = [r for r in rows if keep(r["facing_apart"])]
+        if not sel:
+            continue
+        mean = {c: float(np.mean([r[c] for r in sel])) for c in cols}
+        summary.append({"pairs": subset, "n_pairs": len(sel), **mean})
+        print(f"{subset:14s} {len(sel):3d} " + " ".join(f"{mean[c]:14.3f}" for c in cols), flush=True)
+    return {"row": name, "step": int(state["step"]), "dataset": saved.dataset, "reference": ref_shape,
+            "maps_read": "proper" if model.properness != "none" else "fmap layer",
+            "yaws_deg": yaws, "summary": summary, "pairs": rows,
+            "command": f"python experiments/rotation_probe.py {name} --objective {ref_shape}"}
 
 
 def print_yaws():
@@ -221,6 +298,10 @@ def main(argv=None):
                    help="evaluate every test pair of the row's dataset as given and with each test shape turned "
                         "back by its measured yaw onto SHAPE (default: the first test shape); writes "
                         "ROW_aligned.json")
+    p.add_argument("--objective", nargs="?", const="", default=None, metavar="SHAPE",
+                   help="eq. 8, the commutativity term and the distance to the truth of the row's maps on every "
+                        "test pair, as given, turned back by the measured yaw onto SHAPE, and of the ground-truth "
+                        "fmaps (no geodesics); writes ROW_objective.json")
     p.add_argument("--threads", type=int, default=0)
     p.add_argument("--progress", action="store_true")
     a = p.parse_args(argv)
@@ -231,7 +312,7 @@ def main(argv=None):
         print_extents()
         return 0
     if not a.rows:
-        p.error("give at least one row (and put --align SHAPE after the row names)")
+        p.error("give at least one row (and put --align / --objective SHAPE after the row names)")
     if a.threads:
         import torch
 
@@ -239,7 +320,9 @@ def main(argv=None):
     from geofmap.io import atomic_write
 
     for name in a.rows:
-        if a.align is not None:
+        if a.objective is not None:
+            out, path = objective(name, a.objective or None), RESULTS / f"{name}_objective.json"
+        elif a.align is not None:
             out, path = aligned(name, a.align or None, a.progress), RESULTS / f"{name}_aligned.json"
         else:
             out, path = probe(name, a.progress), RESULTS / f"{name}_rotation.json"

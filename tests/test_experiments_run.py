@@ -552,3 +552,65 @@ def test_rotation_probe_aligned_measures_and_undoes_a_turn(tiny_dataset_root, tm
     assert not np.allclose(store.network_input("a2").double().numpy(), given, atol=1e-2)
     with pytest.raises(SystemExit, match="not a test shape"):
         rp.aligned("row_r", "zzz")
+
+
+def test_rotation_probe_objective_reads_the_training_maps(tiny_dataset_root, tmp_path, monkeypatch):
+    """On a, b and a2 (a rigid copy of a turned by 120 degrees): the ground-truth fmap of
+    (a, a2) is orthogonal and commutes, so its eq. 8 and commutativity terms vanish; the
+    turned-back (a, a2) pair reads what the model reads on a against itself; the 'given'
+    parts are those of the proper fmaps the training loss sees."""
+    import shutil
+
+    import rotation_probe as rp
+
+    from geofmap.io import load_mesh, save_mesh
+    from geofmap.mesh import Mesh
+    from geofmap_learn.evaluate import evaluating
+    from geofmap_learn.training import open_dataset
+
+    root = tmp_path / "ds"
+    (root / "shapes").mkdir(parents=True)
+    (root / "corres").mkdir()
+    for n in ("a", "b"):
+        shutil.copy(tiny_dataset_root / "shapes" / f"{n}.off", root / "shapes" / f"{n}.off")
+        shutil.copy(tiny_dataset_root / "corres" / f"{n}.vts", root / "corres" / f"{n}.vts")
+    a = load_mesh(root / "shapes" / "a.off")
+    save_mesh(Mesh(rp.rotate_y(a.vertices, 120.0), a.faces), root / "shapes" / "a2.off")
+    shutil.copy(root / "corres" / "a.vts", root / "corres" / "a2.vts")
+    runs = tmp_path / "runs"
+    cfg = TrainConfig(dataset="folder", root=str(root / "shapes"), corres_dir=str(root / "corres"), split="all",
+                      extractor="dgcnn", properness="feature", n_eig=32, k=10, out_channels=8, iterations=1,
+                      out_dir=str(runs / "row_o"), cache_dir=str(tmp_path / "cache"))
+    torch.manual_seed(0)
+    save_checkpoint(runs / "row_o" / "checkpoint.pt", build_model(cfg), None, cfg, 1, None)
+    _as_row(monkeypatch, "row_o", cfg, runs, tmp_path / "results", tmp_path / "checkpoints")
+
+    out = rp.objective("row_o", "a")
+    assert out["maps_read"] == "proper"
+    by_pair = {(p["shape1"], p["shape2"]): p for p in out["pairs"]}
+    assert set(by_pair) == {("a", "a2"), ("a", "b"), ("a2", "b")}
+    twin = by_pair[("a", "a2")]
+    assert twin["facing_apart"]
+    assert twin["eq8_truth"] < 1e-6 and twin["commute_truth"] < 1e-6
+    assert by_pair[("a", "b")]["eq8_truth"] > 1e-3  # two different shapes: not a trivial zero
+
+    state, model, saved = runpy_mod.load_row("row_o")
+    store = runpy_mod.store_for(open_dataset(saved), list(by_pair), saved)
+    oa, oa2 = store.ops["a"], store.ops["a2"]
+    g = (store.gt_fmap("a", "a2", 10), store.gt_fmap("a2", "a", 10))
+    with evaluating(model):
+        fa, fa2 = model.features(store.network_input("a"), oa), model.features(store.network_input("a2"), oa2)
+        for case, f2 in (("given", fa2), ("turned", fa)):  # turned back, a2's input is a's
+            c12, c21 = model.fmaps(fa, f2, oa, oa2)
+            p12, p21 = model.proper_fmaps(fa, f2, c12, c21, oa, oa2)
+            want = rp.objective_parts(p12, p21, *g, oa.evals, oa2.evals)
+            for part in rp.OBJECTIVE_PARTS:
+                assert twin[f"{part}_{case}"] == pytest.approx(want[part], rel=1e-3, abs=1e-5), (case, part)
+    assert twin["to_truth_given"] != pytest.approx(twin["to_truth_turned"])  # the turn changes what is read
+    n_apart = sum(p["facing_apart"] for p in out["pairs"])
+    counts = {r["pairs"]: r["n_pairs"] for r in out["summary"]}
+    assert counts == {k: v for k, v in (("all", 3), ("facing apart", n_apart), ("facing alike", 3 - n_apart)) if v}
+    assert counts["all"] == 3 and out["summary"][0]["eq8_truth"] == pytest.approx(
+        np.mean([p["eq8_truth"] for p in out["pairs"]]))
+    with pytest.raises(SystemExit, match="not a test shape"):
+        rp.objective("row_o", "zzz")
