@@ -192,9 +192,11 @@ def aligned(name: str, ref_shape: str | None = None, progress: bool = False) -> 
 #: The parts of :func:`objective`: eq. 8 and the Laplacian-commutativity term (both
 #: directions, the eigenvalues scaled as in training), and ``||C - C_gt||^2`` (both directions).
 OBJECTIVE_PARTS = ("eq8", "commute", "to_truth")
-#: Where :func:`objective` reads them: the model's maps as given, with the test shapes turned
-#: back by their measured yaw (oracle), and the ground-truth fmaps.
-OBJECTIVE_CASES = ("given", "turned", "truth")
+#: Where :func:`objective` reads them: the model's training maps as given and with the test
+#: shapes turned back by their measured yaw (oracle); the fmaps of its hard NN maps (nearest
+#: neighbours in feature space) read like the truth, by least squares over the template
+#: points, as given and turned; and the ground-truth fmaps.
+OBJECTIVE_CASES = ("given", "turned", "given_nn", "turned_nn", "truth")
 
 
 def objective_parts(fmap_12, fmap_21, gt_12, gt_21, evals1, evals2) -> dict:
@@ -210,11 +212,16 @@ def objective_parts(fmap_12, fmap_21, gt_12, gt_21, evals1, evals2) -> dict:
 def objective(name: str, ref_shape: str | None = None) -> dict:
     """What the unsupervised objective says about a row's maps on every test pair: eq. 8 and
     the commutativity term on the maps eq. 8 reads in training (the proper fmaps of a model
-    with properness, else the fmap layer's), with the test shapes as given, turned back by
-    their measured yaw onto ``ref_shape`` (an oracle), and on the ground-truth fmaps; and each
-    map's distance to the truth. A failed pair whose map scores as well as the truth is a
-    failure the unsupervised loss cannot see. No geodesics: minutes, not an evaluation."""
-    from geofmap_learn.evaluate import evaluating
+    with properness, else the fmap layer's), with the test shapes as given and turned back by
+    their measured yaw onto ``ref_shape`` (an oracle); the same for the fmaps of its hard NN
+    maps, read like the truth (a soft map blurs, which lowers both terms: compare hard maps
+    with the hard truth); on the ground-truth fmaps; and each map's distance to the truth.
+    A failed pair whose map scores as well as the truth is a failure the unsupervised loss
+    cannot see. No geodesics: minutes, not an evaluation."""
+    import torch
+
+    from geofmap_learn import functional as Fm
+    from geofmap_learn.evaluate import descriptors, evaluating
 
     state, model, saved, ds, pairs, yaws, store, ref_shape = _oracle_setup(name, ref_shape)
     inputs = {"given": store, "turned": _Turned(store, yaws)}
@@ -229,11 +236,16 @@ def objective(name: str, ref_shape: str | None = None) -> dict:
             g12, g21 = store.gt_fmap(a, b, k), store.gt_fmap(b, a, k)
             row = {"shape1": a, "shape2": b, "facing_apart": facing_apart(yaws, a, b)}
             maps = {"truth": (g12, g21)}
+            v1, v2 = store.vts[a], store.vts[b]
+            phi1, phi2 = o1.evecs[:, :k], o2.evecs[:, :k]
             for case in inputs:
                 f1, f2 = feats[case, a], feats[case, b]
                 c12, c21 = model.fmaps(f1, f2, o1, o2)
                 p12, p21 = model.proper_fmaps(f1, f2, c12, c21, o1, o2)
                 maps[case] = (p12, p21) if p12 is not None else (c12, c21)
+                d1, d2 = (torch.as_tensor(descriptors(model, f)) for f in (f1, f2))
+                nn21, nn12 = torch.cdist(d2, d1).argmin(1), torch.cdist(d1, d2).argmin(1)
+                maps[f"{case}_nn"] = (Fm.gt_fmap(nn21[v2], v2, phi1, phi2), Fm.gt_fmap(nn12[v1], v1, phi2, phi1))
             for case in OBJECTIVE_CASES:
                 parts = objective_parts(*maps[case], g12, g21, o1.evals, o2.evals)
                 row.update({f"{part}_{case}": v for part, v in parts.items()})

@@ -593,6 +593,9 @@ def test_rotation_probe_objective_reads_the_training_maps(tiny_dataset_root, tmp
     assert twin["facing_apart"]
     assert twin["eq8_truth"] < 1e-6 and twin["commute_truth"] < 1e-6
     assert by_pair[("a", "b")]["eq8_truth"] > 1e-3  # two different shapes: not a trivial zero
+    # turned back, a2's features are a's: the hard NN map is the identity, i.e. the truth
+    assert twin["to_truth_turned_nn"] < 1e-8 and twin["eq8_turned_nn"] < 1e-6
+    assert twin["to_truth_given_nn"] > 1e-2
 
     state, model, saved = runpy_mod.load_row("row_o")
     store = runpy_mod.store_for(open_dataset(saved), list(by_pair), saved)
