@@ -42,7 +42,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from run import DATA, FAUST_POSE8_TEST, RESULTS, is_tosca_human, load_row, store_for  # noqa: E402
+from run import DATA, FAUST_POSE8_TEST, RESULTS, config_for, is_tosca_human, load_row, store_for  # noqa: E402
 
 #: Test shapes that face as most FAUST_r shapes do, and the pose-8 test shapes.
 CONTROL = ("tr_reg_080", "tr_reg_081", "tr_reg_082", "tr_reg_083", "tr_reg_084", "tr_reg_085")
@@ -133,11 +133,26 @@ def facing_apart(yaws: dict, a: str, b: str) -> bool:
     return min(d, 360.0 - d) > 90.0
 
 
-def _oracle_setup(name: str, ref_shape: str | None):
-    """A row's model, its test pairs and every test shape's measured yaw onto ``ref_shape``."""
+def snapshot_path(name: str, snapshot: int) -> Path | None:
+    """The run's checkpoint of step ``snapshot`` (``snapshot_every``), or ``None`` for 0 (its last)."""
+    if not snapshot:
+        return None
+    path = Path(config_for(name).out_dir) / "snapshots" / f"step_{snapshot:06d}.pt"
+    if not path.is_file():
+        raise SystemExit(f"--snapshot: {name} has no snapshot of step {snapshot} ({path} is absent)")
+    return path
+
+
+def _tag(snapshot: int) -> str:
+    return f"_step{snapshot}" if snapshot else ""
+
+
+def _oracle_setup(name: str, ref_shape: str | None, snapshot: int = 0):
+    """A row's model (its last checkpoint, or the snapshot of step ``snapshot``), its test
+    pairs and every test shape's measured yaw onto ``ref_shape``."""
     from geofmap_learn.training import open_dataset
 
-    state, model, saved = load_row(name)
+    state, model, saved = load_row(name, snapshot_path(name, snapshot))
     if saved.input != "xyz":
         raise SystemExit(f"{name} reads {saved.input!r}, not xyz: a rotation does not change its input")
     ds = open_dataset(saved)
@@ -156,7 +171,7 @@ def _oracle_setup(name: str, ref_shape: str | None):
 _SUBSETS = (("all", lambda f: True), ("facing apart", bool), ("facing alike", lambda f: not f))
 
 
-def aligned(name: str, ref_shape: str | None = None, progress: bool = False) -> dict:
+def aligned(name: str, ref_shape: str | None = None, progress: bool = False, snapshot: int = 0) -> dict:
     """Every test pair of a row's own dataset, as given and with every test shape turned back
     by its measured yaw onto ``ref_shape`` (the first test shape by default): an **oracle**
     alignment (it reads the ground truth), which says how much of the error is the test
@@ -164,7 +179,7 @@ def aligned(name: str, ref_shape: str | None = None, progress: bool = False) -> 
     90 degrees apart."""
     from geofmap_learn.evaluate import evaluate_model
 
-    state, model, saved, ds, pairs, yaws, store, ref_shape = _oracle_setup(name, ref_shape)
+    state, model, saved, ds, pairs, yaws, store, ref_shape = _oracle_setup(name, ref_shape, snapshot)
     sym = ds.has_symmetry
     keys = KEYS if sym else KEYS[:2]
     apart = [facing_apart(yaws, a, b) for a, b in pairs]
@@ -186,7 +201,8 @@ def aligned(name: str, ref_shape: str | None = None, progress: bool = False) -> 
             "pairs": [{"shape1": a, "shape2": b, "facing_apart": f,
                        **{f"{k}_given": r1[k] for k in keys}, **{f"{k}_turned": r2[k] for k in keys}}
                       for (a, b), f, r1, r2 in zip(pairs, apart, given.rows, turned.rows)],
-            "command": f"python experiments/rotation_probe.py {name} --align {ref_shape}"}
+            "command": f"python experiments/rotation_probe.py {name} --align {ref_shape}"
+                       + (f" --snapshot {snapshot}" if snapshot else "")}
 
 
 #: The parts of :func:`objective`: eq. 8 and the Laplacian-commutativity term (both
@@ -209,7 +225,7 @@ def objective_parts(fmap_12, fmap_21, gt_12, gt_21, evals1, evals2) -> dict:
             "to_truth": float(Fm.supervised_loss(fmap_12, gt_12) + Fm.supervised_loss(fmap_21, gt_21))}
 
 
-def objective(name: str, ref_shape: str | None = None) -> dict:
+def objective(name: str, ref_shape: str | None = None, snapshot: int = 0) -> dict:
     """What the unsupervised objective says about a row's maps on every test pair: eq. 8 and
     the commutativity term on the maps eq. 8 reads in training (the proper fmaps of a model
     with properness, else the fmap layer's), with the test shapes as given and turned back by
@@ -223,7 +239,7 @@ def objective(name: str, ref_shape: str | None = None) -> dict:
     from geofmap_learn import functional as Fm
     from geofmap_learn.evaluate import descriptors, evaluating
 
-    state, model, saved, ds, pairs, yaws, store, ref_shape = _oracle_setup(name, ref_shape)
+    state, model, saved, ds, pairs, yaws, store, ref_shape = _oracle_setup(name, ref_shape, snapshot)
     inputs = {"given": store, "turned": _Turned(store, yaws)}
     shapes = sorted({s for pair in pairs for s in pair})
     k = model.k
@@ -264,7 +280,8 @@ def objective(name: str, ref_shape: str | None = None) -> dict:
     return {"row": name, "step": int(state["step"]), "dataset": saved.dataset, "reference": ref_shape,
             "maps_read": "proper" if model.properness != "none" else "fmap layer",
             "yaws_deg": yaws, "summary": summary, "pairs": rows,
-            "command": f"python experiments/rotation_probe.py {name} --objective {ref_shape}"}
+            "command": f"python experiments/rotation_probe.py {name} --objective {ref_shape}"
+                       + (f" --snapshot {snapshot}" if snapshot else "")}
 
 
 def print_yaws():
@@ -314,6 +331,9 @@ def main(argv=None):
                    help="eq. 8, the commutativity term and the distance to the truth of the row's maps on every "
                         "test pair, as given, turned back by the measured yaw onto SHAPE, and of the ground-truth "
                         "fmaps (no geodesics); writes ROW_objective.json")
+    p.add_argument("--snapshot", type=int, default=0, metavar="STEP",
+                   help="with --align / --objective: the run's snapshot of this step instead of its last "
+                        "checkpoint (writes ROW_stepSTEP_aligned.json / ROW_stepSTEP_objective.json)")
     p.add_argument("--threads", type=int, default=0)
     p.add_argument("--progress", action="store_true")
     a = p.parse_args(argv)
@@ -325,6 +345,8 @@ def main(argv=None):
         return 0
     if not a.rows:
         p.error("give at least one row (and put --align / --objective SHAPE after the row names)")
+    if a.snapshot and a.align is None and a.objective is None:
+        p.error("--snapshot goes with --align or --objective")
     if a.threads:
         import torch
 
@@ -332,10 +354,12 @@ def main(argv=None):
     from geofmap.io import atomic_write
 
     for name in a.rows:
+        tag = _tag(a.snapshot)
         if a.objective is not None:
-            out, path = objective(name, a.objective or None), RESULTS / f"{name}_objective.json"
+            out, path = objective(name, a.objective or None, a.snapshot), RESULTS / f"{name}{tag}_objective.json"
         elif a.align is not None:
-            out, path = aligned(name, a.align or None, a.progress), RESULTS / f"{name}_aligned.json"
+            out = aligned(name, a.align or None, a.progress, a.snapshot)
+            path = RESULTS / f"{name}{tag}_aligned.json"
         else:
             out, path = probe(name, a.progress), RESULTS / f"{name}_rotation.json"
         RESULTS.mkdir(parents=True, exist_ok=True)

@@ -617,3 +617,21 @@ def test_rotation_probe_objective_reads_the_training_maps(tiny_dataset_root, tmp
         np.mean([p["eq8_truth"] for p in out["pairs"]]))
     with pytest.raises(SystemExit, match="not a test shape"):
         rp.objective("row_o", "zzz")
+    # --snapshot: the run's model of that step, the same truth
+    torch.manual_seed(5)
+    save_checkpoint(runs / "row_o" / "snapshots" / "step_000005.pt", build_model(cfg), None, cfg, 5, None)
+    snap = rp.objective("row_o", "a", snapshot=5)
+    assert snap["step"] == 5 and out["step"] == 1 and snap["command"].endswith("--snapshot 5")
+    first, first_snap = out["pairs"][0], snap["pairs"][0]
+    assert first_snap["eq8_truth"] == pytest.approx(first["eq8_truth"])
+    assert first_snap["eq8_given"] != pytest.approx(first["eq8_given"])
+    with pytest.raises(SystemExit, match="no snapshot of step 7"):
+        rp.objective("row_o", "a", snapshot=7)
+
+
+def test_rotation_probe_snapshot_needs_align_or_objective(capsys):
+    import rotation_probe as rp
+
+    with pytest.raises(SystemExit):
+        rp.main(["some_row", "--snapshot", "500"])
+    assert "--snapshot goes with --align or --objective" in capsys.readouterr().err
