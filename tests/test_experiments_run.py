@@ -499,18 +499,15 @@ def test_rotation_probe_without_rows_is_refused(capsys):
     assert "give at least one row" in capsys.readouterr().err
 
 
-def test_rotation_probe_aligned_measures_and_undoes_a_turn(tiny_dataset_root, tmp_path, monkeypatch):
-    """A dataset of a, b and a2, a rigid copy of a turned by 120 degrees about y: the probe
-    measures a2's yaw as -120, splits the pairs by facing, and its oracle input for a2 is a's
-    input again (up to a translation); its 'as given' rows are the plain evaluation's."""
+def _turned_copy_dataset(tiny_dataset_root, tmp_path):
+    """A folder dataset of the tiny shapes a and b, and a2: a rigid copy of a turned by 120
+    degrees about y (with a's correspondences)."""
     import shutil
 
     import rotation_probe as rp
 
     from geofmap.io import load_mesh, save_mesh
     from geofmap.mesh import Mesh
-    from geofmap_learn.evaluate import evaluate_model
-    from geofmap_learn.training import open_dataset
 
     root = tmp_path / "ds"
     (root / "shapes").mkdir(parents=True)
@@ -521,6 +518,19 @@ def test_rotation_probe_aligned_measures_and_undoes_a_turn(tiny_dataset_root, tm
     a = load_mesh(root / "shapes" / "a.off")
     save_mesh(Mesh(rp.rotate_y(a.vertices, 120.0), a.faces), root / "shapes" / "a2.off")
     shutil.copy(root / "corres" / "a.vts", root / "corres" / "a2.vts")
+    return root
+
+
+def test_rotation_probe_aligned_measures_and_undoes_a_turn(tiny_dataset_root, tmp_path, monkeypatch):
+    """A dataset of a, b and a2, a rigid copy of a turned by 120 degrees about y: the probe
+    measures a2's yaw as -120, splits the pairs by facing, and its oracle input for a2 is a's
+    input again (up to a translation); its 'as given' rows are the plain evaluation's."""
+    import rotation_probe as rp
+
+    from geofmap_learn.evaluate import evaluate_model
+    from geofmap_learn.training import open_dataset
+
+    root = _turned_copy_dataset(tiny_dataset_root, tmp_path)
     runs = tmp_path / "runs"
     cfg = TrainConfig(dataset="folder", root=str(root / "shapes"), corres_dir=str(root / "corres"), split="all",
                       extractor="dgcnn", n_eig=32, k=10, out_channels=8, iterations=1,
@@ -559,24 +569,12 @@ def test_rotation_probe_objective_reads_the_training_maps(tiny_dataset_root, tmp
     (a, a2) is orthogonal and commutes, so its eq. 8 and commutativity terms vanish; the
     turned-back (a, a2) pair reads what the model reads on a against itself; the 'given'
     parts are those of the proper fmaps the training loss sees."""
-    import shutil
-
     import rotation_probe as rp
 
-    from geofmap.io import load_mesh, save_mesh
-    from geofmap.mesh import Mesh
     from geofmap_learn.evaluate import evaluating
     from geofmap_learn.training import open_dataset
 
-    root = tmp_path / "ds"
-    (root / "shapes").mkdir(parents=True)
-    (root / "corres").mkdir()
-    for n in ("a", "b"):
-        shutil.copy(tiny_dataset_root / "shapes" / f"{n}.off", root / "shapes" / f"{n}.off")
-        shutil.copy(tiny_dataset_root / "corres" / f"{n}.vts", root / "corres" / f"{n}.vts")
-    a = load_mesh(root / "shapes" / "a.off")
-    save_mesh(Mesh(rp.rotate_y(a.vertices, 120.0), a.faces), root / "shapes" / "a2.off")
-    shutil.copy(root / "corres" / "a.vts", root / "corres" / "a2.vts")
+    root = _turned_copy_dataset(tiny_dataset_root, tmp_path)
     runs = tmp_path / "runs"
     cfg = TrainConfig(dataset="folder", root=str(root / "shapes"), corres_dir=str(root / "corres"), split="all",
                       extractor="dgcnn", properness="feature", n_eig=32, k=10, out_channels=8, iterations=1,
