@@ -230,7 +230,7 @@ def objective(name: str, ref_shape: str | None = None, snapshot: int = 0) -> dic
     the commutativity term on the maps eq. 8 reads in training (the proper fmaps of a model
     with properness, else the fmap layer's), with the test shapes as given and turned back by
     their measured yaw onto ``ref_shape`` (an oracle); the same for the fmaps of its hard NN
-    maps, read like the truth (a soft map blurs, which lowers both terms: compare hard maps
+    maps, read like the truth (a soft map blurs, which changes both terms: compare hard maps
     with the hard truth); on the ground-truth fmaps; and each map's distance to the truth.
     A failed pair whose map scores as well as the truth is a failure the unsupervised loss
     cannot see. No geodesics: minutes, not an evaluation."""
@@ -260,7 +260,8 @@ def objective(name: str, ref_shape: str | None = None, snapshot: int = 0) -> dic
                 p12, p21 = model.proper_fmaps(f1, f2, c12, c21, o1, o2)
                 maps[case] = (p12, p21) if p12 is not None else (c12, c21)
                 d1, d2 = (torch.as_tensor(descriptors(model, f)) for f in (f1, f2))
-                nn21, nn12 = torch.cdist(d2, d1).argmin(1), torch.cdist(d1, d2).argmin(1)
+                dist = torch.cdist(d2, d1)  # (n2, n1)
+                nn21, nn12 = dist.argmin(1), dist.argmin(0)  # p2p_21 and p2p_12
                 maps[f"{case}_nn"] = (Fm.gt_fmap(nn21[v2], v2, phi1, phi2), Fm.gt_fmap(nn12[v1], v1, phi2, phi1))
             for case in OBJECTIVE_CASES:
                 parts = objective_parts(*maps[case], g12, g21, o1.evals, o2.evals)
@@ -323,11 +324,12 @@ def main(argv=None):
     p.add_argument("--yaws", action="store_true", help="print the yaw of every FAUST_r shape and stop")
     p.add_argument("--extents", action="store_true",
                    help="print the median extent along x, y, z of FAUST_r, TOSCA_r's humans and SCAPE and stop")
-    p.add_argument("--align", nargs="?", const="", default=None, metavar="SHAPE",
+    mode = p.add_mutually_exclusive_group()
+    mode.add_argument("--align", nargs="?", const="", default=None, metavar="SHAPE",
                    help="evaluate every test pair of the row's dataset as given and with each test shape turned "
                         "back by its measured yaw onto SHAPE (default: the first test shape); writes "
                         "ROW_aligned.json")
-    p.add_argument("--objective", nargs="?", const="", default=None, metavar="SHAPE",
+    mode.add_argument("--objective", nargs="?", const="", default=None, metavar="SHAPE",
                    help="eq. 8, the commutativity term and the distance to the truth of the row's maps on every "
                         "test pair, as given, turned back by the measured yaw onto SHAPE, and of the ground-truth "
                         "fmaps (no geodesics); writes ROW_objective.json")

@@ -1,5 +1,6 @@
 """experiments/run.py: parking a run in git and resuming it in a fresh checkout."""
 
+import json
 import sys
 from pathlib import Path
 
@@ -571,7 +572,9 @@ def test_rotation_probe_objective_reads_the_training_maps(tiny_dataset_root, tmp
     parts are those of the proper fmaps the training loss sees."""
     import rotation_probe as rp
 
-    from geofmap_learn.evaluate import evaluating
+    from geofmap import conversion
+    from geofmap_learn import functional as Fm
+    from geofmap_learn.evaluate import descriptors, evaluating
     from geofmap_learn.training import open_dataset
 
     root = _turned_copy_dataset(tiny_dataset_root, tmp_path)
@@ -608,6 +611,24 @@ def test_rotation_probe_objective_reads_the_training_maps(tiny_dataset_root, tmp
             for part in rp.OBJECTIVE_PARTS:
                 assert twin[f"{part}_{case}"] == pytest.approx(want[part], rel=1e-3, abs=1e-5), (case, part)
     assert twin["to_truth_given"] != pytest.approx(twin["to_truth_turned"])  # the turn changes what is read
+    # (a, b): two shapes with different correspondences; the hard NN fmaps and the truth
+    # rebuilt from the core's NN map (p2p_21: vertices of b into a) and the dataset's truth
+    ob, pair = store.ops["b"], by_pair[("a", "b")]
+    va, vb = store.vts["a"], store.vts["b"]
+    assert not torch.equal(va, vb)
+    phi_a, phi_b = oa.evecs[:, :10], ob.evecs[:, :10]
+    with evaluating(model):
+        fb = model.features(store.network_input("b"), ob)
+    da, db = (np.asarray(descriptors(model, f)) for f in (fa, fb))
+    nn_ba = torch.as_tensor(conversion.features_to_p2p(da, db))  # for each vertex of b, one of a
+    nn_ab = torch.as_tensor(conversion.features_to_p2p(db, da))
+    nn_12, nn_21 = Fm.gt_fmap(nn_ba[vb], vb, phi_a, phi_b), Fm.gt_fmap(nn_ab[va], va, phi_b, phi_a)
+    t_12, t_21 = Fm.gt_fmap(va, vb, phi_a, phi_b), Fm.gt_fmap(vb, va, phi_b, phi_a)
+    for case, (m12, m21) in (("given_nn", (nn_12, nn_21)), ("truth", (t_12, t_21))):
+        want = rp.objective_parts(m12, m21, t_12, t_21, oa.evals, ob.evals)
+        for part in rp.OBJECTIVE_PARTS:
+            assert pair[f"{part}_{case}"] == pytest.approx(want[part], rel=1e-4, abs=1e-6), (case, part)
+    assert pair["to_truth_given_nn"] > 1e-2
     n_apart = sum(p["facing_apart"] for p in out["pairs"])
     counts = {r["pairs"]: r["n_pairs"] for r in out["summary"]}
     assert counts == {k: v for k, v in (("all", 3), ("facing apart", n_apart), ("facing alike", 3 - n_apart)) if v}
@@ -625,6 +646,12 @@ def test_rotation_probe_objective_reads_the_training_maps(tiny_dataset_root, tmp
     assert first_snap["eq8_given"] != pytest.approx(first["eq8_given"])
     with pytest.raises(SystemExit, match="no snapshot of step 7"):
         rp.objective("row_o", "a", snapshot=7)
+    results = tmp_path / "results"
+    monkeypatch.setattr(rp, "RESULTS", results)
+    assert rp.main(["row_o", "--objective", "a", "--snapshot", "5"]) == 0
+    written = json.loads((results / "row_o_step5_objective.json").read_text())
+    assert written["step"] == 5
+    assert [p["eq8_given"] for p in written["pairs"]] == pytest.approx([p["eq8_given"] for p in snap["pairs"]])
 
 
 def test_rotation_probe_snapshot_needs_align_or_objective(capsys):
@@ -633,3 +660,6 @@ def test_rotation_probe_snapshot_needs_align_or_objective(capsys):
     with pytest.raises(SystemExit):
         rp.main(["some_row", "--snapshot", "500"])
     assert "--snapshot goes with --align or --objective" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        rp.main(["some_row", "--align", "a", "--objective", "a"])
+    assert "not allowed with argument" in capsys.readouterr().err
