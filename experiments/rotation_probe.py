@@ -36,6 +36,7 @@ import json
 import math
 import sys
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -147,7 +148,19 @@ def _tag(snapshot: int) -> str:
     return f"_step{snapshot}" if snapshot else ""
 
 
-def _oracle_setup(name: str, ref_shape: str | None, snapshot: int = 0):
+class _Oracle(NamedTuple):
+    state: dict
+    model: object
+    saved: object
+    ds: object
+    pairs: list
+    shapes: list
+    yaws: dict
+    store: object
+    ref_shape: str
+
+
+def _oracle_setup(name: str, ref_shape: str | None, snapshot: int = 0) -> _Oracle:
     """A row's model (its last checkpoint, or the snapshot of step ``snapshot``), its test
     pairs and every test shape's measured yaw onto ``ref_shape``."""
     from geofmap_learn.training import open_dataset
@@ -165,10 +178,26 @@ def _oracle_setup(name: str, ref_shape: str | None, snapshot: int = 0):
     yaws = {n: yaw_of(template_points(ds, n), ref) for n in shapes}
     for n in shapes:
         print(f"  yaw of {n} onto {ref_shape}: {yaws[n]:7.1f}")
-    return state, model, saved, ds, pairs, yaws, store_for(ds, pairs, saved), ref_shape
+    return _Oracle(state, model, saved, ds, pairs, shapes, yaws, store_for(ds, pairs, saved), ref_shape)
+
+
+def _command(name: str, flag: str, o: _Oracle, snapshot: int) -> str:
+    return (f"python experiments/rotation_probe.py {name} {flag} {o.ref_shape}"
+            + (f" --snapshot {snapshot}" if snapshot else ""))
 
 
 _SUBSETS = (("all", lambda f: True), ("facing apart", bool), ("facing alike", lambda f: not f))
+
+
+def _subset_means(rows, apart, keys):
+    """``[(subset, n_pairs, {key: mean})]`` over all pairs, those facing apart and those
+    facing alike (``apart``: one flag per row); an empty subset is left out."""
+    out = []
+    for subset, keep in _SUBSETS:
+        sel = [r for r, f in zip(rows, apart) if keep(f)]
+        if sel:
+            out.append((subset, len(sel), {k: float(np.mean([r[k] for r in sel])) for k in keys}))
+    return out
 
 
 def aligned(name: str, ref_shape: str | None = None, progress: bool = False, snapshot: int = 0) -> dict:
@@ -179,7 +208,8 @@ def aligned(name: str, ref_shape: str | None = None, progress: bool = False, sna
     90 degrees apart."""
     from geofmap_learn.evaluate import evaluate_model
 
-    state, model, saved, ds, pairs, yaws, store, ref_shape = _oracle_setup(name, ref_shape, snapshot)
+    o = _oracle_setup(name, ref_shape, snapshot)
+    model, ds, pairs, yaws, store = o.model, o.ds, o.pairs, o.yaws, o.store
     sym = ds.has_symmetry
     keys = KEYS if sym else KEYS[:2]
     apart = [facing_apart(yaws, a, b) for a, b in pairs]
@@ -189,20 +219,15 @@ def aligned(name: str, ref_shape: str | None = None, progress: bool = False, sna
     rows = []
     print(f"{'case':40s} {'pairs':14s} {'n':>3s} " + " ".join(f"{k[:7]:>7s}" for k in keys))
     for label, ev in cases.items():
-        for subset, keep in _SUBSETS:
-            sel = [r for r, f in zip(ev.rows, apart) if keep(f)]
-            if not sel:
-                continue
-            mean = {k: float(np.mean([r[k] for r in sel])) for k in keys}
-            rows.append({"case": label, "pairs": subset, "n_pairs": len(sel), **mean})
-            print(f"{label:40s} {subset:14s} {len(sel):3d} " + " ".join(f"{mean[k]:7.2f}" for k in keys), flush=True)
-    return {"row": name, "step": int(state["step"]), "dataset": saved.dataset, "reference": ref_shape,
+        for subset, n, mean in _subset_means(ev.rows, apart, keys):
+            rows.append({"case": label, "pairs": subset, "n_pairs": n, **mean})
+            print(f"{label:40s} {subset:14s} {n:3d} " + " ".join(f"{mean[k]:7.2f}" for k in keys), flush=True)
+    return {"row": name, "step": int(o.state["step"]), "dataset": o.saved.dataset, "reference": o.ref_shape,
             "yaws_deg": yaws, "rows": rows,
             "pairs": [{"shape1": a, "shape2": b, "facing_apart": f,
                        **{f"{k}_given": r1[k] for k in keys}, **{f"{k}_turned": r2[k] for k in keys}}
                       for (a, b), f, r1, r2 in zip(pairs, apart, given.rows, turned.rows)],
-            "command": f"python experiments/rotation_probe.py {name} --align {ref_shape}"
-                       + (f" --snapshot {snapshot}" if snapshot else "")}
+            "command": _command(name, "--align", o, snapshot)}
 
 
 #: The parts of :func:`objective`: eq. 8 and the Laplacian-commutativity term (both
@@ -218,10 +243,10 @@ OBJECTIVE_CASES = ("given", "turned", "given_nn", "turned_nn", "truth")
 def objective_parts(fmap_12, fmap_21, gt_12, gt_21, evals1, evals2) -> dict:
     """:data:`OBJECTIVE_PARTS` of one pair's maps ``(k, k)`` (floats)."""
     from geofmap_learn import functional as Fm
+    from geofmap_learn.training import pair_commutativity
 
     return {"eq8": float(Fm.unsupervised_loss(fmap_12, fmap_21)),
-            "commute": float(Fm.laplacian_commutativity_loss(fmap_12, evals1, evals2)
-                             + Fm.laplacian_commutativity_loss(fmap_21, evals2, evals1)),
+            "commute": float(pair_commutativity(fmap_12, fmap_21, evals1, evals2)),
             "to_truth": float(Fm.supervised_loss(fmap_12, gt_12) + Fm.supervised_loss(fmap_21, gt_21))}
 
 
@@ -236,17 +261,18 @@ def objective(name: str, ref_shape: str | None = None, snapshot: int = 0) -> dic
     cannot see. No geodesics: minutes, not an evaluation."""
     import torch
 
+    from geofmap import conversion
     from geofmap_learn import functional as Fm
     from geofmap_learn.evaluate import descriptors, evaluating
 
-    state, model, saved, ds, pairs, yaws, store, ref_shape = _oracle_setup(name, ref_shape, snapshot)
+    o = _oracle_setup(name, ref_shape, snapshot)
+    model, pairs, yaws, store = o.model, o.pairs, o.yaws, o.store
     inputs = {"given": store, "turned": _Turned(store, yaws)}
-    shapes = sorted({s for pair in pairs for s in pair})
     k = model.k
     rows = []
     with evaluating(model):
         feats = {(case, n): model.features(st.network_input(n), store.ops[n])
-                 for case, st in inputs.items() for n in shapes}
+                 for case, st in inputs.items() for n in o.shapes}
         for a, b in pairs:
             o1, o2 = store.ops[a], store.ops[b]
             g12, g21 = store.gt_fmap(a, b, k), store.gt_fmap(b, a, k)
@@ -259,9 +285,10 @@ def objective(name: str, ref_shape: str | None = None, snapshot: int = 0) -> dic
                 c12, c21 = model.fmaps(f1, f2, o1, o2)
                 p12, p21 = model.proper_fmaps(f1, f2, c12, c21, o1, o2)
                 maps[case] = (p12, p21) if p12 is not None else (c12, c21)
-                d1, d2 = (torch.as_tensor(descriptors(model, f)) for f in (f1, f2))
-                dist = torch.cdist(d2, d1)  # (n2, n1)
-                nn21, nn12 = dist.argmin(1), dist.argmin(0)  # p2p_21 and p2p_12
+                d1, d2 = descriptors(model, f1), descriptors(model, f2)
+                # the NN column's map (the core's), both directions
+                nn21 = torch.as_tensor(conversion.features_to_p2p(d1, d2))  # (n2,) into shape 1
+                nn12 = torch.as_tensor(conversion.features_to_p2p(d2, d1))  # (n1,) into shape 2
                 maps[f"{case}_nn"] = (Fm.gt_fmap(nn21[v2], v2, phi1, phi2), Fm.gt_fmap(nn12[v1], v1, phi2, phi1))
             for case in OBJECTIVE_CASES:
                 parts = objective_parts(*maps[case], g12, g21, o1.evals, o2.evals)
@@ -269,20 +296,19 @@ def objective(name: str, ref_shape: str | None = None, snapshot: int = 0) -> dic
             rows.append(row)
     cols = [f"{part}_{case}" for part in OBJECTIVE_PARTS for case in OBJECTIVE_CASES
             if (part, case) != ("to_truth", "truth")]
+    for r in rows:  # per pair, does the hard map as given score below the one turned back?
+        for part in ("eq8", "commute"):
+            r[f"{part}_given_nn_below_turned_nn"] = float(r[f"{part}_given_nn"] < r[f"{part}_turned_nn"])
+    cols += [f"{part}_given_nn_below_turned_nn" for part in ("eq8", "commute")]
     summary = []
     print(f"{'pairs':14s} {'n':>3s} " + " ".join(f"{c[:14]:>14s}" for c in cols))
-    for subset, keep in _SUBSETS:
-        sel = [r for r in rows if keep(r["facing_apart"])]
-        if not sel:
-            continue
-        mean = {c: float(np.mean([r[c] for r in sel])) for c in cols}
-        summary.append({"pairs": subset, "n_pairs": len(sel), **mean})
-        print(f"{subset:14s} {len(sel):3d} " + " ".join(f"{mean[c]:14.3f}" for c in cols), flush=True)
-    return {"row": name, "step": int(state["step"]), "dataset": saved.dataset, "reference": ref_shape,
+    for subset, n, mean in _subset_means(rows, [r["facing_apart"] for r in rows], cols):
+        summary.append({"pairs": subset, "n_pairs": n, **mean})
+        print(f"{subset:14s} {n:3d} " + " ".join(f"{mean[c]:14.3f}" for c in cols), flush=True)
+    return {"row": name, "step": int(o.state["step"]), "dataset": o.saved.dataset, "reference": o.ref_shape,
             "maps_read": "proper" if model.properness != "none" else "fmap layer",
             "yaws_deg": yaws, "summary": summary, "pairs": rows,
-            "command": f"python experiments/rotation_probe.py {name} --objective {ref_shape}"
-                       + (f" --snapshot {snapshot}" if snapshot else "")}
+            "command": _command(name, "--objective", o, snapshot)}
 
 
 def print_yaws():

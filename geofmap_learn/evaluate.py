@@ -161,7 +161,7 @@ def evaluate_model(model: DeepFmapNet, store, pairs, *, geodesic: str = "dijkstr
             t0 = time.perf_counter()
             for n in (n1, n2):
                 if n not in feats:
-                    feats[n] = extract_features(model, store.network_input(n), store.ops[n])
+                    feats[n] = model.features(store.network_input(n), store.ops[n])  # in evaluating
                     bases[n] = core_basis(store.ops[n], k)
                     descr[n] = descriptors(model, feats[n])
             c12 = model.fmap_12(feats[n1], feats[n2], store.ops[n1], store.ops[n2])

@@ -144,6 +144,13 @@ def augment(vertices, cfg: TrainConfig, generator: torch.Generator) -> torch.Ten
     return v * scale
 
 
+def pair_commutativity(fmap_12, fmap_21, evals1, evals2):
+    """``||C12 L1 - L2 C12||^2 + ||C21 L2 - L1 C21||^2`` of a pair's two fmaps (the term that
+    ``commute_weight`` weighs; :func:`geofmap_learn.functional.laplacian_commutativity_loss`)."""
+    return (Fm.laplacian_commutativity_loss(fmap_12, evals1, evals2)
+            + Fm.laplacian_commutativity_loss(fmap_21, evals2, evals1))
+
+
 def pair_losses(out: dict, cfg: TrainConfig, gt=None, evals=None) -> dict:
     """The training loss of one pair's forward output (and its parts).
 
@@ -164,9 +171,7 @@ def pair_losses(out: dict, cfg: TrainConfig, gt=None, evals=None) -> dict:
     if cfg.commute_weight > 0:  # on the maps the fmap loss reads
         if evals is None:
             raise ValueError("`evals` (the pair's eigenvalues) is needed for config `commute_weight` > 0")
-        e1, e2 = evals
-        fmap_loss = fmap_loss + cfg.commute_weight * (Fm.laplacian_commutativity_loss(f12, e1, e2)
-                                                      + Fm.laplacian_commutativity_loss(f21, e2, e1))
+        fmap_loss = fmap_loss + cfg.commute_weight * pair_commutativity(f12, f21, *evals)
     return {"loss": fmap_loss + w_p * proper, "fmap_loss": fmap_loss, "proper_loss": proper}
 
 
