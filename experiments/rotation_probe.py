@@ -40,6 +40,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from geofmap.datasets import turn_about_vertical
+
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
@@ -55,21 +57,16 @@ KEYS = ("fm_error", "nn_error", "fm_error_sym", "nn_error_sym")
 
 def yaw_of(points, ref) -> float:
     """Degrees of the rotation about the y axis (vertical) in the rotation that best maps
-    ``points`` onto ``ref`` (Kabsch on centred point sets of the same template order)."""
+    ``points`` onto ``ref`` (Kabsch on centred point sets of the same template order): the
+    estimate behind this probe's recorded files. It reads the yaw off a full 3D fit, so for
+    shapes that differ by more than a turn (two species) it is rough: on SMAL_r it differs by up
+    to 12 degrees from :func:`geofmap.datasets.yaw_onto`, the least-squares fit over turns about
+    y alone, which ``TrainConfig.align_to`` uses."""
     p, r = points - points.mean(0), ref - ref.mean(0)
     u, _, vt = np.linalg.svd(p.T @ r)
     d = np.sign(np.linalg.det(u @ vt))
     rot = (u @ np.diag([1.0, 1.0, d]) @ vt).T  # rot @ p_i ~ r_i
     return math.degrees(math.atan2(rot[0, 2], rot[0, 0]))
-
-
-def rotate_y(vertices, degrees: float):
-    """``vertices`` (n, 3) turned by ``degrees`` about the vertical axis through their centroid."""
-    a = math.radians(degrees)
-    c, s = math.cos(a), math.sin(a)
-    rot = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-    centre = vertices.mean(0)
-    return (vertices - centre) @ rot.T + centre
 
 
 def template_points(ds, name):
@@ -92,7 +89,7 @@ class _Turned:
 
         if vertices is None and self._turns.get(name):
             v = self._store.ops[name].vertices
-            turned = rotate_y(v.double().numpy(), self._turns[name])
+            turned = turn_about_vertical(v.double().numpy(), self._turns[name])
             return torch.as_tensor(turned, dtype=v.dtype)
         return self._store.network_input(name, vertices)
 

@@ -56,6 +56,9 @@ _VANILLA = {"properness": "none", "smooth": False}
 _FEAT = {"properness": "feature", "smooth": False}
 _ADJ = {"properness": "adjoint", "smooth": False}
 _OURS_DGCNN = {"properness": "feature", "smooth": True}
+#: SMAL_r turned onto one heading (cow2's, measured from the ground truth: an oracle), no yaw
+#: augmentation (TrainConfig.align_to)
+_ALIGNED = {"align_to": "cow2", "rotate": "none"}
 #: Held-out validation (TrainConfig.val_*): the last 10 training shapes, 20 of their 45 pairs
 _VAL = {"val_shapes": 10, "val_pairs": 20, "val_every": 250}
 
@@ -107,6 +110,16 @@ ROWS = {
     "smal_unsup_dgcnn_ours_commute": ("DGCNN - Ours, + Laplacian commutativity",
                                       {**_SMAL, **_DGCNN, **_OURS_DGCNN, "loss": "unsupervised",
                                        "commute_weight": 10.0}, 3000, (5.3, 5.5)),
+    # a protocol of our own, not the paper's: every SMAL_r shape (test shapes too) turned onto
+    # cow2's heading by the yaw measured from the ground truth (an oracle preprocessing), and no
+    # yaw augmentation; the unsupervised xyz rows above fail between animals that face apart
+    # (results.md, SMAL_r): what do they reach when the headings agree?
+    "smal_unsup_dgcnn_vanilla_aligned": ("DGCNN, SMAL_r turned onto one heading (oracle)",
+                                         {**_SMAL, **_DGCNN, **_VANILLA, "loss": "unsupervised", **_ALIGNED},
+                                         3000, (10.9, 19.1)),
+    "smal_unsup_dgcnn_ours_aligned": ("DGCNN - Ours, SMAL_r turned onto one heading (oracle)",
+                                      {**_SMAL, **_DGCNN, **_OURS_DGCNN, "loss": "unsupervised", **_ALIGNED},
+                                      3000, (5.3, 5.5)),
     "smal_sup_deltaconv_vanilla": ("DeltaConv", {**_SMAL, **_DELTA, **_VANILLA, "loss": "supervised"}, 3000,
                                    (5.4, 20.7)),
     "smal_sup_deltaconv_ours": ("DeltaConv - Ours", {**_SMAL, **_DELTA, **_OURS_DGCNN, "loss": "supervised"}, 3000,

@@ -19,12 +19,20 @@ Pair protocols (:meth:`ShapeCollection.pairs`):
   paper's 300 pairs; TOSCA_r ``test_pairs.txt``: 284 within-class pairs).
 
 Datasets whose shapes fall into classes (TOSCA_r) only pair shapes of the same class.
+
+Headings: the benchmarks are y-up, but their shapes face different ways about the vertical
+axis (SMAL_r's animals span about 230 degrees). :func:`heading_aligned` returns a copy of a
+collection whose meshes are turned about the vertical axis onto a reference shape's heading,
+by the yaw :func:`yaw_onto` measures from the ground-truth template points. It reads the ground
+truth of every shape, test shapes included: an **oracle** preprocessing, a protocol of its own
+and never the benchmark's.
 """
 
 from __future__ import annotations
 
+import math
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 from itertools import combinations, permutations
 from pathlib import Path
@@ -46,6 +54,9 @@ __all__ = [
     "DATASETS",
     "PROTOCOLS",
     "read_vts",
+    "heading_aligned",
+    "yaw_onto",
+    "turn_about_vertical",
 ]
 
 PROTOCOLS = ("unordered", "ordered", "file")
@@ -116,6 +127,10 @@ class ShapeCollection:
     identity_template : tuple of int or None
         With identity ground truth (no ``.vts``), the vertices that serve as template points
         on every shape; ``None``: every vertex.
+    turns : dict
+        Shape name -> degrees: :meth:`mesh` returns that shape turned about the vertical
+        (y) axis through its vertex centroid (:func:`turn_about_vertical`). Empty for the
+        loaders; :func:`heading_aligned` fills it.
     """
 
     name: str
@@ -128,6 +143,7 @@ class ShapeCollection:
     n_template: int | None = None
     classes: dict = field(default_factory=dict)
     identity_template: tuple | None = None
+    turns: dict = field(default_factory=dict)
 
     @property
     def names(self) -> tuple:
@@ -147,10 +163,14 @@ class ShapeCollection:
             raise ValueError(f"unknown shape {name!r} in {self.name} (root {self.root})")
 
     def mesh(self, name: str) -> Mesh:
-        """Load one shape."""
+        """Load one shape (turned by ``turns[name]`` degrees about the vertical axis, if set)."""
         self._check_name(name)
         path = self.shape_paths[name]
-        return _load_cached_mesh(path, *_file_stamp(path))
+        mesh = _load_cached_mesh(path, *_file_stamp(path))
+        degrees = self.turns.get(name, 0.0)
+        if degrees:
+            mesh = Mesh(turn_about_vertical(mesh.vertices, degrees), mesh.faces)
+        return mesh
 
     def vts(self, name: str, *, symmetric: bool = False) -> np.ndarray:
         """0-based template correspondences of one shape (``symmetric``: the flipped ones)."""
@@ -193,6 +213,98 @@ class ShapeCollection:
         names = self.split(split)
         gen = combinations(names, 2) if protocol == "unordered" else permutations(names, 2)
         return [(a, b) for a, b in gen if self.classes.get(a) == self.classes.get(b)]
+
+
+def turn_about_vertical(vertices, degrees: float) -> np.ndarray:
+    """``vertices`` turned by ``degrees`` about the vertical (y) axis through their centroid.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float array
+    degrees : float
+        Positive turns the +x axis towards -z (``x' = cos a x + sin a z``,
+        ``z' = -sin a x + cos a z``), the convention of :func:`yaw_onto`.
+
+    Returns
+    -------
+    (n, 3) float array
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    if v.ndim != 2 or v.shape[1] != 3:
+        raise ValueError(f"`vertices` must have shape (n, 3), got {v.shape}")
+    if not math.isfinite(degrees):
+        raise ValueError(f"`degrees` must be finite, got {degrees}")
+    a = math.radians(degrees)
+    c, s = math.cos(a), math.sin(a)
+    rot = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+    centre = v.mean(0)
+    return (v - centre) @ rot.T + centre
+
+
+def yaw_onto(points, ref) -> float:
+    """Degrees of the turn about the vertical (y) axis that best maps ``points`` onto ``ref``.
+
+    The least-squares fit over rotations about y alone (a 2D Procrustes problem in the
+    x-z plane, closed form), of the centred point sets: ``turn_about_vertical(points, yaw)``
+    is then as close to ``ref`` (up to a translation) as a turn about y can make it.
+
+    Parameters
+    ----------
+    points, ref : (m, 3) float array
+        Corresponding points: row ``i`` of both is the same template point (for a
+        collection, ``mesh.vertices[vts]``).
+
+    Returns
+    -------
+    float
+        In (-180, 180].
+    """
+    p, r = np.asarray(points, dtype=np.float64), np.asarray(ref, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise ValueError(f"`points` must have shape (m, 3), got {p.shape}")
+    if r.shape != p.shape:
+        raise ValueError(f"`ref` must have the shape of `points` {p.shape}, got {r.shape}")
+    p, r = p - p.mean(0), r - r.mean(0)
+    # maximise sum r . R p = cos a * A + sin a * B over the angle a
+    a_term = float(np.sum(r[:, 0] * p[:, 0] + r[:, 2] * p[:, 2]))
+    b_term = float(np.sum(r[:, 0] * p[:, 2] - r[:, 2] * p[:, 0]))
+    if a_term == 0.0 and b_term == 0.0:
+        raise ValueError("`points` and `ref` do not fix a heading (no spread in the x-z plane)")
+    return math.degrees(math.atan2(b_term, a_term))
+
+
+def heading_aligned(collection: ShapeCollection, reference: str) -> ShapeCollection:
+    """A copy of ``collection`` whose every shape faces the way ``reference`` does.
+
+    Each shape is turned about the vertical (y) axis by :func:`yaw_onto` of its ground-truth
+    template points onto those of ``reference``. An **oracle** preprocessing: it reads the
+    ground truth of every shape, test shapes included, so results on such a copy are a
+    protocol of their own, never the benchmark's.
+
+    Parameters
+    ----------
+    collection : ShapeCollection
+        Its shapes must be y-up and have template ground truth (``.vts`` or identity).
+    reference : str
+        A shape of ``collection``.
+
+    Returns
+    -------
+    ShapeCollection
+        The same shapes, splits and ground truth, with ``turns`` set.
+    """
+    if reference not in collection.shape_paths:
+        raise ValueError(f"`reference` must be a shape of {collection.name}, got {reference!r}")
+    if collection.turns:
+        raise ValueError(f"`collection` ({collection.name}) is already turned; align the loader's collection")
+    plain = replace(collection, turns={})
+
+    def template(name):
+        return plain.mesh(name).vertices[plain.vts(name)]
+
+    ref = template(reference)
+    turns = {name: yaw_onto(template(name), ref) for name in plain.names}
+    return replace(plain, turns=turns)
 
 
 def _file_stamp(path: Path) -> tuple:

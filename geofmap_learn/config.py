@@ -31,6 +31,11 @@ class TrainConfig:
         Training split (``train``; ``all`` for every shape).
     corres_dir : str
         ``.vts`` folder for ``dataset = "folder"``.
+    align_to : str
+        A shape of the dataset: every shape (training and test) is turned about the vertical
+        axis onto its heading (:func:`geofmap.datasets.heading_aligned`, the yaw measured from
+        the ground-truth template points). An oracle preprocessing, a protocol of its own: the
+        benchmarks' shapes face different ways. Empty (default): the shapes as stored.
     extractor : {'diffusionnet', 'dgcnn', 'deltaconv'}
     input : {'xyz', 'hks', 'wks'}
     smooth : bool
@@ -119,6 +124,7 @@ class TrainConfig:
     root: str = ""
     split: str = "train"
     corres_dir: str = ""
+    align_to: str = ""
     extractor: str = "diffusionnet"
     input: str = "xyz"
     smooth: bool = False

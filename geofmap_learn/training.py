@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from geofmap.datasets import folder, load_dataset
+from geofmap.datasets import folder, heading_aligned, load_dataset
 from geofmap.io import atomic_write
 from geofmap_learn import functional as Fm
 from geofmap_learn.config import TrainConfig
@@ -40,12 +40,17 @@ _VALIDATION = ("step", "val_fm", "val_nn", "val_properness", "best_step", "val_s
 
 
 def open_dataset(cfg: TrainConfig):
-    """The :class:`geofmap.datasets.ShapeCollection` a config names."""
+    """The :class:`geofmap.datasets.ShapeCollection` a config names (turned onto the heading
+    of shape ``align_to``, when set)."""
     if not cfg.root:
         raise ValueError("config `root` (the dataset folder) is required")
-    if cfg.dataset == "folder":
-        return folder(cfg.root, cfg.corres_dir or None)
-    return load_dataset(cfg.dataset, cfg.root)
+    ds = folder(cfg.root, cfg.corres_dir or None) if cfg.dataset == "folder" else load_dataset(cfg.dataset, cfg.root)
+    if cfg.align_to:
+        if cfg.align_to not in ds.shape_paths:
+            raise ValueError(f"config `align_to` must name a shape of {ds.name} (root {cfg.root}), "
+                             f"got {cfg.align_to!r}")
+        ds = heading_aligned(ds, cfg.align_to)
+    return ds
 
 
 def operators_for(mesh, cfg: TrainConfig, *, cache_dir=None):

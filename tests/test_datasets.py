@@ -184,3 +184,76 @@ def test_scape_fixed_template_subset():
     assert pair_errors(d, "mesh052", "mesh060", np.arange(12500)).max() == 0.0
     with pytest.raises(ValueError, match="n_template"):
         datasets.scape(data_path("SCAPE"), n_template=0)
+
+
+def test_turn_about_vertical_is_scipy_rotation_about_y():
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(3)
+    v = rng.normal(size=(50, 3)) + [1.0, 2.0, -3.0]
+    for deg in (0.0, 37.0, -120.0, 180.0):
+        turned = datasets.turn_about_vertical(v, deg)
+        c = v.mean(0)
+        np.testing.assert_allclose(turned, Rotation.from_euler("y", deg, degrees=True).apply(v - c) + c, atol=1e-12)
+        np.testing.assert_allclose(turned[:, 1], v[:, 1], atol=1e-12)  # heights kept
+        np.testing.assert_allclose(turned.mean(0), c, atol=1e-12)  # about the centroid
+    with pytest.raises(ValueError, match="`vertices`"):
+        datasets.turn_about_vertical(v[:, :2], 10.0)
+    with pytest.raises(ValueError, match="`degrees`"):
+        datasets.turn_about_vertical(v, float("nan"))
+
+
+def test_yaw_onto_recovers_a_turn_and_matches_a_brute_force_fit():
+    rng = np.random.default_rng(4)
+    ref = rng.normal(size=(200, 3)) * [2.0, 1.0, 0.7]
+    for deg in (0.0, 25.0, -95.0, 170.0, -179.0):
+        turned = datasets.turn_about_vertical(ref, deg) + [5.0, -1.0, 2.0]
+        yaw = datasets.yaw_onto(turned, ref)  # the turn that undoes it
+        assert ((yaw + deg + 180.0) % 360.0 - 180.0) == pytest.approx(0.0, abs=1e-9)
+        assert -180.0 < yaw <= 180.0
+    # with noise, the closed form is the least-squares optimum of a fine grid search
+    noisy = datasets.turn_about_vertical(ref, 64.0) + rng.normal(scale=0.4, size=ref.shape)
+    yaw = datasets.yaw_onto(noisy, ref)
+    grid = np.arange(-180.0, 180.0, 0.01)
+    cost = [np.sum((datasets.turn_about_vertical(noisy, g) - noisy.mean(0) - (ref - ref.mean(0))) ** 2) for g in grid]
+    assert yaw == pytest.approx(grid[int(np.argmin(cost))], abs=0.01)
+    with pytest.raises(ValueError, match="`ref`"):
+        datasets.yaw_onto(ref, ref[:-1])
+    with pytest.raises(ValueError, match="`points`"):
+        datasets.yaw_onto(ref[:, :2], ref[:, :2])
+    column = np.zeros((5, 3))
+    column[:, 1] = np.arange(5)
+    with pytest.raises(ValueError, match="heading"):
+        datasets.yaw_onto(column, column)
+
+
+def test_heading_aligned_turns_every_shape_onto_the_reference(user_folder):
+    root, _ = user_folder
+    d = datasets.folder(root / "shapes", root / "corres", train=["c"], test=["a", "b"])
+    a_pts = d.mesh("a").vertices[d.vts("a")]
+    before = datasets.yaw_onto(d.mesh("b").vertices[d.vts("b")], a_pts)  # demo_pair's b: bent and moved
+    b = io.load_mesh(root / "shapes" / "b.off")
+    io.save_mesh(type(b)(datasets.turn_about_vertical(b.vertices, 70.0) + [0.3, 0.0, 0.0], b.faces),
+                 root / "shapes" / "b.off")
+    d = datasets.folder(root / "shapes", root / "corres", train=["c"], test=["a", "b"])
+    b_pts = d.mesh("b").vertices[d.vts("b")]
+    assert datasets.yaw_onto(b_pts, a_pts) == pytest.approx(before - 70.0, abs=1e-6)
+    al = datasets.heading_aligned(d, "a")
+    assert al.turns["a"] == pytest.approx(0.0, abs=1e-9)
+    assert al.turns["b"] == pytest.approx(before - 70.0, abs=1e-6) and abs(al.turns["b"]) > 60.0
+    assert d.turns == {} and al.names == d.names and al.splits == d.splits
+    np.testing.assert_array_equal(al.vts("b"), d.vts("b"))  # the ground truth is unchanged
+    turned = al.mesh("b")
+    np.testing.assert_allclose(turned.vertices, datasets.turn_about_vertical(d.mesh("b").vertices, al.turns["b"]))
+    np.testing.assert_array_equal(turned.faces, d.mesh("b").faces)
+    assert datasets.yaw_onto(turned.vertices[al.vts("b")], a_pts) == pytest.approx(0.0, abs=1e-9)
+    # no other turn about y brings it closer to the reference (b is also tilted: not to zero)
+    def rms(p):
+        return np.sqrt(np.mean(np.sum((p - p.mean(0) - (a_pts - a_pts.mean(0))) ** 2, axis=1)))
+    best = rms(turned.vertices[al.vts("b")])
+    assert best < rms(b_pts)
+    assert all(best <= rms(datasets.turn_about_vertical(b_pts, g)) for g in np.arange(-180.0, 180.0, 5.0))
+    with pytest.raises(ValueError, match="`reference`"):
+        datasets.heading_aligned(d, "zebra")
+    with pytest.raises(ValueError, match="`collection`.*already turned"):
+        datasets.heading_aligned(al, "a")

@@ -14,6 +14,7 @@ sys.path.insert(0, str(REPO / "experiments"))
 
 import run as runpy_mod  # noqa: E402
 
+from geofmap.datasets import turn_about_vertical  # noqa: E402
 from geofmap_learn.config import TrainConfig  # noqa: E402
 from geofmap_learn.training import build_model, load_checkpoint, save_checkpoint  # noqa: E402
 
@@ -274,12 +275,12 @@ def test_rotation_probe_yaw_is_the_inverse_of_the_turn():
     rng = np.random.default_rng(0)
     ref = rng.normal(size=(50, 3)) + [0.3, -1.0, 2.0]
     for angle in (0.0, 25.0, 90.0, -140.0):
-        turned = rp.rotate_y(ref, angle)
+        turned = turn_about_vertical(ref, angle)
         assert np.allclose(turned[:, 1], ref[:, 1])  # about the vertical axis
         assert np.allclose(turned.mean(0), ref.mean(0))  # through the centroid
         yaw = rp.yaw_of(turned, ref)
         assert yaw == pytest.approx(-angle, abs=1e-9)
-        assert np.allclose(rp.rotate_y(turned, yaw), ref)  # turning back by the yaw aligns
+        assert np.allclose(turn_about_vertical(turned, yaw), ref)  # turning back by the yaw aligns
 
 
 def test_rotation_probe_extents_of_a_box():
@@ -505,8 +506,6 @@ def _turned_copy_dataset(tiny_dataset_root, tmp_path):
     degrees about y (with a's correspondences)."""
     import shutil
 
-    import rotation_probe as rp
-
     from geofmap.io import load_mesh, save_mesh
     from geofmap.mesh import Mesh
 
@@ -517,7 +516,7 @@ def _turned_copy_dataset(tiny_dataset_root, tmp_path):
         shutil.copy(tiny_dataset_root / "shapes" / f"{n}.off", root / "shapes" / f"{n}.off")
         shutil.copy(tiny_dataset_root / "corres" / f"{n}.vts", root / "corres" / f"{n}.vts")
     a = load_mesh(root / "shapes" / "a.off")
-    save_mesh(Mesh(rp.rotate_y(a.vertices, 120.0), a.faces), root / "shapes" / "a2.off")
+    save_mesh(Mesh(turn_about_vertical(a.vertices, 120.0), a.faces), root / "shapes" / "a2.off")
     shutil.copy(root / "corres" / "a.vts", root / "corres" / "a2.vts")
     return root
 

@@ -1299,3 +1299,26 @@ def test_validation_against_a_warm_start_or_a_changed_split_is_refused(four_ds, 
     assert res["step"] == 4 and res["best_step"] == 4  # the warm run's only validation
     with pytest.raises(ValueError, match=r"config differs from the checkpoint's in: val_shapes \(2 vs 0\)"):
         run(held.replace(iterations=3, val_shapes=0), resume=True)
+
+
+def test_align_to_turns_every_shape_onto_the_reference_heading(tiny_ds, tmp_path):
+    from geofmap.datasets import turn_about_vertical, yaw_onto
+    from geofmap_learn.training import open_dataset
+
+    cfg = tiny_cfg(tiny_ds, tmp_path / "run", extractor="dgcnn", align_to="a", rotate="none")
+    plain, ds = open_dataset(cfg.replace(align_to="")), open_dataset(cfg)
+    assert plain.turns == {}
+    ref = plain.mesh("a").vertices[plain.vts("a")]
+    for name in ("a", "b", "c"):
+        yaw = yaw_onto(plain.mesh(name).vertices[plain.vts(name)], ref)
+        assert ds.turns[name] == pytest.approx(yaw, abs=1e-12)
+        np.testing.assert_allclose(ds.mesh(name).vertices, turn_about_vertical(plain.mesh(name).vertices, yaw))
+    assert abs(ds.turns["b"]) > 1.0  # demo_pair's copies are moved: the option changes something
+    # the network reads the turned shapes (xyz input), and a run records the option
+    store = ShapeStore(ds, ["b"], cfg)
+    assert not np.allclose(store.network_input("b").numpy(), ShapeStore(plain, ["b"], cfg).network_input("b").numpy(),
+                           atol=1e-3)
+    res = train(cfg)
+    assert TrainConfig.from_dict(dict(load_checkpoint(res["checkpoint"])["config"])).align_to == "a"
+    with pytest.raises(ValueError, match="`align_to`.*'zebra'"):
+        open_dataset(cfg.replace(align_to="zebra"))
