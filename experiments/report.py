@@ -39,7 +39,7 @@ TABLES = [
     ("SMAL_r turned onto one heading (a protocol of our own, not the paper's: every shape, test shapes "
      "included, turned about the vertical onto cow2's heading by the yaw measured from the ground truth, "
      "an oracle; no yaw augmentation)",
-     ["smal_unsup_dgcnn_vanilla_aligned", "smal_unsup_dgcnn_ours_aligned"]),
+     ["smal_heading_unsup_dgcnn_vanilla", "smal_heading_unsup_dgcnn_ours"]),
     ("Ablation: DGCNN, FAUST_r unsupervised, 1000 iterations each (none and feature + smooth: the "
      "step-1000 snapshots of Table 1's runs)",
      [("faust_unsup_dgcnn_vanilla", "_step1000"), "abl_dgcnn_adjoint", "abl_dgcnn_adjoint_pw1",

@@ -114,10 +114,11 @@ ROWS = {
     # cow2's heading by the yaw measured from the ground truth (an oracle preprocessing), and no
     # yaw augmentation; the unsupervised xyz rows above fail between animals that face apart
     # (results.md, SMAL_r): what do they reach when the headings agree?
-    "smal_unsup_dgcnn_vanilla_aligned": ("DGCNN, SMAL_r turned onto one heading (oracle)",
+    # (not named ..._aligned: rotation_probe.py --align writes ROW_aligned.json)
+    "smal_heading_unsup_dgcnn_vanilla": ("DGCNN, SMAL_r turned onto one heading (oracle)",
                                          {**_SMAL, **_DGCNN, **_VANILLA, "loss": "unsupervised", **_ALIGNED},
                                          3000, (10.9, 19.1)),
-    "smal_unsup_dgcnn_ours_aligned": ("DGCNN - Ours, SMAL_r turned onto one heading (oracle)",
+    "smal_heading_unsup_dgcnn_ours": ("DGCNN - Ours, SMAL_r turned onto one heading (oracle)",
                                       {**_SMAL, **_DGCNN, **_OURS_DGCNN, "loss": "unsupervised", **_ALIGNED},
                                       3000, (5.3, 5.5)),
     "smal_sup_deltaconv_vanilla": ("DeltaConv", {**_SMAL, **_DELTA, **_VANILLA, "loss": "supervised"}, 3000,

@@ -662,3 +662,16 @@ def test_rotation_probe_snapshot_needs_align_or_objective(capsys):
     with pytest.raises(SystemExit):
         rp.main(["some_row", "--align", "a", "--objective", "a"])
     assert "not allowed with argument" in capsys.readouterr().err
+
+
+def test_no_row_is_named_like_another_rows_result_file():
+    """Result files are ROW plus a suffix (run.py: _stepN, _firstN, _on_DATASET; the rotation
+    probe: _rotation, _aligned, _objective): a row named like one would overwrite, or be read as,
+    another row's result."""
+    import re
+
+    suffix = re.compile(r"_(step\d+|first\d+|on_\w+|rotation|aligned|objective)(_|$)")
+    for a in runpy_mod.ROWS:
+        for b in runpy_mod.ROWS:
+            if b != a and b.startswith(a):
+                assert not suffix.match(b[len(a):]), f"row {b!r} reads as a result file of row {a!r}"
