@@ -257,3 +257,16 @@ def test_heading_aligned_turns_every_shape_onto_the_reference(user_folder):
         datasets.heading_aligned(d, "zebra")
     with pytest.raises(ValueError, match="`collection`.*already turned"):
         datasets.heading_aligned(al, "a")
+
+
+def test_smal_r_turned_onto_one_heading_faces_one_way():
+    """SMAL_r's animals face every way about the vertical (the measured yaws onto cow2 span
+    more than 300 degrees); turned by heading_aligned, every two of the 49 face within 20
+    degrees of each other: one consistent heading, not a fit to cow2 alone."""
+    d = datasets.load_dataset("SMAL_r", data_path("SMAL_r"))
+    al = datasets.heading_aligned(d, "cow2")
+    turns = np.array([al.turns[n] for n in al.names])
+    assert turns.max() - turns.min() > 300.0
+    pts = {n: al.mesh(n).vertices[al.vts(n)] for n in al.names}
+    worst = max(abs(datasets.yaw_onto(pts[a], pts[b])) for a in al.names for b in al.names)
+    assert worst < 20.0
