@@ -175,7 +175,8 @@ class ShapeCollection:
     def vts(self, name: str, *, symmetric: bool = False) -> np.ndarray:
         """0-based template correspondences of one shape (``symmetric``: the flipped ones)."""
         self._check_name(name)
-        mesh = self.mesh(name)
+        path = self.shape_paths[name]
+        mesh = _load_cached_mesh(path, *_file_stamp(path))  # as stored: a turn keeps the vertices' order
         if symmetric:
             if name not in self.sym_paths:
                 raise ValueError(f"{self.name} has no symmetric ground truth (.sym.vts) for {name!r}")
