@@ -59,9 +59,10 @@ def yaw_of(points, ref) -> float:
     """Degrees of the rotation about the y axis (vertical) in the rotation that best maps
     ``points`` onto ``ref`` (Kabsch on centred point sets of the same template order): the
     estimate behind this probe's recorded files. It reads the yaw off a full 3D fit, so for
-    shapes that differ by more than a turn (two species) it is rough: on SMAL_r it differs by up
-    to 12 degrees from :func:`geofmap.datasets.yaw_onto`, the least-squares fit over turns about
-    y alone, which ``TrainConfig.align_to`` uses."""
+    shapes that differ by more than a turn (two species) it is rough: on SMAL_r's test shapes it
+    differs by up to 14 degrees (64 on the training shape ``lion3``) from
+    :func:`geofmap.datasets.yaw_onto`, the least-squares fit over turns about y alone, which
+    ``TrainConfig.align_to`` uses."""
     p, r = points - points.mean(0), ref - ref.mean(0)
     u, _, vt = np.linalg.svd(p.T @ r)
     d = np.sign(np.linalg.det(u @ vt))

@@ -113,14 +113,15 @@ ROWS = {
     # a protocol of our own, not the paper's: every SMAL_r shape (test shapes too) turned onto
     # cow2's heading by the yaw measured from the ground truth (an oracle preprocessing), and no
     # yaw augmentation; the unsupervised xyz rows above fail between animals that face apart
-    # (results.md, SMAL_r): what do they reach when the headings agree?
+    # (results.md, SMAL_r): what do they reach when the headings agree? No paper numbers: the
+    # paper has no such protocol
     # (not named ..._aligned: rotation_probe.py --align writes ROW_aligned.json)
     "smal_heading_unsup_dgcnn_vanilla": ("DGCNN, SMAL_r turned onto one heading (oracle)",
                                          {**_SMAL, **_DGCNN, **_VANILLA, "loss": "unsupervised", **_ALIGNED},
-                                         3000, (10.9, 19.1)),
+                                         3000, (None, None)),
     "smal_heading_unsup_dgcnn_ours": ("DGCNN - Ours, SMAL_r turned onto one heading (oracle)",
                                       {**_SMAL, **_DGCNN, **_OURS_DGCNN, "loss": "unsupervised", **_ALIGNED},
-                                      3000, (5.3, 5.5)),
+                                      3000, (None, None)),
     "smal_sup_deltaconv_vanilla": ("DeltaConv", {**_SMAL, **_DELTA, **_VANILLA, "loss": "supervised"}, 3000,
                                    (5.4, 20.7)),
     "smal_sup_deltaconv_ours": ("DeltaConv - Ours", {**_SMAL, **_DELTA, **_OURS_DGCNN, "loss": "supervised"}, 3000,
@@ -324,6 +325,9 @@ def do_eval(name, limit=0, progress=True, split="test", dataset=None, tag="", sn
         ckpt = best
     state, model, saved = load_row(name, ckpt)
     if dataset is not None:
+        if saved.align_to:
+            raise SystemExit(f"eval: {name} trains on shapes turned onto {saved.align_to!r}'s heading "
+                             f"(align_to); it has no counterpart on {dataset}")
         saved = saved.replace(dataset=dataset, root=str(DATA / dataset))
     ds = open_dataset(saved)
     if dataset == "SCAPE":  # 12.5k identity template points: evaluate at a fixed subset
@@ -393,7 +397,8 @@ def main(argv=None):
     a = p.parse_args(argv)
     if a.command == "list":
         for name, (row, over, iters, paper) in ROWS.items():
-            print(f"{name:28s} {row:26s} {over.get('dataset')} {over['loss']:12s} paper FM/NN {paper}")
+            ref = f"paper FM/NN {paper}" if paper[0] is not None else "no paper row (a protocol of our own)"
+            print(f"{name:28s} {row:26s} {over.get('dataset')} {over['loss']:12s} {ref}")
         return 0
     if a.threads:
         import torch

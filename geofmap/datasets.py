@@ -21,7 +21,7 @@ Pair protocols (:meth:`ShapeCollection.pairs`):
 Datasets whose shapes fall into classes (TOSCA_r) only pair shapes of the same class.
 
 Headings: the benchmarks are y-up, but their shapes face different ways about the vertical
-axis (SMAL_r's animals span about 230 degrees). :func:`heading_aligned` returns a copy of a
+axis (SMAL_r's 49 animals face over about 270 degrees of the circle). :func:`heading_aligned` returns a copy of a
 collection whose meshes are turned about the vertical axis onto a reference shape's heading,
 by the yaw :func:`yaw_onto` measures from the ground-truth template points. It reads the ground
 truth of every shape, test shapes included: an **oracle** preprocessing, a protocol of its own
@@ -265,13 +265,17 @@ def yaw_onto(points, ref) -> float:
         raise ValueError(f"`points` must have shape (m, 3), got {p.shape}")
     if r.shape != p.shape:
         raise ValueError(f"`ref` must have the shape of `points` {p.shape}, got {r.shape}")
+    for arg, arr in (("points", p), ("ref", r)):
+        if not np.isfinite(arr).all():
+            raise ValueError(f"`{arg}` must be finite")
     p, r = p - p.mean(0), r - r.mean(0)
     # maximise sum r . R p = cos a * A + sin a * B over the angle a
     a_term = float(np.sum(r[:, 0] * p[:, 0] + r[:, 2] * p[:, 2]))
     b_term = float(np.sum(r[:, 0] * p[:, 2] - r[:, 2] * p[:, 0]))
     if a_term == 0.0 and b_term == 0.0:
         raise ValueError("`points` and `ref` do not fix a heading (no spread in the x-z plane)")
-    return math.degrees(math.atan2(b_term, a_term))
+    yaw = math.degrees(math.atan2(b_term, a_term))
+    return yaw + 360.0 if yaw <= -180.0 else yaw  # atan2 gives -180 for a half turn
 
 
 def heading_aligned(collection: ShapeCollection, reference: str) -> ShapeCollection:
@@ -304,7 +308,13 @@ def heading_aligned(collection: ShapeCollection, reference: str) -> ShapeCollect
         return plain.mesh(name).vertices[plain.vts(name)]
 
     ref = template(reference)
-    turns = {name: yaw_onto(template(name), ref) for name in plain.names}
+    turns = {}
+    for name in plain.names:
+        points = template(name)
+        if points.shape != ref.shape:
+            raise ValueError(f"{collection.name}: shape {name!r} has {len(points)} template points and the "
+                             f"`reference` {reference!r} {len(ref)}: no correspondence to fit a heading on")
+        turns[name] = yaw_onto(points, ref)
     return replace(plain, turns=turns)
 
 

@@ -206,7 +206,7 @@ def test_turn_about_vertical_is_scipy_rotation_about_y():
 def test_yaw_onto_recovers_a_turn_and_matches_a_brute_force_fit():
     rng = np.random.default_rng(4)
     ref = rng.normal(size=(200, 3)) * [2.0, 1.0, 0.7]
-    for deg in (0.0, 25.0, -95.0, 170.0, -179.0):
+    for deg in (0.0, 25.0, -95.0, 170.0, -179.0, 180.0, -180.0):
         turned = datasets.turn_about_vertical(ref, deg) + [5.0, -1.0, 2.0]
         yaw = datasets.yaw_onto(turned, ref)  # the turn that undoes it
         assert ((yaw + deg + 180.0) % 360.0 - 180.0) == pytest.approx(0.0, abs=1e-9)
@@ -225,48 +225,64 @@ def test_yaw_onto_recovers_a_turn_and_matches_a_brute_force_fit():
     column[:, 1] = np.arange(5)
     with pytest.raises(ValueError, match="heading"):
         datasets.yaw_onto(column, column)
+    bad = ref.copy()
+    bad[3, 0] = np.nan
+    with pytest.raises(ValueError, match="`points` must be finite"):
+        datasets.yaw_onto(bad, ref)
+    with pytest.raises(ValueError, match="`ref` must be finite"):
+        datasets.yaw_onto(ref, bad)
 
 
 def test_heading_aligned_turns_every_shape_onto_the_reference(user_folder):
+    import shutil
+
     root, _ = user_folder
-    d = datasets.folder(root / "shapes", root / "corres", train=["c"], test=["a", "b"])
-    a_pts = d.mesh("a").vertices[d.vts("a")]
-    before = datasets.yaw_onto(d.mesh("b").vertices[d.vts("b")], a_pts)  # demo_pair's b: bent and moved
+    # b2: b (a rigid, shuffled copy of a, moved by demo_pair) turned by a further 70 degrees, in a new file
     b = io.load_mesh(root / "shapes" / "b.off")
     io.save_mesh(type(b)(datasets.turn_about_vertical(b.vertices, 70.0) + [0.3, 0.0, 0.0], b.faces),
-                 root / "shapes" / "b.off")
-    d = datasets.folder(root / "shapes", root / "corres", train=["c"], test=["a", "b"])
-    b_pts = d.mesh("b").vertices[d.vts("b")]
-    assert datasets.yaw_onto(b_pts, a_pts) == pytest.approx(before - 70.0, abs=1e-6)
+                 root / "shapes" / "b2.off")
+    shutil.copy(root / "corres" / "b.vts", root / "corres" / "b2.vts")
+    d = datasets.folder(root / "shapes", root / "corres", train=["c"], test=["a", "b", "b2"])
+    a_pts, b_pts, b2_pts = (d.mesh(n).vertices[d.vts(n)] for n in ("a", "b", "b2"))
+    assert datasets.yaw_onto(b2_pts, a_pts) == pytest.approx(datasets.yaw_onto(b_pts, a_pts) - 70.0, abs=1e-6)
     al = datasets.heading_aligned(d, "a")
     assert al.turns["a"] == pytest.approx(0.0, abs=1e-9)
-    assert al.turns["b"] == pytest.approx(before - 70.0, abs=1e-6) and abs(al.turns["b"]) > 60.0
+    assert al.turns["b2"] == pytest.approx(al.turns["b"] - 70.0, abs=1e-6) and abs(al.turns["b2"]) > 60.0
     assert d.turns == {} and al.names == d.names and al.splits == d.splits
-    np.testing.assert_array_equal(al.vts("b"), d.vts("b"))  # the ground truth is unchanged
-    turned = al.mesh("b")
-    np.testing.assert_allclose(turned.vertices, datasets.turn_about_vertical(d.mesh("b").vertices, al.turns["b"]))
-    np.testing.assert_array_equal(turned.faces, d.mesh("b").faces)
-    assert datasets.yaw_onto(turned.vertices[al.vts("b")], a_pts) == pytest.approx(0.0, abs=1e-9)
+    np.testing.assert_array_equal(al.vts("b2"), d.vts("b2"))  # the ground truth is unchanged
+    turned = al.mesh("b2")
+    np.testing.assert_allclose(turned.vertices, datasets.turn_about_vertical(d.mesh("b2").vertices, al.turns["b2"]))
+    np.testing.assert_array_equal(turned.faces, d.mesh("b2").faces)
+    # b and b2 come out facing the same way: b2's extra turn is undone
+    np.testing.assert_allclose(turned.vertices[al.vts("b2")] - turned.vertices.mean(0),
+                               al.mesh("b").vertices[al.vts("b")] - al.mesh("b").vertices.mean(0), atol=1e-9)
+    assert datasets.yaw_onto(turned.vertices[al.vts("b2")], a_pts) == pytest.approx(0.0, abs=1e-9)
+
     # no other turn about y brings it closer to the reference (b is also tilted: not to zero)
     def rms(p):
         return np.sqrt(np.mean(np.sum((p - p.mean(0) - (a_pts - a_pts.mean(0))) ** 2, axis=1)))
-    best = rms(turned.vertices[al.vts("b")])
-    assert best < rms(b_pts)
-    assert all(best <= rms(datasets.turn_about_vertical(b_pts, g)) for g in np.arange(-180.0, 180.0, 5.0))
+
+    best = rms(turned.vertices[al.vts("b2")])
+    assert best < rms(b2_pts)
+    assert all(best <= rms(datasets.turn_about_vertical(b2_pts, g)) for g in np.arange(-180.0, 180.0, 5.0))
     with pytest.raises(ValueError, match="`reference`"):
         datasets.heading_aligned(d, "zebra")
     with pytest.raises(ValueError, match="`collection`.*already turned"):
         datasets.heading_aligned(al, "a")
+    # identity ground truth on shapes of different sizes: no correspondence to fit
+    with pytest.raises(ValueError, match="'c' has 42 template points and the `reference` 'a' 162"):
+        datasets.heading_aligned(datasets.folder(root / "shapes"), "a")
 
 
 def test_smal_r_turned_onto_one_heading_faces_one_way():
-    """SMAL_r's animals face every way about the vertical (the measured yaws onto cow2 span
-    more than 300 degrees); turned by heading_aligned, every two of the 49 face within 20
+    """SMAL_r's animals face every way about the vertical (their yaws onto cow2 cover about 270
+    degrees of the circle); turned by heading_aligned, every two of the 49 face within 20
     degrees of each other: one consistent heading, not a fit to cow2 alone."""
     d = datasets.load_dataset("SMAL_r", data_path("SMAL_r"))
     al = datasets.heading_aligned(d, "cow2")
-    turns = np.array([al.turns[n] for n in al.names])
-    assert turns.max() - turns.min() > 300.0
+    turns = np.sort([al.turns[n] % 360.0 for n in al.names])
+    gaps = np.diff(np.r_[turns, turns[0] + 360.0])
+    assert 360.0 - gaps.max() == pytest.approx(270.0, abs=5.0)  # the arc the headings cover
     pts = {n: al.mesh(n).vertices[al.vts(n)] for n in al.names}
     worst = max(abs(datasets.yaw_onto(pts[a], pts[b])) for a in al.names for b in al.names)
     assert worst < 20.0

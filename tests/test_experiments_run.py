@@ -675,3 +675,29 @@ def test_no_row_is_named_like_another_rows_result_file():
         for b in runpy_mod.ROWS:
             if b != a and b.startswith(a):
                 assert not suffix.match(b[len(a):]), f"row {b!r} reads as a result file of row {a!r}"
+
+
+def test_eval_of_a_heading_aligned_row_evaluates_turned_shapes_and_refuses_another_dataset(
+        tiny_dataset_root, tmp_path, monkeypatch):
+    """A row trained with ``align_to`` is evaluated on its dataset turned the same way (the
+    results record the option), and ``--on`` another dataset is refused, naming ``align_to``."""
+    import json
+
+    from geofmap_learn.training import train
+
+    runs, results = tmp_path / "runs", tmp_path / "results"
+    root = tiny_dataset_root
+    cfg = TrainConfig(dataset="folder", root=str(root / "shapes"), corres_dir=str(root / "corres"), split="all",
+                      extractor="dgcnn", out_channels=8, n_eig=32, k=10, iterations=2, checkpoint_every=2,
+                      threads=1, align_to="a", rotate="none", out_dir=str(runs / "row_h"),
+                      cache_dir=str(tmp_path / "cache"))
+    train(cfg, progress=False)
+    _as_row(monkeypatch, "row_h", cfg, runs, results, tmp_path / "checkpoints")
+    stores = []
+    real_store_for = runpy_mod.store_for
+    monkeypatch.setattr(runpy_mod, "store_for", lambda ds, *a, **k: stores.append(ds) or real_store_for(ds, *a, **k))
+    runpy_mod.do_eval("row_h", progress=False)
+    assert stores[0].turns and abs(stores[0].turns["b"]) > 1.0  # the evaluation read the turned shapes
+    assert json.loads((results / "row_h.json").read_text())["meta"]["config"]["align_to"] == "a"
+    with pytest.raises(SystemExit, match="align_to.*no counterpart on SCAPE"):
+        runpy_mod.do_eval("row_h", progress=False, dataset="SCAPE", tag="_on_SCAPE")
