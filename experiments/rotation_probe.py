@@ -318,6 +318,35 @@ def print_yaws():
         print(f"{n} {yaw_of(template_points(ds, n), ref):7.1f}")
 
 
+def yaw_fit_gaps(ds, ref_shape: str) -> dict:
+    """Shape -> ``(yaw_of, yaw_onto, gap)`` in degrees onto ``ref_shape``: this probe's
+    Kabsch-derived yaw against the library's least-squares turn (the gap on the circle)."""
+    from geofmap.datasets import yaw_onto
+
+    ref = template_points(ds, ref_shape)
+    out = {}
+    for n in ds.names:
+        p = template_points(ds, n)
+        a, b = yaw_of(p, ref), yaw_onto(p, ref)
+        out[n] = (a, b, abs((a - b + 180.0) % 360.0 - 180.0))
+    return out
+
+
+def print_yaw_fits(dataset: str = "SMAL_r", ref_shape: str = "cow2"):
+    """Print :func:`yaw_fit_gaps` of a dataset and the largest gap over its test shapes and
+    over all its shapes."""
+    from geofmap.datasets import load_dataset
+
+    ds = load_dataset(dataset, str(DATA / dataset))
+    gaps = yaw_fit_gaps(ds, ref_shape)
+    for n, (a, b, g) in gaps.items():
+        print(f"{n:40s} yaw_of {a:7.1f}  yaw_onto {b:7.1f}  gap {g:5.1f}")
+    test = ds.split("test")
+    worst_test = max(test, key=lambda n: gaps[n][2])
+    worst = max(gaps, key=lambda n: gaps[n][2])
+    print(f"largest gap: test shapes {gaps[worst_test][2]:.1f} ({worst_test}), all {gaps[worst][2]:.1f} ({worst})")
+
+
 def extents(vertices) -> np.ndarray:
     """``(3,)``: the bounding-box extent of a shape along x, y and z."""
     v = np.asarray(vertices, dtype=np.float64)
@@ -346,6 +375,9 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("rows", nargs="*")
     p.add_argument("--yaws", action="store_true", help="print the yaw of every FAUST_r shape and stop")
+    p.add_argument("--yaw-fits", nargs=2, metavar=("DATASET", "SHAPE"),
+                   help="print this probe's yaw and geofmap.datasets.yaw_onto of every shape of DATASET "
+                        "onto SHAPE, and their largest gap, and stop")
     p.add_argument("--extents", action="store_true",
                    help="print the median extent along x, y, z of FAUST_r, TOSCA_r's humans and SCAPE and stop")
     mode = p.add_mutually_exclusive_group()
@@ -363,6 +395,9 @@ def main(argv=None):
     p.add_argument("--threads", type=int, default=0)
     p.add_argument("--progress", action="store_true")
     a = p.parse_args(argv)
+    if a.yaw_fits:
+        print_yaw_fits(*a.yaw_fits)
+        return 0
     if a.yaws:
         print_yaws()
         return 0

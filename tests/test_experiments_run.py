@@ -701,3 +701,18 @@ def test_eval_of_a_heading_aligned_row_evaluates_turned_shapes_and_refuses_anoth
     assert json.loads((results / "row_h.json").read_text())["meta"]["config"]["align_to"] == "a"
     with pytest.raises(SystemExit, match="align_to.*no counterpart on SCAPE"):
         runpy_mod.do_eval("row_h", progress=False, dataset="SCAPE", tag="_on_SCAPE")
+
+
+def test_rotation_probe_yaw_fits_agree_on_a_rigid_turn_and_report_the_gap(tiny_dataset_root, tmp_path):
+    """On a rigid turned copy the probe's Kabsch yaw and the library's least-squares yaw agree
+    (gap 0, both -120 for a copy turned by 120 degrees); the gap is measured on the circle."""
+    import rotation_probe as rp
+
+    from geofmap.datasets import folder
+
+    root = _turned_copy_dataset(tiny_dataset_root, tmp_path)
+    gaps = rp.yaw_fit_gaps(folder(root / "shapes", root / "corres"), "a")
+    a, b, gap = gaps["a2"]
+    assert a == pytest.approx(-120.0, abs=1e-6) and b == pytest.approx(-120.0, abs=1e-6)
+    assert gap == pytest.approx(0.0, abs=1e-6) and gaps["a"][2] == pytest.approx(0.0, abs=1e-6)
+    assert all(0.0 <= g <= 180.0 for _, _, g in gaps.values())
