@@ -70,12 +70,6 @@ def yaw_of(points, ref) -> float:
     return math.degrees(math.atan2(rot[0, 2], rot[0, 0]))
 
 
-def template_points(ds, name):
-    """``(n_template, 3)``: the shape's vertices at the template points of its ``.vts`` (so
-    that two shapes' rows correspond, as :func:`yaw_of` needs)."""
-    return ds.mesh(name).vertices[ds.vts(name)]
-
-
 class _Turned:
     """A ShapeStore whose xyz input of some shapes is turned about the vertical axis."""
 
@@ -103,8 +97,8 @@ def probe(name: str, progress: bool = False) -> dict:
     if saved.input != "xyz":
         raise SystemExit(f"{name} reads {saved.input!r}, not xyz: a rotation does not change its input")
     ds = open_dataset(saved)
-    ref = template_points(ds, "tr_reg_000")
-    yaws = {n: yaw_of(template_points(ds, n), ref) for n in CONTROL + POSE8}
+    ref = ds.template_points("tr_reg_000")
+    yaws = {n: yaw_of(ds.template_points(n), ref) for n in CONTROL + POSE8}
     control_pairs = [(a, b) for i, a in enumerate(CONTROL) for b in CONTROL[i + 1:]]
     pose8_pairs = [(a, b) for a in CONTROL for b in POSE8]
     store = store_for(ds, control_pairs + pose8_pairs, saved)
@@ -172,8 +166,8 @@ def _oracle_setup(name: str, ref_shape: str | None, snapshot: int = 0) -> _Oracl
     ref_shape = ref_shape or shapes[0]
     if ref_shape not in shapes:
         raise SystemExit(f"{ref_shape!r} is not a test shape of {saved.dataset} ({', '.join(shapes)})")
-    ref = template_points(ds, ref_shape)
-    yaws = {n: yaw_of(template_points(ds, n), ref) for n in shapes}
+    ref = ds.template_points(ref_shape)
+    yaws = {n: yaw_of(ds.template_points(n), ref) for n in shapes}
     for n in shapes:
         print(f"  yaw of {n} onto {ref_shape}: {yaws[n]:7.1f}")
     return _Oracle(state, model, saved, ds, pairs, shapes, yaws, store_for(ds, pairs, saved), ref_shape)
@@ -313,9 +307,9 @@ def print_yaws():
     from geofmap.datasets import load_dataset
 
     ds = load_dataset("FAUST_r", str(DATA / "FAUST_r"))
-    ref = template_points(ds, "tr_reg_000")
+    ref = ds.template_points("tr_reg_000")
     for n in ds.split("train") + ds.split("test"):
-        print(f"{n} {yaw_of(template_points(ds, n), ref):7.1f}")
+        print(f"{n} {yaw_of(ds.template_points(n), ref):7.1f}")
 
 
 def yaw_fit_gaps(ds, ref_shape: str) -> dict:
@@ -323,10 +317,10 @@ def yaw_fit_gaps(ds, ref_shape: str) -> dict:
     Kabsch-derived yaw against the library's least-squares turn (the gap on the circle)."""
     from geofmap.datasets import yaw_onto
 
-    ref = template_points(ds, ref_shape)
+    ref = ds.template_points(ref_shape)
     out = {}
     for n in ds.names:
-        p = template_points(ds, n)
+        p = ds.template_points(n)
         a, b = yaw_of(p, ref), yaw_onto(p, ref)
         out[n] = (a, b, abs((a - b + 180.0) % 360.0 - 180.0))
     return out

@@ -189,6 +189,11 @@ class ShapeCollection:
         path = self.vts_paths[name]
         return _read_vts_cached(path, *_file_stamp(path), mesh.n_vertices, self.n_template).copy()
 
+    def template_points(self, name: str) -> np.ndarray:
+        """``(n_template, 3)`` float: the shape's vertices (turned, if ``turns`` says so) at
+        its template points, so that row ``i`` is the same template point on every shape."""
+        return self.mesh(name).vertices[self.vts(name)]
+
     @property
     def has_symmetry(self) -> bool:
         """Whether every shape has a ``.sym.vts``."""
@@ -303,14 +308,10 @@ def heading_aligned(collection: ShapeCollection, reference: str) -> ShapeCollect
     if collection.turns:
         raise ValueError(f"`collection` ({collection.name}) is already turned; align the loader's collection")
     plain = replace(collection, turns={})
-
-    def template(name):
-        return plain.mesh(name).vertices[plain.vts(name)]
-
-    ref = template(reference)
+    ref = plain.template_points(reference)
     turns = {}
     for name in plain.names:
-        points = template(name)
+        points = plain.template_points(name)
         if points.shape != ref.shape:
             raise ValueError(f"{collection.name}: shape {name!r} has {len(points)} template points and the "
                              f"`reference` {reference!r} {len(ref)}: no correspondence to fit a heading on")

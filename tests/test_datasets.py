@@ -253,6 +253,8 @@ def test_heading_aligned_turns_every_shape_onto_the_reference(user_folder):
     turned = al.mesh("b2")
     np.testing.assert_allclose(turned.vertices, datasets.turn_about_vertical(d.mesh("b2").vertices, al.turns["b2"]))
     np.testing.assert_array_equal(turned.faces, d.mesh("b2").faces)
+    np.testing.assert_array_equal(al.template_points("b2"), turned.vertices[al.vts("b2")])
+    np.testing.assert_array_equal(d.template_points("b2"), b2_pts)
     # b and b2 come out facing the same way: b2's extra turn is undone
     np.testing.assert_allclose(turned.vertices[al.vts("b2")] - turned.vertices.mean(0),
                                al.mesh("b").vertices[al.vts("b")] - al.mesh("b").vertices.mean(0), atol=1e-9)
