@@ -64,6 +64,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dataset", help="default: the checkpoint's training dataset")
     p.add_argument("--root", help="default: the checkpoint's dataset root")
     p.add_argument("--split", default="test")
+    p.add_argument("--align-to", dest="align_to",
+                   help="turn every shape onto this shape's heading (see TrainConfig.align_to); 'none' for the "
+                        "shapes as stored. Default: the checkpoint's, which must be given again with --dataset "
+                        "or --root")
     p.add_argument("--pairs", default="unordered", help="pair protocol: unordered, ordered or file")
     p.add_argument("--limit", type=int, default=0, help="evaluate only the first N pairs")
     p.add_argument("--geodesic", default="dijkstra", choices=("dijkstra", "exact", "heat"))
@@ -115,6 +119,12 @@ def _evaluate(args) -> int:
         changes["dataset"] = args.dataset
     if args.root:
         changes["root"] = args.root
+    if args.align_to is not None:
+        changes["align_to"] = "" if args.align_to.lower() == "none" else args.align_to
+    elif cfg.align_to and changes:
+        raise ValueError(f"the checkpoint was trained on shapes turned onto {cfg.align_to!r}'s heading (align_to); "
+                         f"with `--dataset` or `--root`, name the shape to turn onto with `--align-to SHAPE`, "
+                         f"or `--align-to none` for the shapes as stored")
     if changes:
         cfg = cfg.replace(**changes)
     dataset = open_dataset(cfg)

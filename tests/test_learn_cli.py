@@ -253,6 +253,38 @@ def test_evaluate_refuses_an_empty_pair_list(trained, tmp_path, capsys, monkeypa
     assert list(tmp_path.glob("*.json")) == []
 
 
+def test_evaluate_of_a_heading_aligned_checkpoint_keeps_or_asks_for_align_to(tiny_ds, tmp_path, capsys):
+    """A checkpoint trained with ``align_to`` is evaluated on the shapes turned the same way;
+    on another ``--root`` it asks for ``--align-to`` (a shape there, or ``none``) instead of
+    failing on a missing shape, and an unknown shape is refused naming ``align_to``."""
+    import shutil
+
+    run = tmp_path / "run"
+    assert main(tiny_flags(tiny_ds, run, extractor="dgcnn", **{"align-to": "a", "rotate": "none"})) == 0
+    ckpt = str(run / "checkpoint.pt")
+    other = tmp_path / "other"
+    shutil.copytree(tiny_ds / "shapes", other)
+
+    def evaluated(*extra):
+        out = tmp_path / "e.json"
+        assert main(["evaluate", "--checkpoint", ckpt, "--no-progress", "-o", str(out), *extra]) == 0
+        res = json.loads(out.read_text())
+        out.unlink()
+        return res["meta"]["config"]["align_to"], res["mean"]["fm_error"]
+
+    kept, fm_kept = evaluated()
+    assert kept == "a"
+    root = ["--root", str(other)]
+    run_error(capsys, ["evaluate", "--checkpoint", ckpt, *root, "-o", str(tmp_path / "e.json")],
+              "turned onto 'a'", "`--align-to SHAPE`", "`--align-to none`")
+    assert evaluated(*root, "--align-to", "b")[0] == "b"
+    assert evaluated("--align-to", "none")[0] == ""
+    assert evaluated("--align-to", "a") == (kept, fm_kept)
+    run_error(capsys, ["evaluate", "--checkpoint", ckpt, "--align-to", "zebra", "-o", str(tmp_path / "e.json")],
+              "`align_to`", "'zebra'")
+    assert list(tmp_path.glob("*.json")) == []
+
+
 # --------------------------------------------------------------------------- features
 
 
