@@ -166,11 +166,10 @@ class ShapeCollection:
         """Load one shape (turned by ``turns[name]`` degrees about the vertical axis, if set)."""
         self._check_name(name)
         path = self.shape_paths[name]
-        mesh = _load_cached_mesh(path, *_file_stamp(path))
         degrees = self.turns.get(name, 0.0)
         if degrees:
-            mesh = Mesh(turn_about_vertical(mesh.vertices, degrees), mesh.faces)
-        return mesh
+            return _load_turned_mesh(path, *_file_stamp(path), float(degrees))
+        return _load_cached_mesh(path, *_file_stamp(path))
 
     def vts(self, name: str, *, symmetric: bool = False) -> np.ndarray:
         """0-based template correspondences of one shape (``symmetric``: the flipped ones)."""
@@ -329,6 +328,14 @@ def _file_stamp(path: Path) -> tuple:
 @lru_cache(maxsize=64)
 def _load_cached_mesh(path: Path, mtime_ns: int, size: int) -> Mesh:
     return load_mesh(path)
+
+
+@lru_cache(maxsize=64)
+def _load_turned_mesh(path: Path, mtime_ns: int, size: int, degrees: float) -> Mesh:
+    """The stored mesh turned about the vertical axis (read-only like every ``Mesh``, so
+    sharing it between calls is safe)."""
+    mesh = _load_cached_mesh(path, mtime_ns, size)
+    return Mesh(turn_about_vertical(mesh.vertices, degrees), mesh.faces)
 
 
 @lru_cache(maxsize=256)

@@ -1,3 +1,5 @@
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -252,6 +254,10 @@ def test_heading_aligned_turns_every_shape_onto_the_reference(user_folder):
     np.testing.assert_array_equal(al.vts("b2"), d.vts("b2"))  # the ground truth is unchanged
     turned = al.mesh("b2")
     np.testing.assert_allclose(turned.vertices, datasets.turn_about_vertical(d.mesh("b2").vertices, al.turns["b2"]))
+    assert al.mesh("b2") is turned and not turned.vertices.flags.writeable  # turned once, shared read-only
+    other = replace(al, turns={**al.turns, "b2": al.turns["b2"] + 10.0})
+    np.testing.assert_allclose(other.mesh("b2").vertices, datasets.turn_about_vertical(turned.vertices, 10.0),
+                               atol=1e-12)
     np.testing.assert_array_equal(turned.faces, d.mesh("b2").faces)
     np.testing.assert_array_equal(al.template_points("b2"), turned.vertices[al.vts("b2")])
     np.testing.assert_array_equal(d.template_points("b2"), b2_pts)
