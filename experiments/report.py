@@ -231,6 +231,42 @@ def pose8_table() -> str:
                      "swap forgiven, pose 8", "swap forgiven, other"], rows)
 
 
+#: The rotation probe's file whose ``facing_apart`` flags split the SMAL_r test pairs (the
+#: flags come from the ground-truth yaws, the same for every row; results.md's 63 / 73).
+SMAL_HEADING_SPLIT = "smal_unsup_dgcnn_ours_aligned.json"
+
+
+def heading_table() -> str:
+    """Per SMAL_r result of the tables: mean FM / NN over the test pairs whose shapes face
+    more than 90 degrees apart and over the others, the split read from
+    :data:`SMAL_HEADING_SPLIT` (``python experiments/rotation_probe.py smal_unsup_dgcnn_ours
+    --align cow2``). A diagnostic of where the failures sit, not a score."""
+    path = RESULTS / SMAL_HEADING_SPLIT
+    if not path.is_file():
+        return f"Not run: the split needs {SMAL_HEADING_SPLIT} (`rotation_probe.py smal_unsup_dgcnn_ours --align cow2`)."
+    apart = {(p["shape1"], p["shape2"]): bool(p["facing_apart"]) for p in json.loads(path.read_text())["pairs"]}
+
+    def means(pairs):
+        return " / ".join(f"{statistics.mean(p[k] for p in pairs):.2f}" for k in ("fm_error", "nn_error"))
+
+    rows = []
+    for _, names in TABLES:
+        for name, tag in entries(names):
+            res = load(name, tag)
+            if res is None or res["meta"].get("dataset") != "SMAL_r":
+                continue
+            keys = [(p["shape1"], p["shape2"]) for p in res["pairs"]]
+            missing = [k for k in keys if k not in apart]
+            if missing:
+                raise SystemExit(f"report: pair {missing[0]} of {name}{tag} is not in {SMAL_HEADING_SPLIT}")
+            far = [p for p, k in zip(res["pairs"], keys) if apart[k]]
+            alike = [p for p, k in zip(res["pairs"], keys) if not apart[k]]
+            rows.append([f"`{name}{tag}`", ROWS[name][0], f"{len(far)} / {len(alike)}",
+                         means(far) if far else "", means(alike) if alike else "", means(res["pairs"])])
+    return markdown(["result", "paper row", "pairs: facing apart / alike", "FM / NN, facing apart",
+                     "FM / NN, facing alike", "FM / NN, all"], rows)
+
+
 def report() -> str:
     parts = []
     for title, names in TABLES:
@@ -256,6 +292,8 @@ def report() -> str:
               "", symmetric_table(), ""]
     parts += [f"### FAUST_r: the pairs with a pose-8 test shape ({', '.join(FAUST_POSE8_TEST)}) against the others "
               "(a diagnostic of where the failures sit, not a score)", "", pose8_table(), ""]
+    parts += ["### SMAL_r: the test pairs whose shapes face more than 90 degrees apart (as stored) against the "
+              "others (a diagnostic of where the failures sit, not a score)", "", heading_table(), ""]
     return "\n".join(parts)
 
 

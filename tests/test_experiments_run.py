@@ -388,6 +388,35 @@ def test_report_pose8_table_splits_the_pairs_by_pose_8(tmp_path, monkeypatch):
     assert "smal" not in text
 
 
+def test_report_heading_table_splits_smal_pairs_by_the_probe_flags(tmp_path, monkeypatch):
+    import json
+
+    import report
+
+    monkeypatch.setattr(report, "RESULTS", tmp_path)
+    assert report.heading_table().startswith("Not run")
+    flags = [{"shape1": "cow2", "shape2": "fox", "facing_apart": True},
+             {"shape1": "cow2", "shape2": "hippos", "facing_apart": False},
+             {"shape1": "fox", "shape2": "hippos", "facing_apart": True}]
+    (tmp_path / report.SMAL_HEADING_SPLIT).write_text(json.dumps({"pairs": flags}))
+    pairs = [{"shape1": "cow2", "shape2": "fox", "fm_error": 40.0, "nn_error": 30.0},
+             {"shape1": "cow2", "shape2": "hippos", "fm_error": 3.0, "nn_error": 2.0},
+             {"shape1": "fox", "shape2": "hippos", "fm_error": 20.0, "nn_error": 10.0}]
+    (tmp_path / "smal_heading_unsup_dgcnn_ours.json").write_text(json.dumps(
+        {"pairs": pairs, "meta": {"dataset": "SMAL_r"}}))
+    (tmp_path / "faust_unsup_dgcnn_vanilla.json").write_text(json.dumps(  # not SMAL_r: left out
+        {"pairs": pairs, "meta": {"dataset": "FAUST_r"}}))
+    text = report.heading_table()
+    assert ("| `smal_heading_unsup_dgcnn_ours` | DGCNN - Ours, SMAL_r turned onto one heading (oracle) | 2 / 1 "
+            "| 30.00 / 20.00 | 3.00 / 2.00 | 21.00 / 14.00 |") in text
+    assert "faust" not in text
+    (tmp_path / "smal_unsup_dgcnn_ours.json").write_text(json.dumps(
+        {"pairs": pairs + [{"shape1": "cow2", "shape2": "lion3", "fm_error": 1.0, "nn_error": 1.0}],
+         "meta": {"dataset": "SMAL_r"}}))
+    with pytest.raises(SystemExit, match="'lion3'.*not in smal_unsup_dgcnn_ours_aligned.json"):
+        report.heading_table()
+
+
 def test_figures_dirichlet_ratio_of_two_eigenfunctions_is_their_eigenvalue_ratio():
     import figures
 
