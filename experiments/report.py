@@ -244,7 +244,8 @@ def heading_table() -> str:
     path = RESULTS / SMAL_HEADING_SPLIT
     if not path.is_file():
         return f"Not run: the split needs {SMAL_HEADING_SPLIT} (`rotation_probe.py smal_unsup_dgcnn_ours --align cow2`)."
-    apart = {(p["shape1"], p["shape2"]): bool(p["facing_apart"]) for p in json.loads(path.read_text())["pairs"]}
+    apart = {frozenset((p["shape1"], p["shape2"])): bool(p["facing_apart"])
+             for p in json.loads(path.read_text())["pairs"]}  # unordered: either direction of a pair
 
     def means(pairs):
         return " / ".join(f"{statistics.mean(p[k] for p in pairs):.2f}" for k in ("fm_error", "nn_error"))
@@ -255,10 +256,13 @@ def heading_table() -> str:
             res = load(name, tag)
             if res is None or res["meta"].get("dataset") != "SMAL_r":
                 continue
-            keys = [(p["shape1"], p["shape2"]) for p in res["pairs"]]
-            missing = [k for k in keys if k not in apart]
-            if missing:
-                raise SystemExit(f"report: pair {missing[0]} of {name}{tag} is not in {SMAL_HEADING_SPLIT}")
+            keys = [frozenset((p["shape1"], p["shape2"])) for p in res["pairs"]]
+            missing = [p for p, k in zip(res["pairs"], keys) if k not in apart]
+            if missing or not keys:
+                why = (f"split unavailable: pair {missing[0]['shape1']} / {missing[0]['shape2']} is not in "
+                       f"{SMAL_HEADING_SPLIT}") if missing else "no pairs"
+                rows.append([f"`{name}{tag}`", ROWS[name][0], why, "", "", ""])
+                continue
             far = [p for p, k in zip(res["pairs"], keys) if apart[k]]
             alike = [p for p, k in zip(res["pairs"], keys) if not apart[k]]
             rows.append([f"`{name}{tag}`", ROWS[name][0], f"{len(far)} / {len(alike)}",

@@ -65,9 +65,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--root", help="default: the checkpoint's dataset root")
     p.add_argument("--split", default="test")
     p.add_argument("--align-to", dest="align_to",
-                   help="turn every shape onto this shape's heading (see TrainConfig.align_to); 'none' for the "
-                        "shapes as stored. Default: the checkpoint's, which must be given again with --dataset "
-                        "or --root")
+                   help="turn every shape onto this shape's heading (see TrainConfig.align_to); 'none' (exactly) "
+                        "for the shapes as stored. Default: the checkpoint's; with another --dataset or --root "
+                        "it must be given")
     p.add_argument("--pairs", default="unordered", help="pair protocol: unordered, ordered or file")
     p.add_argument("--limit", type=int, default=0, help="evaluate only the first N pairs")
     p.add_argument("--geodesic", default="dijkstra", choices=("dijkstra", "exact", "heat"))
@@ -114,19 +114,25 @@ def _evaluate(args) -> int:
     ckpt = resolve_checkpoint(args.checkpoint, "--checkpoint")
     state = load_checkpoint(ckpt)
     model, cfg = load_model(state)
+    trained_align_to = cfg.align_to
     changes = {}
-    if args.dataset:
+    if args.dataset and args.dataset != cfg.dataset:
         changes["dataset"] = args.dataset
-    if args.root:
+    if args.root and Path(args.root).resolve() != Path(cfg.root).resolve():
         changes["root"] = args.root
     if args.align_to is not None:
-        changes["align_to"] = "" if args.align_to.lower() == "none" else args.align_to
+        changes["align_to"] = "" if args.align_to == "none" else args.align_to
     elif cfg.align_to and changes:
         raise ValueError(f"the checkpoint was trained on shapes turned onto {cfg.align_to!r}'s heading (align_to); "
-                         f"with `--dataset` or `--root`, name the shape to turn onto with `--align-to SHAPE`, "
-                         f"or `--align-to none` for the shapes as stored")
+                         f"with another `--dataset` or `--root`, name the shape to turn onto with "
+                         f"`--align-to SHAPE`, or `--align-to none` for the shapes as stored")
     if changes:
         cfg = cfg.replace(**changes)
+    if changes.get("align_to"):
+        plain = open_dataset(cfg.replace(align_to=""))
+        if cfg.align_to not in plain.shape_paths:
+            raise ValueError(f"`--align-to` must name a shape of {plain.name} (root {cfg.root}) or be 'none', "
+                             f"got {cfg.align_to!r}")
     dataset = open_dataset(cfg)
     if args.symmetric and not dataset.has_symmetry:
         raise ValueError(f"`--symmetric` needs the flipped ground truth (a NAME.sym.vts beside every NAME.vts); "
@@ -140,7 +146,8 @@ def _evaluate(args) -> int:
     cache = args.cache_dir or ckpt.parent / "cache"
     store = ShapeStore(dataset, names, cfg, progress=not args.no_progress, cache_dir=cache)
     meta = {"checkpoint": str(args.checkpoint), "step": int(state["step"]), "dataset": cfg.dataset,
-            "split": args.split, "protocol": args.pairs, "n_pairs": len(pairs), "config": cfg.to_dict()}
+            "split": args.split, "protocol": args.pairs, "n_pairs": len(pairs), "config": cfg.to_dict(),
+            "trained_align_to": trained_align_to}
     result = evaluate_model(model, store, pairs, geodesic=args.geodesic, progress=not args.no_progress, meta=meta,
                             symmetric=args.symmetric)
     print(result.table())

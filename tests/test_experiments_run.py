@@ -399,7 +399,7 @@ def test_report_heading_table_splits_smal_pairs_by_the_probe_flags(tmp_path, mon
              {"shape1": "cow2", "shape2": "hippos", "facing_apart": False},
              {"shape1": "fox", "shape2": "hippos", "facing_apart": True}]
     (tmp_path / report.SMAL_HEADING_SPLIT).write_text(json.dumps({"pairs": flags}))
-    pairs = [{"shape1": "cow2", "shape2": "fox", "fm_error": 40.0, "nn_error": 30.0},
+    pairs = [{"shape1": "fox", "shape2": "cow2", "fm_error": 40.0, "nn_error": 30.0},  # either direction
              {"shape1": "cow2", "shape2": "hippos", "fm_error": 3.0, "nn_error": 2.0},
              {"shape1": "fox", "shape2": "hippos", "fm_error": 20.0, "nn_error": 10.0}]
     (tmp_path / "smal_heading_unsup_dgcnn_ours.json").write_text(json.dumps(
@@ -413,8 +413,9 @@ def test_report_heading_table_splits_smal_pairs_by_the_probe_flags(tmp_path, mon
     (tmp_path / "smal_unsup_dgcnn_ours.json").write_text(json.dumps(
         {"pairs": pairs + [{"shape1": "cow2", "shape2": "lion3", "fm_error": 1.0, "nn_error": 1.0}],
          "meta": {"dataset": "SMAL_r"}}))
-    with pytest.raises(SystemExit, match="'lion3'.*not in smal_unsup_dgcnn_ours_aligned.json"):
-        report.heading_table()
+    text = report.heading_table()  # a pair the split lacks: that row says so, the others stay
+    assert "| `smal_unsup_dgcnn_ours` | DGCNN - Ours | split unavailable: pair cow2 / lion3 is not in " in text
+    assert "| 30.00 / 20.00 | 3.00 / 2.00 | 21.00 / 14.00 |" in text
 
 
 def test_figures_dirichlet_ratio_of_two_eigenfunctions_is_their_eigenvalue_ratio():

@@ -265,15 +265,17 @@ def test_evaluate_of_a_heading_aligned_checkpoint_keeps_or_asks_for_align_to(tin
     other = tmp_path / "other"
     shutil.copytree(tiny_ds / "shapes", other)
 
-    def evaluated(*extra):
+    def evaluated(*extra, checkpoint=ckpt):
         out = tmp_path / "e.json"
-        assert main(["evaluate", "--checkpoint", ckpt, "--no-progress", "-o", str(out), *extra]) == 0
+        assert main(["evaluate", "--checkpoint", checkpoint, "--no-progress", "-o", str(out), *extra]) == 0
         res = json.loads(out.read_text())
         out.unlink()
+        assert res["meta"]["trained_align_to"] == ("a" if checkpoint == ckpt else "")
         return res["meta"]["config"]["align_to"], res["mean"]["fm_error"]
 
     kept, fm_kept = evaluated()
     assert kept == "a"
+    assert evaluated("--root", str(tiny_ds / "shapes"), "--dataset", "folder") == (kept, fm_kept)  # the same data
     root = ["--root", str(other)]
     run_error(capsys, ["evaluate", "--checkpoint", ckpt, *root, "-o", str(tmp_path / "e.json")],
               "turned onto 'a'", "`--align-to SHAPE`", "`--align-to none`")
@@ -281,7 +283,13 @@ def test_evaluate_of_a_heading_aligned_checkpoint_keeps_or_asks_for_align_to(tin
     assert evaluated("--align-to", "none")[0] == ""
     assert evaluated("--align-to", "a") == (kept, fm_kept)
     run_error(capsys, ["evaluate", "--checkpoint", ckpt, "--align-to", "zebra", "-o", str(tmp_path / "e.json")],
-              "`align_to`", "'zebra'")
+              "`--align-to` must name a shape", "'zebra'")
+    run_error(capsys, ["evaluate", "--checkpoint", ckpt, "--align-to", "None", "-o", str(tmp_path / "e.json")],
+              "`--align-to` must name a shape", "'None'")
+    # a model trained on the shapes as stored, evaluated on turned ones: the meta says both
+    plain = tmp_path / "plain"
+    assert main(tiny_flags(tiny_ds, plain, extractor="dgcnn")) == 0
+    assert evaluated("--align-to", "a", checkpoint=str(plain / "checkpoint.pt"))[0] == "a"
     assert list(tmp_path.glob("*.json")) == []
 
 
