@@ -207,6 +207,16 @@ def symmetric_table() -> str:
                      "share of FM / NN removed", "pairs"], rows)
 
 
+def results_on(dataset: str):
+    """``(name, tag, result)`` of every result of the tables evaluated on ``dataset``, in
+    table order."""
+    for _, names in TABLES:
+        for name, tag in entries(names):
+            res = load(name, tag)
+            if res is not None and res["meta"].get("dataset") == dataset:
+                yield name, tag, res
+
+
 def pose8_table() -> str:
     """Per FAUST_r result of the tables: mean errors of the pairs with a pose-8 test shape and
     of the other pairs (plain, and with a swap forgiven where the result has them)."""
@@ -217,16 +227,12 @@ def pose8_table() -> str:
         return " / ".join(f"{statistics.mean(p[k] for p in pairs):.2f}" for k in keys)
 
     rows = []
-    for _, names in TABLES:
-        for name, tag in entries(names):
-            res = load(name, tag)
-            if res is None or res["meta"].get("dataset") != "FAUST_r":
-                continue
-            pairs = res["pairs"]
-            p8 = [p for p in pairs if p["shape1"] in FAUST_POSE8_TEST or p["shape2"] in FAUST_POSE8_TEST]
-            rest = [p for p in pairs if p["shape1"] not in FAUST_POSE8_TEST and p["shape2"] not in FAUST_POSE8_TEST]
-            rows.append([f"`{name}{tag}`", ROWS[name][0], f"{len(p8)} / {len(rest)}", means(p8, False),
-                         means(rest, False), means(p8, True), means(rest, True)])
+    for name, tag, res in results_on("FAUST_r"):
+        pairs = res["pairs"]
+        p8 = [p for p in pairs if p["shape1"] in FAUST_POSE8_TEST or p["shape2"] in FAUST_POSE8_TEST]
+        rest = [p for p in pairs if p["shape1"] not in FAUST_POSE8_TEST and p["shape2"] not in FAUST_POSE8_TEST]
+        rows.append([f"`{name}{tag}`", ROWS[name][0], f"{len(p8)} / {len(rest)}", means(p8, False),
+                     means(rest, False), means(p8, True), means(rest, True)])
     return markdown(["result", "paper row", "pairs: pose 8 / other", "FM / NN, pose 8", "FM / NN, other",
                      "swap forgiven, pose 8", "swap forgiven, other"], rows)
 
@@ -251,22 +257,18 @@ def heading_table() -> str:
         return " / ".join(f"{statistics.mean(p[k] for p in pairs):.2f}" for k in ("fm_error", "nn_error"))
 
     rows = []
-    for _, names in TABLES:
-        for name, tag in entries(names):
-            res = load(name, tag)
-            if res is None or res["meta"].get("dataset") != "SMAL_r":
-                continue
-            keys = [frozenset((p["shape1"], p["shape2"])) for p in res["pairs"]]
-            missing = [p for p, k in zip(res["pairs"], keys) if k not in apart]
-            if missing or not keys:
-                why = (f"split unavailable: pair {missing[0]['shape1']} / {missing[0]['shape2']} is not in "
-                       f"{SMAL_HEADING_SPLIT}") if missing else "no pairs"
-                rows.append([f"`{name}{tag}`", ROWS[name][0], why, "", "", ""])
-                continue
-            far = [p for p, k in zip(res["pairs"], keys) if apart[k]]
-            alike = [p for p, k in zip(res["pairs"], keys) if not apart[k]]
-            rows.append([f"`{name}{tag}`", ROWS[name][0], f"{len(far)} / {len(alike)}",
-                         means(far) if far else "", means(alike) if alike else "", means(res["pairs"])])
+    for name, tag, res in results_on("SMAL_r"):
+        keys = [frozenset((p["shape1"], p["shape2"])) for p in res["pairs"]]
+        missing = [p for p, k in zip(res["pairs"], keys) if k not in apart]
+        if missing or not keys:
+            why = (f"split unavailable: pair {missing[0]['shape1']} / {missing[0]['shape2']} is not in "
+                   f"{SMAL_HEADING_SPLIT}") if missing else "no pairs"
+            rows.append([f"`{name}{tag}`", ROWS[name][0], why, "", "", ""])
+            continue
+        far = [p for p, k in zip(res["pairs"], keys) if apart[k]]
+        alike = [p for p, k in zip(res["pairs"], keys) if not apart[k]]
+        rows.append([f"`{name}{tag}`", ROWS[name][0], f"{len(far)} / {len(alike)}",
+                     means(far) if far else "", means(alike) if alike else "", means(res["pairs"])])
     return markdown(["result", "paper row", "pairs: facing apart / alike", "FM / NN, facing apart",
                      "FM / NN, facing alike", "FM / NN, all"], rows)
 
