@@ -370,19 +370,28 @@ def test_threads_probe_layers_is_zero_for_the_same_count(tiny_dataset_root, tmp_
     assert [g for _, _, g in rows] == [[0, 0]] * 3 + [None] * 5
 
 
-def test_report_pose8_table_splits_the_pairs_by_pose_8(tmp_path, monkeypatch):
+def _pairs_result(names, errors):
+    """Per-pair result rows ``(shape1, shape2)`` with ``(fm_error, nn_error)``."""
+    return [{"shape1": a, "shape2": b, "fm_error": fm, "nn_error": nn} for (a, b), (fm, nn) in zip(names, errors)]
+
+
+def _write_results(folder, dataset, pairs, *names):
+    """A result file ``NAME.json`` per name with these pairs, evaluated on ``dataset``."""
     import json
+
+    for name in names:
+        (folder / f"{name}.json").write_text(json.dumps({"pairs": pairs, "meta": {"dataset": dataset}}))
+
+
+def test_report_pose8_table_splits_the_pairs_by_pose_8(tmp_path, monkeypatch):
 
     import report
 
     monkeypatch.setattr(report, "RESULTS", tmp_path)
-    pairs = [{"shape1": "tr_reg_080", "shape2": "tr_reg_088", "fm_error": 40.0, "nn_error": 30.0},
-             {"shape1": "tr_reg_098", "shape2": "tr_reg_099", "fm_error": 20.0, "nn_error": 10.0},
-             {"shape1": "tr_reg_080", "shape2": "tr_reg_081", "fm_error": 3.0, "nn_error": 2.0}]
-    (tmp_path / "faust_unsup_dgcnn_vanilla.json").write_text(json.dumps(
-        {"pairs": pairs, "meta": {"dataset": "FAUST_r"}}))
-    (tmp_path / "smal_sup_dfn_vanilla.json").write_text(json.dumps(  # not FAUST_r: left out
-        {"pairs": pairs, "meta": {"dataset": "SMAL_r"}}))
+    pairs = _pairs_result([("tr_reg_080", "tr_reg_088"), ("tr_reg_098", "tr_reg_099"), ("tr_reg_080", "tr_reg_081")],
+                          [(40.0, 30.0), (20.0, 10.0), (3.0, 2.0)])
+    _write_results(tmp_path, "FAUST_r", pairs, "faust_unsup_dgcnn_vanilla")
+    _write_results(tmp_path, "SMAL_r", pairs, "smal_sup_dfn_vanilla")  # not FAUST_r: left out
     text = report.pose8_table()
     assert "| `faust_unsup_dgcnn_vanilla` | DGCNN | 2 / 1 | 30.00 / 20.00 | 3.00 / 2.00 |  |  |" in text
     assert "smal" not in text
@@ -399,20 +408,15 @@ def test_report_heading_table_splits_smal_pairs_by_the_probe_flags(tmp_path, mon
              {"shape1": "cow2", "shape2": "hippos", "facing_apart": False},
              {"shape1": "fox", "shape2": "hippos", "facing_apart": True}]
     (tmp_path / report.SMAL_HEADING_SPLIT).write_text(json.dumps({"pairs": flags}))
-    pairs = [{"shape1": "fox", "shape2": "cow2", "fm_error": 40.0, "nn_error": 30.0},  # either direction
-             {"shape1": "cow2", "shape2": "hippos", "fm_error": 3.0, "nn_error": 2.0},
-             {"shape1": "fox", "shape2": "hippos", "fm_error": 20.0, "nn_error": 10.0}]
-    (tmp_path / "smal_heading_unsup_dgcnn_ours.json").write_text(json.dumps(
-        {"pairs": pairs, "meta": {"dataset": "SMAL_r"}}))
-    (tmp_path / "faust_unsup_dgcnn_vanilla.json").write_text(json.dumps(  # not SMAL_r: left out
-        {"pairs": pairs, "meta": {"dataset": "FAUST_r"}}))
+    pairs = _pairs_result([("fox", "cow2"), ("cow2", "hippos"), ("fox", "hippos")],  # fox / cow2: either direction
+                          [(40.0, 30.0), (3.0, 2.0), (20.0, 10.0)])
+    _write_results(tmp_path, "SMAL_r", pairs, "smal_heading_unsup_dgcnn_ours")
+    _write_results(tmp_path, "FAUST_r", pairs, "faust_unsup_dgcnn_vanilla")  # not SMAL_r: left out
     text = report.heading_table()
     assert ("| `smal_heading_unsup_dgcnn_ours` | DGCNN - Ours, SMAL_r turned onto one heading (oracle) | 2 / 1 "
             "| 30.00 / 20.00 | 3.00 / 2.00 | 21.00 / 14.00 |") in text
     assert "faust" not in text
-    (tmp_path / "smal_unsup_dgcnn_ours.json").write_text(json.dumps(
-        {"pairs": pairs + [{"shape1": "cow2", "shape2": "lion3", "fm_error": 1.0, "nn_error": 1.0}],
-         "meta": {"dataset": "SMAL_r"}}))
+    _write_results(tmp_path, "SMAL_r", pairs + _pairs_result([("cow2", "lion3")], [(1.0, 1.0)]), "smal_unsup_dgcnn_ours")
     text = report.heading_table()  # a pair the split lacks: that row says so, the others stay
     assert "| `smal_unsup_dgcnn_ours` | DGCNN - Ours | split unavailable: pair cow2 / lion3 is not in " in text
     assert "| 30.00 / 20.00 | 3.00 / 2.00 | 21.00 / 14.00 |" in text
