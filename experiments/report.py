@@ -217,14 +217,18 @@ def results_on(dataset: str):
                 yield name, tag, res
 
 
+def pair_means(pairs, keys=("fm_error", "nn_error")) -> str:
+    """``"FM / NN"``: the means of two per-pair columns, or ``""`` without pairs or columns."""
+    if not pairs or keys[0] not in pairs[0]:
+        return ""
+    return " / ".join(f"{statistics.mean(p[k] for p in pairs):.2f}" for k in keys)
+
+
 def pose8_table() -> str:
     """Per FAUST_r result of the tables: mean errors of the pairs with a pose-8 test shape and
     of the other pairs (plain, and with a swap forgiven where the result has them)."""
     def means(pairs, sym):
-        keys = ("fm_error_sym", "nn_error_sym") if sym else ("fm_error", "nn_error")
-        if not pairs or keys[0] not in pairs[0]:
-            return ""
-        return " / ".join(f"{statistics.mean(p[k] for p in pairs):.2f}" for k in keys)
+        return pair_means(pairs, ("fm_error_sym", "nn_error_sym") if sym else ("fm_error", "nn_error"))
 
     rows = []
     for name, tag, res in results_on("FAUST_r"):
@@ -253,9 +257,6 @@ def heading_table() -> str:
     apart = {frozenset((p["shape1"], p["shape2"])): bool(p["facing_apart"])
              for p in json.loads(path.read_text())["pairs"]}  # unordered: either direction of a pair
 
-    def means(pairs):
-        return " / ".join(f"{statistics.mean(p[k] for p in pairs):.2f}" for k in ("fm_error", "nn_error"))
-
     rows = []
     for name, tag, res in results_on("SMAL_r"):
         keys = [frozenset((p["shape1"], p["shape2"])) for p in res["pairs"]]
@@ -268,7 +269,7 @@ def heading_table() -> str:
         far = [p for p, k in zip(res["pairs"], keys) if apart[k]]
         alike = [p for p, k in zip(res["pairs"], keys) if not apart[k]]
         rows.append([f"`{name}{tag}`", ROWS[name][0], f"{len(far)} / {len(alike)}",
-                     means(far) if far else "", means(alike) if alike else "", means(res["pairs"])])
+                     pair_means(far), pair_means(alike), pair_means(res["pairs"])])
     return markdown(["result", "paper row", "pairs: facing apart / alike", "FM / NN, facing apart",
                      "FM / NN, facing alike", "FM / NN, all"], rows)
 

@@ -120,10 +120,15 @@ def probe(name: str, progress: bool = False) -> dict:
             "command": f"python experiments/rotation_probe.py {name}"}
 
 
+def angle_gap(a: float, b: float) -> float:
+    """Degrees between two headings (degrees) on the circle, in [0, 180]."""
+    d = abs(a - b) % 360.0
+    return min(d, 360.0 - d)
+
+
 def facing_apart(yaws: dict, a: str, b: str) -> bool:
     """Whether two shapes' measured yaws (degrees) differ by more than 90 degrees, on the circle."""
-    d = abs(yaws[a] - yaws[b]) % 360.0
-    return min(d, 360.0 - d) > 90.0
+    return angle_gap(yaws[a], yaws[b]) > 90.0
 
 
 def snapshot_path(name: str, snapshot: int) -> Path | None:
@@ -322,7 +327,7 @@ def yaw_fit_gaps(ds, ref_shape: str) -> dict:
     for n in ds.names:
         p = ds.template_points(n)
         a, b = yaw_of(p, ref), yaw_onto(p, ref)
-        out[n] = (a, b, abs((a - b + 180.0) % 360.0 - 180.0))
+        out[n] = (a, b, angle_gap(a, b))
     return out
 
 

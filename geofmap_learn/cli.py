@@ -128,12 +128,7 @@ def _evaluate(args) -> int:
                          f"`--align-to SHAPE`, or `--align-to none` for the shapes as stored")
     if changes:
         cfg = cfg.replace(**changes)
-    if changes.get("align_to"):
-        plain = open_dataset(cfg.replace(align_to=""))
-        if cfg.align_to not in plain.shape_paths:
-            raise ValueError(f"`--align-to` must name a shape of {plain.name} (root {cfg.root}) or be 'none', "
-                             f"got {cfg.align_to!r}")
-    dataset = open_dataset(cfg)
+    dataset = open_dataset(cfg, align_option="`--align-to`" if "align_to" in changes else "the checkpoint's `align_to`")
     if args.symmetric and not dataset.has_symmetry:
         raise ValueError(f"`--symmetric` needs the flipped ground truth (a NAME.sym.vts beside every NAME.vts); "
                          f"{cfg.dataset} at {cfg.root} has {len(dataset.sym_paths)} of {len(dataset.shape_paths)}")

@@ -39,15 +39,16 @@ _METRICS = ("step", "loss", "fmap_loss", "proper_loss", "seconds", "lr")
 _VALIDATION = ("step", "val_fm", "val_nn", "val_properness", "best_step", "val_seconds")
 
 
-def open_dataset(cfg: TrainConfig):
+def open_dataset(cfg: TrainConfig, *, align_option: str = "config `align_to`"):
     """The :class:`geofmap.datasets.ShapeCollection` a config names (turned onto the heading
-    of shape ``align_to``, when set)."""
+    of shape ``align_to``, when set). ``align_option`` is how an error about an unknown
+    ``align_to`` shape names the option (a CLI passes its flag)."""
     if not cfg.root:
         raise ValueError("config `root` (the dataset folder) is required")
     ds = folder(cfg.root, cfg.corres_dir or None) if cfg.dataset == "folder" else load_dataset(cfg.dataset, cfg.root)
     if cfg.align_to:
         if cfg.align_to not in ds.shape_paths:
-            raise ValueError(f"config `align_to` must name a shape of {ds.name} (root {cfg.root}), "
+            raise ValueError(f"{align_option} must name a shape of {ds.name} (root {cfg.root}), "
                              f"got {cfg.align_to!r}")
         ds = heading_aligned(ds, cfg.align_to)
     return ds

@@ -283,6 +283,17 @@ def test_rotation_probe_yaw_is_the_inverse_of_the_turn():
         assert np.allclose(turn_about_vertical(turned, yaw), ref)  # turning back by the yaw aligns
 
 
+def test_rotation_probe_angle_gap_is_the_shortest_way_round():
+    import rotation_probe as rp
+
+    rng = np.random.default_rng(5)
+    for a, b in rng.uniform(-720.0, 720.0, size=(200, 2)):
+        brute = min(abs(a - b + 360.0 * k) for k in range(-5, 6))
+        assert rp.angle_gap(a, b) == pytest.approx(brute, abs=1e-9) and 0.0 <= rp.angle_gap(a, b) <= 180.0
+    assert rp.angle_gap(-170.0, 170.0) == pytest.approx(20.0) and rp.angle_gap(0.0, 180.0) == 180.0
+    assert rp.facing_apart({"a": -91.0, "b": 0.0}, "a", "b") and not rp.facing_apart({"a": -179.0, "b": 179.0}, "a", "b")
+
+
 def test_rotation_probe_extents_of_a_box():
     import rotation_probe as rp
 
