@@ -274,6 +274,51 @@ def heading_table() -> str:
                      "FM / NN, facing alike", "FM / NN, all"], rows)
 
 
+#: The tables whose rows carry the issue's targets (Tables 1-3: FAUST_r and SMAL_r).
+TARGET_TABLES = 3
+#: "NN within 10 % of FM": the largest NN / FM ratio of a modified row that meets it.
+NN_WITHIN = 1.10
+
+
+def _pct(ours, paper) -> str:
+    """``ours`` against ``paper`` as a signed percentage (``-12 %``: 12 % below the paper)."""
+    return f"{100 * (ours / paper - 1):+.0f} %"
+
+
+def targets_table() -> str:
+    """The issue's targets, row by row, for the rows of Tables 1-3 with a paper number: a
+    modified row ("- Ours") meets them with FM and NN at or below the paper's and NN within
+    10 % of FM (NN / FM <= 1.10); a vanilla row shows the paper's NN gap when its NN / FM is
+    above 1.10 (the paper's own ratio beside it). Rows without a result say "not run"."""
+    rows = []
+    for _, names in TABLES[:TARGET_TABLES]:
+        for name, tag in entries(names):
+            label, _, _, (p_fm, p_nn) = ROWS[name]
+            if p_fm is None or p_nn is None:
+                continue
+            res = load(name, tag)
+            modified = " - Ours" in label
+            kind = "modified" if modified else "vanilla"
+            if res is None:
+                rows.append([f"`{name}`", label, kind, f"{p_fm} / {p_nn}", "not run", "", "", "", "", "not run"])
+                continue
+            fm, nn = res["mean"]["fm_error"], res["mean"]["nn_error"]
+            ratio = round(nn / fm, 2)  # judged as printed
+            if modified:
+                misses = [w for w, bad in (("FM above the paper", fm > p_fm), ("NN above the paper", nn > p_nn),
+                                           ("NN not within 10 % of FM", ratio > NN_WITHIN)) if bad]
+                verdict = "met" if not misses else "missed: " + ", ".join(misses)
+            else:
+                verdict = "gap shown" if ratio > NN_WITHIN else "no NN gap"
+            pairs = _pairs(res["meta"])
+            if pairs.startswith("**"):
+                verdict += f" ({pairs})"
+            rows.append([f"`{name}`", label, kind, f"{p_fm} / {p_nn}", f"{fm:.2f} / {nn:.2f}",
+                         _pct(fm, p_fm), _pct(nn, p_nn), f"{p_nn / p_fm:.2f}", f"{ratio:.2f}", verdict])
+    return markdown(["row", "paper row", "kind", "paper FM / NN", "our FM / NN", "FM vs paper", "NN vs paper",
+                     "paper NN / FM", "our NN / FM", "target"], rows)
+
+
 def report() -> str:
     parts = []
     for title, names in TABLES:
@@ -294,6 +339,9 @@ def report() -> str:
               "Our basis alignment is `||Phi2 C - Pi21 Phi1||_F` summed over all vertices of a unit-area "
               "shape and our properness `||C - C_proper||_F^2` with the adjoint `C_proper`; the paper does "
               "not give its normalisation, so compare the before/after ratio, not the absolute values.", ""]
+    parts += ["### Targets (the issue's): every modified row at or below the paper's FM and NN, with NN within "
+              "10 % of FM; every vanilla row showing the paper's NN gap (NN more than 10 % above FM)", "",
+              targets_table(), ""]
     parts += ["### Distribution of the per-pair errors", "", distribution(), ""]
     parts += ["### Symmetry-aware errors (a left-right swap forgiven, point by point: a diagnostic, not a score)",
               "", symmetric_table(), ""]

@@ -408,6 +408,36 @@ def test_report_pose8_table_splits_the_pairs_by_pose_8(tmp_path, monkeypatch):
     assert "smal" not in text
 
 
+def test_report_targets_table_judges_each_row_against_the_paper(tmp_path, monkeypatch):
+    import json
+
+    import report
+
+    monkeypatch.setattr(report, "RESULTS", tmp_path)
+
+    def write(name, fm, nn, n_pairs=190, total=190):
+        meta = {"dataset": "FAUST_r", "split": "test", "n_pairs": n_pairs, "n_pairs_total": total}
+        (tmp_path / f"{name}.json").write_text(json.dumps({"mean": {"fm_error": fm, "nn_error": nn}, "meta": meta}))
+
+    write("faust_unsup_dgcnn_ours", 3.0, 3.2)  # paper 3.9 / 2.8: NN above the paper, within 10 % of FM
+    write("faust_sup_dgcnn_ours", 2.0, 2.2)  # paper 2.6 / 2.6, NN / FM = 1.10: met
+    write("faust_sup_dfn_feature", 2.0, 1.9, n_pairs=60)  # paper 2.6 / 2.0: met, on part of the pairs
+    write("faust_unsup_dgcnn_vanilla", 4.0, 9.0)  # NN / FM 2.25: the gap
+    write("faust_sup_dgcnn_vanilla", 4.0, 4.42)  # NN / FM 1.105, printed 1.10: no gap
+    text = report.targets_table()
+    lines = {ln.split(" | ")[0][2:]: ln for ln in text.splitlines()[2:]}
+    assert lines["`faust_unsup_dgcnn_ours`"].endswith(
+        "| 3.9 / 2.8 | 3.00 / 3.20 | -23 % | +14 % | 0.72 | 1.07 | missed: NN above the paper |")
+    assert lines["`faust_sup_dgcnn_ours`"].endswith("| 1.10 | met |")
+    assert lines["`faust_sup_dfn_feature`"].endswith("| met (**first 60 of 190 pairs only**) |")
+    assert lines["`faust_unsup_dgcnn_vanilla`"].endswith("| 2.38 | 2.25 | gap shown |")
+    assert lines["`faust_sup_dgcnn_vanilla`"].endswith("| 1.10 | no NN gap |")
+    assert lines["`smal_sup_dgcnn_ours`"].endswith("| 5.0 / 4.8 | not run |  |  |  |  | not run |")
+    assert "smal_heading" not in text and "abl_" not in text  # no paper numbers / not Tables 1-3
+    assert text.count("| modified |") == sum(" - Ours" in report.ROWS[n][0] for _, names in report.TABLES[:3]
+                                            for n, _ in report.entries(names))
+
+
 def test_report_heading_table_splits_smal_pairs_by_the_probe_flags(tmp_path, monkeypatch):
     import json
 
