@@ -88,6 +88,7 @@ def main(argv=None):
         "extractor": cfg["extractor"], "properness": cfg["properness"], "smooth": cfg["smooth"],
         "iterations": int(state["step"]), "train_seconds": meta["train_seconds"], "seed": cfg["seed"],
         "split": meta["split"], "protocol": meta["protocol"], "n_pairs": meta["n_pairs"],
+        "n_pairs_total": meta.get("n_pairs_total", meta["n_pairs"]),
         "fm_error": res["mean"]["fm_error"], "nn_error": res["mean"]["nn_error"],
         "diagnostics": {k: res["mean"][k] for k in ("properness", "basis_alignment", "completeness1")},
         "config": cfg, "evaluated_with": "python experiments/run.py eval " + row,

@@ -9,6 +9,7 @@ Examples
     geofmap-learn train --config run.toml --resume
     geofmap-learn evaluate --checkpoint runs/x/checkpoint.pt --split test -o results.json
     geofmap-learn features --checkpoint runs/x/checkpoint.pt shape.off -o feats.npy
+    geofmap-learn pretrained          # the shipped models, as a table
 """
 
 from __future__ import annotations
@@ -84,6 +85,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("mesh")
     p.add_argument("-o", "--output", required=True)
     p.add_argument("--cache-dir")
+
+    sub.add_parser("pretrained", help="list the shipped pretrained models (a markdown table of their metadata)")
     return parser
 
 
@@ -179,11 +182,19 @@ def _features(args) -> int:
     return 0
 
 
+def _pretrained(args) -> int:
+    from geofmap_learn import pretrained
+
+    print(pretrained.table())
+    return 0
+
+
 def main(argv=None) -> int:
     """Entry point of ``geofmap-learn``; returns the exit status."""
     args = build_parser().parse_args(argv)
     try:
-        return {"train": _train, "evaluate": _evaluate, "features": _features}[args.command](args)
+        return {"train": _train, "evaluate": _evaluate, "features": _features,
+                "pretrained": _pretrained}[args.command](args)
     except (ValueError, TypeError, OSError, ImportError, FloatingPointError) as exc:
         print(f"geofmap-learn {args.command}: error: {exc}", file=sys.stderr)
         return 2

@@ -27,7 +27,8 @@ from geofmap_learn.config import TrainConfig
 from geofmap_learn.modules import DeepFmapNet
 from geofmap_learn.training import CHECKPOINT_FORMAT, load_checkpoint, load_model, operators_for
 
-__all__ = ["available", "load", "metadata", "weights_path", "export", "Pretrained", "MODEL_DIR", "PREFIX", "match"]
+__all__ = ["available", "load", "metadata", "weights_path", "export", "Pretrained", "MODEL_DIR", "PREFIX", "match",
+           "table"]
 
 MODEL_DIR = Path(__file__).resolve().parent / "pretrained_models"
 #: How a shipped model is named where a checkpoint path is also accepted (``pretrained:NAME``).
@@ -74,6 +75,44 @@ def weights_path(name: str) -> Path:
 def metadata(name: str) -> dict:
     """The metadata (``NAME.json``) of a shipped model, without loading its weights."""
     return json.loads(weights_path(name).with_suffix(".json").read_text())
+
+
+#: Columns of :func:`table`.
+TABLE_HEADER = ("model", "extractor (input)", "properness", "smoothing", "loss", "trained on", "iterations",
+                "test pairs", "FM", "NN", "MB")
+
+
+def _pairs_note(m: dict) -> str:
+    """``"all 190 (FAUST_r test)"`` or ``"first 60 of 190 (FAUST_r test)"``: the test pairs a
+    model's recorded errors cover (``n_pairs_total`` unknown: just the count)."""
+    n, total = m.get("n_pairs", "?"), m.get("n_pairs_total")
+    where = f"({m.get('dataset', '?')} {m.get('split', '?')})"
+    if total is None:
+        return f"{n} {where}"
+    return f"all {n} {where}" if n == total else f"**first {n} of {total}** {where}"
+
+
+def _num(x) -> str:
+    return f"{x:.2f}" if isinstance(x, (int, float)) else "?"
+
+
+def table() -> str:
+    """A markdown table of the shipped models, read from their metadata: what each is, what
+    it was trained on and for how long, and its recorded mean FM / NN errors (x100) with the
+    test pairs they cover (``geofmap-learn pretrained`` prints it). A field the metadata
+    lacks reads ``?``."""
+    rows = []
+    for name in available():
+        m = metadata(name)
+        cfg = m.get("config") or {}
+        smooth = m.get("smooth")
+        rows.append([f"`{name}`", f"{m.get('extractor', '?')} ({cfg.get('input', '?')})", str(m.get("properness", "?")),
+                     "?" if smooth is None else "yes" if smooth else "no", str(m.get("loss", "?")),
+                     str(m.get("training_data", "?")), str(m.get("iterations", "?")), _pairs_note(m),
+                     _num(m.get("fm_error")), _num(m.get("nn_error")),
+                     f"{weights_path(name).stat().st_size / 1e6:.1f}"])
+    lines = ["| " + " | ".join(TABLE_HEADER) + " |", "|" + "|".join("---" for _ in TABLE_HEADER) + "|"]
+    return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows])
 
 
 def load(name: str) -> Pretrained:

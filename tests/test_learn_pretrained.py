@@ -97,12 +97,47 @@ def test_geofmap_match_with_pretrained_features(tmp_path, monkeypatch, pair, cap
 def test_shipped_models_load_and_run(name, pair):
     net = pretrained.load(name)
     meta = net.metadata
-    for key in ("dataset", "iterations", "fm_error", "nn_error", "config", "seed"):
+    for key in ("dataset", "iterations", "fm_error", "nn_error", "config", "seed", "extractor", "properness",
+                "smooth", "loss", "training_data", "split", "n_pairs", "n_pairs_total"):
         assert key in meta, key
+    assert len(meta["pairs"]) == meta["n_pairs"] <= meta["n_pairs_total"]
+    assert meta["fm_error"] == pytest.approx(np.mean([p[2] for p in meta["pairs"]]))  # the record's own mean
+    assert meta["nn_error"] == pytest.approx(np.mean([p[3] for p in meta["pairs"]]))
     assert json.dumps(meta)  # plain JSON
     m1, _, _ = pair
     f = net.features(m1)
     assert f.shape == (m1.n_vertices, net.config.out_channels) and np.all(np.isfinite(f))
+
+
+def test_table_lists_each_model_from_its_metadata(tmp_path, monkeypatch, capsys):
+    from geofmap_learn.cli import main
+
+    models, _ = _tiny_model_dir(tmp_path)
+    monkeypatch.setattr(pretrained, "MODEL_DIR", models)
+    meta = json.loads((models / "tiny.json").read_text())
+    assert pretrained.table().splitlines()[2].startswith("| `tiny` | ? (xyz) | ? | ? | ? | ? | 7 | ? (? ?) | 1.00 | 2.00 |")
+    meta.update(extractor="diffusionnet", properness="feature", smooth=False, loss="unsupervised",
+                training_data="FAUST_r split 'train'", dataset="FAUST_r", split="test", n_pairs=3, n_pairs_total=10)
+    (models / "tiny.json").write_text(json.dumps(meta))
+    mb = (models / "tiny.pt").stat().st_size / 1e6
+    row = (f"| `tiny` | diffusionnet (xyz) | feature | no | unsupervised | FAUST_r split 'train' | 7 "
+           f"| **first 3 of 10** (FAUST_r test) | 1.00 | 2.00 | {mb:.1f} |")
+    text = pretrained.table()
+    assert text.splitlines()[0].startswith("| model | extractor (input) |") and text.splitlines()[2] == row
+    assert main(["pretrained"]) == 0
+    assert capsys.readouterr().out.strip() == text
+    meta["n_pairs_total"] = 3
+    (models / "tiny.json").write_text(json.dumps(meta))
+    assert "| all 3 (FAUST_r test) |" in pretrained.table()
+
+
+def test_docs_list_the_shipped_models_as_the_cli_prints_them():
+    from pathlib import Path
+
+    page = (Path(__file__).resolve().parents[1] / "docs" / "learn.md").read_text()
+    begin, end = "<!-- pretrained:begin (geofmap-learn pretrained) -->", "<!-- pretrained:end -->"
+    assert page.count(begin) == 1 and page.count(end) == 1
+    assert page.split(begin)[1].split(end)[0].strip() == pretrained.table()
 
 
 def test_core_does_not_import_torch():
