@@ -27,6 +27,7 @@ turns those files into the tables of ``docs/results.md``.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -301,6 +302,26 @@ def store_for(ds, pairs, cfg, progress=False, cache_dir=None):
     return ShapeStore(ds, names, cfg, progress=progress, cache_dir=cache_dir or RUNS / "cache")
 
 
+def check_same_model(name, state, results=None):
+    """A generalisation result (``eval ROW --on DATASET``) must be of the model behind the
+    row's own result ``results/ROW.json``: the same step and training time. A ``SystemExit``
+    otherwise (no own result yet, or a checkpoint that has trained on, or another run of the
+    row), so that a table never sets two different models side by side under one name."""
+    import json
+
+    own = Path(results or RESULTS) / f"{name}.json"
+    if not own.is_file():
+        raise SystemExit(f"eval --on: {name} has no result of its own ({own}); evaluate the row first "
+                         f"(`run.py eval {name}`), so that its generalisation rows are of the same model")
+    meta = json.loads(own.read_text())["meta"]
+    step = int(state["step"])
+    secs = float(state.get("metrics", {}).get("elapsed", float("nan")))
+    if step != int(meta["step"]) or not math.isclose(secs, float(meta["train_seconds"]), rel_tol=1e-9, abs_tol=1e-6):
+        raise SystemExit(f"eval --on: the checkpoint of {name} is at step {step} ({secs:.0f} s of training), "
+                         f"but {own.name} is of step {meta['step']} ({float(meta['train_seconds']):.0f} s): "
+                         f"another model. Evaluate the row again (`run.py eval {name}`) first")
+
+
 def do_eval(name, limit=0, progress=True, split="test", dataset=None, tag="", snapshot=0):
     """Evaluate a row and write ``results/ROW{tag}.json``; ``limit`` (the first N pairs, a
     quick look) writes ``ROW{tag}_firstN.json``, so that it never replaces a full result."""
@@ -325,6 +346,8 @@ def do_eval(name, limit=0, progress=True, split="test", dataset=None, tag="", sn
         ckpt = best
     state, model, saved = load_row(name, ckpt)
     if dataset is not None:
+        if not snapshot:
+            check_same_model(name, state)
         if saved.align_to:
             raise SystemExit(f"eval: {name} trains on shapes turned onto {saved.align_to!r}'s heading "
                              f"(align_to); it has no counterpart on {dataset}")

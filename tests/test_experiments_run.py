@@ -258,6 +258,29 @@ def test_eval_adds_symmetry_aware_errors_when_the_dataset_has_a_flipped_truth(
         runpy_mod.do_eval("row_s", limit=-1, progress=False)
 
 
+def test_generalisation_eval_refuses_a_model_other_than_the_rows(tmp_path):
+    state = {"step": 200, "metrics": {"elapsed": 454.5}}
+    with pytest.raises(SystemExit, match="faust_unsup_dfn_feature has no result of its own"):
+        runpy_mod.check_same_model("faust_unsup_dfn_feature", state, results=tmp_path)
+    own = {"meta": {"step": 1300, "train_seconds": 4758.7}}
+    (tmp_path / "faust_unsup_dfn_feature.json").write_text(json.dumps(own))
+    with pytest.raises(SystemExit, match="at step 200 .* but faust_unsup_dfn_feature.json is of step 1300"):
+        runpy_mod.check_same_model("faust_unsup_dfn_feature", state, results=tmp_path)
+    with pytest.raises(SystemExit, match="another model"):  # same step, another run
+        runpy_mod.check_same_model("faust_unsup_dfn_feature", {"step": 1300, "metrics": {"elapsed": 9.0}},
+                                   results=tmp_path)
+    assert runpy_mod.check_same_model("faust_unsup_dfn_feature", {"step": 1300, "metrics": {"elapsed": 4758.7}},
+                                      results=tmp_path) is None
+
+
+def test_committed_generalisation_results_are_of_their_rows_models():
+    found = sorted(runpy_mod.RESULTS.glob("*_on_*.json"))
+    for path in found:
+        meta = json.loads(path.read_text())["meta"]
+        own = json.loads((runpy_mod.RESULTS / f"{meta['row']}.json").read_text())["meta"]
+        assert (meta["step"], meta["train_seconds"]) == (own["step"], own["train_seconds"]), path.name
+
+
 def test_store_for_holds_each_shape_of_the_pairs_once(tiny_dataset_root, tmp_path):
     from geofmap_learn.training import open_dataset
 
