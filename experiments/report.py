@@ -290,7 +290,28 @@ def targets_table() -> str:
     modified row ("- Ours") meets them with FM and NN at or below the paper's and NN within
     10 % of FM (NN / FM <= 1.10); a vanilla row shows the paper's NN gap when its NN / FM is
     above 1.10 (the paper's own ratio beside it). Rows without a result say "not run"."""
-    rows = []
+    rows = [cells for cells, _ in _target_rows()]
+    return markdown(["row", "paper row", "kind", "paper FM / NN", "our FM / NN", "FM vs paper", "NN vs paper",
+                     "paper NN / FM", "our NN / FM", "target"], rows)
+
+
+def targets_summary() -> str:
+    """The counts of the targets table, as a sentence (what the Discussion quotes)."""
+    rows = _target_rows()
+    judged = [j for _, j in rows if j is not None]
+    mod = [j for j in judged if j["kind"] == "modified"]
+    van = [j for j in judged if j["kind"] == "vanilla"]
+    met, gap = sum(j["met"] for j in mod), sum(j["gap"] for j in van)
+    return (f"Of the {len(mod)} modified rows run, {met} {'meets' if met == 1 else 'meet'} all three targets, "
+            f"{sum(j['fm_ok'] for j in mod)} have FM at or below the paper's, {sum(j['nn_ok'] for j in mod)} "
+            f"NN at or below the paper's, and {sum(j['within'] for j in mod)} NN within 10 % of FM (or below "
+            f"it). Of the {len(van)} vanilla rows run, {gap} {'shows' if gap == 1 else 'show'} the NN gap. "
+            f"Rows not run: {len(rows) - len(judged)}.")
+
+
+def _target_rows():
+    """(table cells, judgement dict or None when not run) for each row of Tables 1-3 with a paper number."""
+    out = []
     for _, names in TABLES[:TARGET_TABLES]:
         for name, tag in entries(names):
             label, _, _, (p_fm, p_nn) = ROWS[name]
@@ -300,7 +321,8 @@ def targets_table() -> str:
             modified = " - Ours" in label
             kind = "modified" if modified else "vanilla"
             if res is None:
-                rows.append([f"`{name}`", label, kind, f"{p_fm} / {p_nn}", "not run", "", "", "", "", "not run"])
+                out.append(([f"`{name}`", label, kind, f"{p_fm} / {p_nn}", "not run", "", "", "", "", "not run"],
+                            None))
                 continue
             fm, nn = res["mean"]["fm_error"], res["mean"]["nn_error"]
             ratio = round(nn / fm, 2)  # judged as printed
@@ -313,10 +335,12 @@ def targets_table() -> str:
             pairs = _pairs(res["meta"])
             if pairs.startswith("**"):
                 verdict += f" ({pairs})"
-            rows.append([f"`{name}`", label, kind, f"{p_fm} / {p_nn}", f"{fm:.2f} / {nn:.2f}",
-                         _pct(fm, p_fm), _pct(nn, p_nn), f"{p_nn / p_fm:.2f}", f"{ratio:.2f}", verdict])
-    return markdown(["row", "paper row", "kind", "paper FM / NN", "our FM / NN", "FM vs paper", "NN vs paper",
-                     "paper NN / FM", "our NN / FM", "target"], rows)
+            judged = {"kind": kind, "fm_ok": fm <= p_fm, "nn_ok": nn <= p_nn, "within": ratio <= NN_WITHIN,
+                      "gap": ratio > NN_WITHIN}
+            judged["met"] = judged["fm_ok"] and judged["nn_ok"] and judged["within"]
+            out.append(([f"`{name}`", label, kind, f"{p_fm} / {p_nn}", f"{fm:.2f} / {nn:.2f}",
+                         _pct(fm, p_fm), _pct(nn, p_nn), f"{p_nn / p_fm:.2f}", f"{ratio:.2f}", verdict], judged))
+    return out
 
 
 def report() -> str:
@@ -341,7 +365,7 @@ def report() -> str:
               "not give its normalisation, so compare the before/after ratio, not the absolute values.", ""]
     parts += ["### Targets (the issue's): every modified row at or below the paper's FM and NN, with NN within "
               "10 % of FM; every vanilla row showing the paper's NN gap (NN more than 10 % above FM)", "",
-              targets_table(), ""]
+              targets_table(), "", targets_summary(), ""]
     parts += ["### Distribution of the per-pair errors", "", distribution(), ""]
     parts += ["### Symmetry-aware errors (a left-right swap forgiven, point by point: a diagnostic, not a score)",
               "", symmetric_table(), ""]

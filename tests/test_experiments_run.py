@@ -459,6 +459,12 @@ def test_report_targets_table_judges_each_row_against_the_paper(tmp_path, monkey
     assert "smal_heading" not in text and "abl_" not in text  # no paper numbers / not Tables 1-3
     assert text.count("| modified |") == sum(" - Ours" in report.ROWS[n][0] for _, names in report.TABLES[:3]
                                             for n, _ in report.entries(names))
+    n_rows = sum(1 for _, names in report.TABLES[:3] for n, _ in report.entries(names)
+                 if None not in report.ROWS[n][3])
+    assert report.targets_summary() == (
+        "Of the 3 modified rows run, 2 meet all three targets, 3 have FM at or below the paper's, 2 NN at or "
+        "below the paper's, and 3 NN within 10 % of FM (or below it). Of the 2 vanilla rows run, 1 shows the NN "
+        f"gap. Rows not run: {n_rows - 5}.")
 
 
 def test_report_heading_table_splits_smal_pairs_by_the_probe_flags(tmp_path, monkeypatch):
