@@ -18,7 +18,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from run import BATCHNORM_EXTRACTORS, FAUST_POSE8_TEST, RESULTS, ROWS  # noqa: E402
+from run import BATCHNORM_EXTRACTORS, FAUST_POSE8_TEST, RESULTS, ROWS, pairs_total  # noqa: E402
 
 TABLES = [
     ("Table 1: FAUST_r unsupervised (train 000-079, test 080-099, 190 unordered pairs)",
@@ -66,9 +66,7 @@ def load(name, tag=""):
 
 
 def _pairs(meta):
-    n, total = meta["n_pairs"], meta.get("n_pairs_total")
-    if total is None and meta.get("dataset") == "FAUST_r" and meta.get("split") == "test":
-        total = 190  # results written before n_pairs_total was recorded
+    n, total = meta["n_pairs"], pairs_total(meta)
     return f"{n} pairs" if total in (None, n) else f"**first {n} of {total} pairs only**"
 
 
@@ -282,31 +280,53 @@ NN_WITHIN = 1.10
 
 def _pct(ours, paper) -> str:
     """``ours`` against ``paper`` as a signed percentage (``-12 %``: 12 % below the paper)."""
-    return f"{100 * (ours / paper - 1):+.0f} %"
+    return f"{100 * (ours / paper - 1):+.0f} %" if paper else ""
+
+
+def _ratio(nn, fm) -> float:
+    """NN / FM, with an FM of 0 giving inf (1 when NN is 0 too)."""
+    return nn / fm if fm else (math.inf if nn else 1.0)
+
+
+def _count(n: int, singular: str, plural: str) -> str:
+    return f"{n} {singular if n == 1 else plural}"
 
 
 def targets_table() -> str:
     """The issue's targets, row by row, for the rows of Tables 1-3 with a paper number: a
     modified row ("- Ours") meets them with FM and NN at or below the paper's and NN within
-    10 % of FM (NN / FM <= 1.10); a vanilla row shows the paper's NN gap when its NN / FM is
-    above 1.10 (the paper's own ratio beside it). Rows without a result say "not run"."""
+    10 % of FM (NN / FM <= 1.10, unrounded; the table prints three decimals); a vanilla row
+    shows the paper's NN gap when its NN / FM is above 1.10 (the paper's own ratio beside it).
+    Rows without a result say "not run", a result with a non-finite mean "no valid result"."""
     rows = [cells for cells, _ in _target_rows()]
     return markdown(["row", "paper row", "kind", "paper FM / NN", "our FM / NN", "FM vs paper", "NN vs paper",
                      "paper NN / FM", "our NN / FM", "target"], rows)
 
 
 def targets_summary() -> str:
-    """The counts of the targets table, as a sentence (what the Discussion quotes)."""
+    """The counts of the targets table, as a sentence (what the Discussion quotes). Rows run on
+    part of their pairs are counted and said; rows with a non-finite mean are left out and said."""
     rows = _target_rows()
     judged = [j for _, j in rows if j is not None]
-    mod = [j for j in judged if j["kind"] == "modified"]
-    van = [j for j in judged if j["kind"] == "vanilla"]
-    met, gap = sum(j["met"] for j in mod), sum(j["gap"] for j in van)
-    return (f"Of the {len(mod)} modified rows run, {met} {'meets' if met == 1 else 'meet'} all three targets, "
-            f"{sum(j['fm_ok'] for j in mod)} have FM at or below the paper's, {sum(j['nn_ok'] for j in mod)} "
-            f"NN at or below the paper's, and {sum(j['within'] for j in mod)} NN within 10 % of FM (or below "
-            f"it). Of the {len(van)} vanilla rows run, {gap} {'shows' if gap == 1 else 'show'} the NN gap. "
-            f"Rows not run: {len(rows) - len(judged)}.")
+    valid = [j for j in judged if j["valid"]]
+    mod = [j for j in valid if j["kind"] == "modified"]
+    van = [j for j in valid if j["kind"] == "vanilla"]
+
+    def partial(group):
+        k = sum(j["partial"] for j in group)
+        return f" ({k} of them on part of their test pairs)" if k else ""
+
+    met, fm_ok, nn_ok = (sum(j[key] for j in mod) for key in ("met", "fm_ok", "nn_ok"))
+    within, gap = sum(j["within"] for j in mod), sum(j["gap"] for j in van)
+    text = (f"Of the {_count(len(mod), 'modified row', 'modified rows')} run{partial(mod)}, "
+            f"{met} {'meets' if met == 1 else 'meet'} all three targets, {fm_ok} "
+            f"{'has' if fm_ok == 1 else 'have'} FM at or below the paper's, {nn_ok} NN at or below the paper's, "
+            f"and {within} NN within 10 % of FM (or below it). Of the "
+            f"{_count(len(van), 'vanilla row', 'vanilla rows')} run{partial(van)}, {gap} "
+            f"{'shows' if gap == 1 else 'show'} the NN gap. Rows not run: {len(rows) - len(judged)}.")
+    if len(valid) < len(judged):
+        text += f" Rows without a valid result (a non-finite mean): {len(judged) - len(valid)}."
+    return text
 
 
 def _target_rows():
@@ -320,26 +340,32 @@ def _target_rows():
             res = load(name, tag)
             modified = " - Ours" in label
             kind = "modified" if modified else "vanilla"
+            head = [f"`{name}`", label, kind, f"{p_fm} / {p_nn}"]
             if res is None:
-                out.append(([f"`{name}`", label, kind, f"{p_fm} / {p_nn}", "not run", "", "", "", "", "not run"],
-                            None))
+                out.append((head + ["not run", "", "", "", "", "not run"], None))
                 continue
-            fm, nn = res["mean"]["fm_error"], res["mean"]["nn_error"]
-            ratio = round(nn / fm, 2)  # judged as printed
+            fm, nn = float(res["mean"]["fm_error"]), float(res["mean"]["nn_error"])
+            pairs = _pairs(res["meta"])
+            judged = {"kind": kind, "valid": math.isfinite(fm) and math.isfinite(nn),
+                      "partial": pairs.startswith("**")}
+            if not judged["valid"]:
+                out.append((head + [f"{fm:.2f} / {nn:.2f}", "", "", "", "", "no valid result (a non-finite mean)"],
+                            judged))
+                continue
+            ratio = _ratio(nn, fm)
+            judged.update(fm_ok=fm <= p_fm, nn_ok=nn <= p_nn, within=ratio <= NN_WITHIN, gap=ratio > NN_WITHIN)
+            judged["met"] = judged["fm_ok"] and judged["nn_ok"] and judged["within"]
             if modified:
-                misses = [w for w, bad in (("FM above the paper", fm > p_fm), ("NN above the paper", nn > p_nn),
-                                           ("NN not within 10 % of FM", ratio > NN_WITHIN)) if bad]
+                misses = [w for w, bad in (("FM above the paper", not judged["fm_ok"]),
+                                           ("NN above the paper", not judged["nn_ok"]),
+                                           ("NN not within 10 % of FM", judged["gap"])) if bad]
                 verdict = "met" if not misses else "missed: " + ", ".join(misses)
             else:
-                verdict = "gap shown" if ratio > NN_WITHIN else "no NN gap"
-            pairs = _pairs(res["meta"])
-            if pairs.startswith("**"):
+                verdict = "gap shown" if judged["gap"] else "no NN gap"
+            if judged["partial"]:
                 verdict += f" ({pairs})"
-            judged = {"kind": kind, "fm_ok": fm <= p_fm, "nn_ok": nn <= p_nn, "within": ratio <= NN_WITHIN,
-                      "gap": ratio > NN_WITHIN}
-            judged["met"] = judged["fm_ok"] and judged["nn_ok"] and judged["within"]
-            out.append(([f"`{name}`", label, kind, f"{p_fm} / {p_nn}", f"{fm:.2f} / {nn:.2f}",
-                         _pct(fm, p_fm), _pct(nn, p_nn), f"{p_nn / p_fm:.2f}", f"{ratio:.2f}", verdict], judged))
+            out.append((head + [f"{fm:.2f} / {nn:.2f}", _pct(fm, p_fm), _pct(nn, p_nn),
+                                f"{p_nn / p_fm:.3f}", f"{ratio:.3f}", verdict], judged))
     return out
 
 

@@ -302,23 +302,42 @@ def store_for(ds, pairs, cfg, progress=False, cache_dir=None):
     return ShapeStore(ds, names, cfg, progress=progress, cache_dir=cache_dir or RUNS / "cache")
 
 
-def check_same_model(name, state, results=None):
+def pairs_total(meta: dict):
+    """The test pairs a result's split has (``n_pairs_total``). Results written before that
+    field was recorded: 190 for the FAUST_r test split, otherwise ``None`` (unknown)."""
+    total = meta.get("n_pairs_total")
+    if total is None and meta.get("dataset") == "FAUST_r" and meta.get("split") == "test":
+        total = 190
+    return total
+
+
+def trained_seconds(state: dict) -> float:
+    """The training time recorded in a checkpoint (``metrics.elapsed``), NaN when absent."""
+    secs = (state.get("metrics") or {}).get("elapsed")
+    return float("nan") if secs is None else float(secs)
+
+
+def check_same_model(name, state, results=None, tag=""):
     """A generalisation result (``eval ROW --on DATASET``) must be of the model behind the
-    row's own result ``results/ROW.json``: the same step and training time. A ``SystemExit``
+    row's own result ``results/ROW{tag}.json`` (``tag``: ``_stepN`` for a snapshot): the same
+    step and training time (the step alone when neither records a time). A ``SystemExit``
     otherwise (no own result yet, or a checkpoint that has trained on, or another run of the
     row), so that a table never sets two different models side by side under one name."""
     import json
 
-    own = Path(results or RESULTS) / f"{name}.json"
+    own = Path(results or RESULTS) / f"{name}{tag}.json"
     if not own.is_file():
         raise SystemExit(f"eval --on: {name} has no result of its own ({own}); evaluate the row first "
-                         f"(`run.py eval {name}`), so that its generalisation rows are of the same model")
+                         f"(`run.py eval {name}" + (f" --snapshot {tag[5:]}" if tag else "") + "`), so that its "
+                         "generalisation rows are of the same model")
     meta = json.loads(own.read_text())["meta"]
-    step = int(state["step"])
-    secs = float(state.get("metrics", {}).get("elapsed", float("nan")))
-    if step != int(meta["step"]) or not math.isclose(secs, float(meta["train_seconds"]), rel_tol=1e-9, abs_tol=1e-6):
+    step, secs = int(state["step"]), trained_seconds(state)
+    own_secs = float("nan") if meta.get("train_seconds") is None else float(meta["train_seconds"])
+    same_time = (math.isnan(secs) and math.isnan(own_secs)) or math.isclose(secs, own_secs, rel_tol=1e-9,
+                                                                             abs_tol=1e-6)
+    if step != int(meta["step"]) or not same_time:
         raise SystemExit(f"eval --on: the checkpoint of {name} is at step {step} ({secs:.0f} s of training), "
-                         f"but {own.name} is of step {meta['step']} ({float(meta['train_seconds']):.0f} s): "
+                         f"but {own.name} is of step {meta['step']} ({own_secs:.0f} s): "
                          f"another model. Evaluate the row again (`run.py eval {name}`) first")
 
 
@@ -346,11 +365,10 @@ def do_eval(name, limit=0, progress=True, split="test", dataset=None, tag="", sn
         ckpt = best
     state, model, saved = load_row(name, ckpt)
     if dataset is not None:
-        if not snapshot:
-            check_same_model(name, state)
         if saved.align_to:
             raise SystemExit(f"eval: {name} trains on shapes turned onto {saved.align_to!r}'s heading "
                              f"(align_to); it has no counterpart on {dataset}")
+        check_same_model(name, state, tag=f"_step{snapshot}" if snapshot else "")
         saved = saved.replace(dataset=dataset, root=str(DATA / dataset))
     ds = open_dataset(saved)
     if dataset == "SCAPE":  # 12.5k identity template points: evaluate at a fixed subset
@@ -366,7 +384,7 @@ def do_eval(name, limit=0, progress=True, split="test", dataset=None, tag="", sn
         tag += f"_first{limit}"
     store = store_for(ds, pairs, saved, progress=progress)
     meta = {"row": name, "paper_row": ROWS[name][0], "paper_fm_nn": ROWS[name][3], "step": int(state["step"]),
-            "train_seconds": float(state.get("metrics", {}).get("elapsed", float("nan"))),
+            "train_seconds": trained_seconds(state),
             "warm_start_step": state.get("metrics", {}).get("warm_start_step"),
             "seed": saved.seed, "dataset": saved.dataset, "split": split, "n_pairs": len(pairs),
             "n_pairs_total": n_total,
@@ -385,7 +403,7 @@ def do_eval(name, limit=0, progress=True, split="test", dataset=None, tag="", sn
                              f"best validation at step {last.get('metrics', {}).get('best_val_step')}")
         meta["selection"] = {"checkpoint": "best.pt", "val_fm": state["metrics"].get("val_fm"),
                              "val_nn": state["metrics"].get("val_nn"), "trained_to": int(last["step"]),
-                             "train_seconds_total": float(last.get("metrics", {}).get("elapsed", float("nan")))}
+                             "train_seconds_total": trained_seconds(last)}
     # with a flipped truth (.sym.vts, FAUST_r): also the symmetry-aware errors, which tell a
     # left-right swap from a wrong map (reported beside the plain errors, never instead)
     res = evaluate_model(model, store, pairs, progress=progress, meta=meta, symmetric=ds.has_symmetry)

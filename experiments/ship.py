@@ -22,7 +22,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from run import BATCHNORM_EXTRACTORS, DATA, RESULTS, ROWS, RUNS, store_for  # noqa: E402
+from run import BATCHNORM_EXTRACTORS, DATA, RESULTS, ROWS, RUNS, pairs_total, store_for  # noqa: E402
 
 
 def rerecord(name):
@@ -88,7 +88,7 @@ def main(argv=None):
         "extractor": cfg["extractor"], "properness": cfg["properness"], "smooth": cfg["smooth"],
         "iterations": int(state["step"]), "train_seconds": meta["train_seconds"], "seed": cfg["seed"],
         "split": meta["split"], "protocol": meta["protocol"], "n_pairs": meta["n_pairs"],
-        "n_pairs_total": meta.get("n_pairs_total", meta["n_pairs"]),
+        "n_pairs_total": pairs_total(meta),  # None: unknown (an old partial result)
         "fm_error": res["mean"]["fm_error"], "nn_error": res["mean"]["nn_error"],
         "diagnostics": {k: res["mean"][k] for k in ("properness", "basis_alignment", "completeness1")},
         "config": cfg, "evaluated_with": "python experiments/run.py eval " + row,

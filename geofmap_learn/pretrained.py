@@ -15,6 +15,7 @@ and the FM / NN errors measured on the test pairs by ``experiments/run.py``;
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -87,13 +88,15 @@ def _pairs_note(m: dict) -> str:
     model's recorded errors cover (``n_pairs_total`` unknown: just the count)."""
     n, total = m.get("n_pairs", "?"), m.get("n_pairs_total")
     where = f"({m.get('dataset', '?')} {m.get('split', '?')})"
-    if total is None:
+    if total is None or n == "?":
         return f"{n} {where}"
     return f"all {n} {where}" if n == total else f"**first {n} of {total}** {where}"
 
 
 def _num(x) -> str:
-    return f"{x:.2f}" if isinstance(x, (int, float)) else "?"
+    """An error to two decimals; ``?`` for a missing, non-numeric or non-finite value."""
+    ok = isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+    return f"{x:.2f}" if ok else "?"
 
 
 def table() -> str:

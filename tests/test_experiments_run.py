@@ -271,13 +271,32 @@ def test_generalisation_eval_refuses_a_model_other_than_the_rows(tmp_path):
                                    results=tmp_path)
     assert runpy_mod.check_same_model("faust_unsup_dfn_feature", {"step": 1300, "metrics": {"elapsed": 4758.7}},
                                       results=tmp_path) is None
+    # neither records a training time: the step alone decides (NaN never equals NaN)
+    (tmp_path / "faust_unsup_dfn_feature.json").write_text(json.dumps({"meta": {"step": 1300, "train_seconds": None}}))
+    assert runpy_mod.check_same_model("faust_unsup_dfn_feature", {"step": 1300, "metrics": {}}, results=tmp_path) is None
+    with pytest.raises(SystemExit, match="another model"):
+        runpy_mod.check_same_model("faust_unsup_dfn_feature", {"step": 1300, "metrics": {"elapsed": 9.0}},
+                                   results=tmp_path)
+    # a snapshot's generalisation result is checked against the row's result at that step
+    with pytest.raises(SystemExit, match=r"faust_unsup_dfn_feature_step1000.json\); evaluate .*--snapshot 1000"):
+        runpy_mod.check_same_model("faust_unsup_dfn_feature", {"step": 1000, "metrics": {"elapsed": 9.0}},
+                                   results=tmp_path, tag="_step1000")
+    (tmp_path / "faust_unsup_dfn_feature_step1000.json").write_text(
+        json.dumps({"meta": {"step": 1000, "train_seconds": 9.0}}))
+    assert runpy_mod.check_same_model("faust_unsup_dfn_feature", {"step": 1000, "metrics": {"elapsed": 9.0}},
+                                      results=tmp_path, tag="_step1000") is None
 
 
 def test_committed_generalisation_results_are_of_their_rows_models():
+    import re
+
     found = sorted(runpy_mod.RESULTS.glob("*_on_*.json"))
+    assert found  # the committed generalisation results (at least the shipped WKS model's)
     for path in found:
         meta = json.loads(path.read_text())["meta"]
-        own = json.loads((runpy_mod.RESULTS / f"{meta['row']}.json").read_text())["meta"]
+        snap = re.search(r"_step\d+", path.stem)  # a snapshot's: of the row's result at that step
+        own_file = runpy_mod.RESULTS / f"{meta['row']}{snap.group(0) if snap else ''}.json"
+        own = json.loads(own_file.read_text())["meta"]
         assert (meta["step"], meta["train_seconds"]) == (own["step"], own["train_seconds"]), path.name
 
 
@@ -446,15 +465,19 @@ def test_report_targets_table_judges_each_row_against_the_paper(tmp_path, monkey
     write("faust_sup_dgcnn_ours", 2.0, 2.2)  # paper 2.6 / 2.6, NN / FM = 1.10: met
     write("faust_sup_dfn_feature", 2.0, 1.9, n_pairs=60)  # paper 2.6 / 2.0: met, on part of the pairs
     write("faust_unsup_dgcnn_vanilla", 4.0, 9.0)  # NN / FM 2.25: the gap
-    write("faust_sup_dgcnn_vanilla", 4.0, 4.42)  # NN / FM 1.105, printed 1.10: no gap
+    write("faust_sup_dgcnn_vanilla", 4.0, 4.42)  # NN / FM 1.105: a gap, though 1.10 to two decimals
+    write("smal_sup_dgcnn_vanilla", 0.0, 0.0)  # FM 0 (no division by it): NN / FM taken as 1, no gap
+    write("smal_unsup_dgcnn_ours", float("nan"), 5.0)  # a non-finite mean: judged neither way
     text = report.targets_table()
     lines = {ln.split(" | ")[0][2:]: ln for ln in text.splitlines()[2:]}
     assert lines["`faust_unsup_dgcnn_ours`"].endswith(
-        "| 3.9 / 2.8 | 3.00 / 3.20 | -23 % | +14 % | 0.72 | 1.07 | missed: NN above the paper |")
-    assert lines["`faust_sup_dgcnn_ours`"].endswith("| 1.10 | met |")
+        "| 3.9 / 2.8 | 3.00 / 3.20 | -23 % | +14 % | 0.718 | 1.067 | missed: NN above the paper |")
+    assert lines["`faust_sup_dgcnn_ours`"].endswith("| 1.100 | met |")
     assert lines["`faust_sup_dfn_feature`"].endswith("| met (**first 60 of 190 pairs only**) |")
-    assert lines["`faust_unsup_dgcnn_vanilla`"].endswith("| 2.38 | 2.25 | gap shown |")
-    assert lines["`faust_sup_dgcnn_vanilla`"].endswith("| 1.10 | no NN gap |")
+    assert lines["`faust_unsup_dgcnn_vanilla`"].endswith("| 2.385 | 2.250 | gap shown |")
+    assert lines["`faust_sup_dgcnn_vanilla`"].endswith("| 1.105 | gap shown |")
+    assert lines["`smal_sup_dgcnn_vanilla`"].endswith("| 0.00 / 0.00 | -100 % | -100 % | 2.217 | 1.000 | no NN gap |")
+    assert lines["`smal_unsup_dgcnn_ours`"].endswith("| nan / 5.00 |  |  |  |  | no valid result (a non-finite mean) |")
     assert lines["`smal_sup_dgcnn_ours`"].endswith("| 5.0 / 4.8 | not run |  |  |  |  | not run |")
     assert "smal_heading" not in text and "abl_" not in text  # no paper numbers / not Tables 1-3
     assert text.count("| modified |") == sum(" - Ours" in report.ROWS[n][0] for _, names in report.TABLES[:3]
@@ -462,9 +485,17 @@ def test_report_targets_table_judges_each_row_against_the_paper(tmp_path, monkey
     n_rows = sum(1 for _, names in report.TABLES[:3] for n, _ in report.entries(names)
                  if None not in report.ROWS[n][3])
     assert report.targets_summary() == (
-        "Of the 3 modified rows run, 2 meet all three targets, 3 have FM at or below the paper's, 2 NN at or "
-        "below the paper's, and 3 NN within 10 % of FM (or below it). Of the 2 vanilla rows run, 1 shows the NN "
-        f"gap. Rows not run: {n_rows - 5}.")
+        "Of the 3 modified rows run (1 of them on part of their test pairs), 2 meet all three targets, 3 have FM "
+        "at or below the paper's, 2 NN at or below the paper's, and 3 NN within 10 % of FM (or below it). Of the "
+        "3 vanilla rows run, 2 show the NN gap. "
+        f"Rows not run: {n_rows - 7}. Rows without a valid result (a non-finite mean): 1.")
+    for name in ("faust_unsup_dgcnn_ours", "faust_sup_dgcnn_ours", "faust_unsup_dgcnn_vanilla",
+                 "smal_sup_dgcnn_vanilla", "smal_unsup_dgcnn_ours"):
+        (tmp_path / f"{name}.json").unlink()
+    assert report.targets_summary().startswith(  # one of each, in the singular
+        "Of the 1 modified row run (1 of them on part of their test pairs), 1 meets all three targets, 1 has FM "
+        "at or below the paper's, 1 NN at or below the paper's, and 1 NN within 10 % of FM (or below it). Of the "
+        "1 vanilla row run, 1 shows the NN gap.")
 
 
 def test_report_heading_table_splits_smal_pairs_by_the_probe_flags(tmp_path, monkeypatch):

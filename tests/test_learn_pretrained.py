@@ -129,6 +129,9 @@ def test_table_lists_each_model_from_its_metadata(tmp_path, monkeypatch, capsys)
     meta["n_pairs_total"] = 3
     (models / "tiny.json").write_text(json.dumps(meta))
     assert "| all 3 (FAUST_r test) |" in pretrained.table()
+    meta.update(fm_error=float("nan"), nn_error=True)  # neither is an error to print
+    (models / "tiny.json").write_text(json.dumps(meta))
+    assert "| all 3 (FAUST_r test) | ? | ? |" in pretrained.table()
 
 
 def test_docs_list_the_shipped_models_as_the_cli_prints_them():
