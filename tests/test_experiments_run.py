@@ -256,6 +256,16 @@ def test_eval_adds_symmetry_aware_errors_when_the_dataset_has_a_flipped_truth(
     assert not (results / "row_s_first3.json").exists()
     with pytest.raises(SystemExit, match="--limit must be >= 0, got -1"):
         runpy_mod.do_eval("row_s", limit=-1, progress=False)
+    # --on another dataset goes through check_same_model, before any dataset is opened
+    own = json.loads(full)
+    own["meta"]["step"] = 1
+    (results / "row_s.json").write_text(json.dumps(own))
+    with pytest.raises(SystemExit, match="checkpoint of row_s is at step 2 .* row_s.json is of step 1"):
+        runpy_mod.do_eval("row_s", progress=False, dataset="SCAPE", tag="_on_SCAPE")
+    (results / "row_s.json").unlink()
+    with pytest.raises(SystemExit, match="row_s has no result of its own"):
+        runpy_mod.do_eval("row_s", progress=False, dataset="TOSCA_r", tag="_on_TOSCA_r")
+    assert not list(results.glob("*_on_*"))
 
 
 def test_generalisation_eval_refuses_a_model_other_than_the_rows(tmp_path):
