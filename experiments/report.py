@@ -222,21 +222,33 @@ def pair_means(pairs, keys=("fm_error", "nn_error")) -> str:
     return " / ".join(f"{statistics.mean(p[k] for p in pairs):.2f}" for k in keys)
 
 
-def pose8_table() -> str:
-    """Per FAUST_r result of the tables: mean errors of the pairs with a pose-8 test shape and
-    of the other pairs (plain, and with a swap forgiven where the result has them)."""
+def shape_split_table(shapes, label: str, dataset: str = "FAUST_r", rows=None) -> str:
+    """Per result of the tables on ``dataset`` (or only the results named in ``rows``, as
+    ``ROW`` or ``ROW_stepN``): mean errors of the pairs with one of ``shapes`` and of the other
+    pairs (plain, and with a swap forgiven where the result has them). ``label`` names the
+    first group in the header."""
+    shapes = set(shapes)
+
     def means(pairs, sym):
         return pair_means(pairs, ("fm_error_sym", "nn_error_sym") if sym else ("fm_error", "nn_error"))
 
-    rows = []
-    for name, tag, res in results_on("FAUST_r"):
+    out = []
+    for name, tag, res in results_on(dataset):
+        if rows is not None and f"{name}{tag}" not in rows:
+            continue
         pairs = res["pairs"]
-        p8 = [p for p in pairs if p["shape1"] in FAUST_POSE8_TEST or p["shape2"] in FAUST_POSE8_TEST]
-        rest = [p for p in pairs if p["shape1"] not in FAUST_POSE8_TEST and p["shape2"] not in FAUST_POSE8_TEST]
-        rows.append([f"`{name}{tag}`", ROWS[name][0], f"{len(p8)} / {len(rest)}", means(p8, False),
-                     means(rest, False), means(p8, True), means(rest, True)])
-    return markdown(["result", "paper row", "pairs: pose 8 / other", "FM / NN, pose 8", "FM / NN, other",
-                     "swap forgiven, pose 8", "swap forgiven, other"], rows)
+        hit = [p for p in pairs if p["shape1"] in shapes or p["shape2"] in shapes]
+        rest = [p for p in pairs if p["shape1"] not in shapes and p["shape2"] not in shapes]
+        out.append([f"`{name}{tag}`", ROWS[name][0], f"{len(hit)} / {len(rest)}", means(hit, False),
+                    means(rest, False), means(hit, True), means(rest, True)])
+    return markdown(["result", "paper row", f"pairs: {label} / other", f"FM / NN, {label}", "FM / NN, other",
+                     f"swap forgiven, {label}", "swap forgiven, other"], out)
+
+
+def pose8_table() -> str:
+    """Per FAUST_r result of the tables: mean errors of the pairs with a pose-8 test shape and
+    of the other pairs (plain, and with a swap forgiven where the result has them)."""
+    return shape_split_table(FAUST_POSE8_TEST, "pose 8")
 
 
 #: The rotation probe's file whose ``facing_apart`` flags split the SMAL_r test pairs (the
@@ -420,7 +432,16 @@ def update(page: Path, text: str) -> None:
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--update", help="a markdown page whose tables block is replaced")
+    p.add_argument("--split", nargs="+", metavar="SHAPE",
+                   help="print only the mean errors of the pairs with one of these shapes against the others")
+    p.add_argument("--dataset", default="FAUST_r", help="with --split: the results on this dataset")
+    p.add_argument("--rows", nargs="+", metavar="ROW", help="with --split: only these results")
     a = p.parse_args(argv)
+    if a.split:
+        if a.update:
+            raise SystemExit("report: --split prints a table of its own; it cannot --update a page")
+        print(shape_split_table(a.split, "these shapes", a.dataset, a.rows))
+        return
     text = report()
     print(text)
     if a.update:

@@ -446,7 +446,7 @@ def _write_results(folder, dataset, pairs, *names):
         (folder / f"{name}.json").write_text(json.dumps({"pairs": pairs, "meta": {"dataset": dataset}}))
 
 
-def test_report_pose8_table_splits_the_pairs_by_pose_8(tmp_path, monkeypatch):
+def test_report_pose8_table_splits_the_pairs_by_pose_8(tmp_path, monkeypatch, capsys):
 
     import report
 
@@ -458,6 +458,14 @@ def test_report_pose8_table_splits_the_pairs_by_pose_8(tmp_path, monkeypatch):
     text = report.pose8_table()
     assert "| `faust_unsup_dgcnn_vanilla` | DGCNN | 2 / 1 | 30.00 / 20.00 | 3.00 / 2.00 |  |  |" in text
     assert "smal" not in text
+    # any shapes, from the command line: the pairs with tr_reg_081 against the two others
+    _write_results(tmp_path, "FAUST_r", pairs, "faust_unsup_dgcnn_ours")
+    report.main(["--split", "tr_reg_081", "--rows", "faust_unsup_dgcnn_ours"])
+    out = capsys.readouterr().out
+    assert "| `faust_unsup_dgcnn_ours` | DGCNN - Ours | 1 / 2 | 3.00 / 2.00 | 30.00 / 20.00 |  |  |" in out
+    assert "pairs: these shapes / other" in out and "faust_unsup_dgcnn_vanilla" not in out
+    with pytest.raises(SystemExit, match="--split prints a table of its own"):
+        report.main(["--split", "tr_reg_081", "--update", str(tmp_path / "page.md")])
 
 
 def test_report_targets_table_judges_each_row_against_the_paper(tmp_path, monkeypatch):
