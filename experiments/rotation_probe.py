@@ -22,6 +22,7 @@ input does. Usage::
     python experiments/rotation_probe.py faust_unsup_dgcnn_ours [--threads 1]
     python experiments/rotation_probe.py --yaws        # the yaw of every FAUST_r shape
     python experiments/rotation_probe.py --extents     # which axis is up: FAUST_r vs TOSCA_r humans
+    python experiments/rotation_probe.py --shape-extents FAUST_r tr_reg_080 tr_reg_087   # per shape
     python experiments/rotation_probe.py smal_unsup_dgcnn_ours --align cow2   # any dataset: oracle yaw
     python experiments/rotation_probe.py smal_unsup_dgcnn_ours --objective cow2   # what eq. 8 sees
 
@@ -370,6 +371,26 @@ def print_extents():
               f"  (largest: {'xyz'[int(np.argmax(ext))]}, smallest: {'xyz'[int(np.argmin(ext))]})")
 
 
+def print_shape_extents(dataset: str, names) -> list:
+    """Each named shape's extent along x, y and z relative to its largest (printed, and
+    returned as ``[(name, (3,) array)]``); an unknown name is refused naming it."""
+    from geofmap.datasets import load_dataset
+
+    if not (DATA / dataset).is_dir():
+        raise SystemExit(f"--shape-extents: {dataset} is absent from {DATA}")
+    ds = load_dataset(dataset, str(DATA / dataset))
+    unknown = [n for n in names if n not in ds.names]
+    if unknown:
+        raise SystemExit(f"--shape-extents: {dataset} has no shape {', '.join(unknown)}")
+    out = []
+    for n in names:
+        ext = extents(ds.mesh(n).vertices)
+        rel = ext / ext.max()
+        out.append((n, rel))
+        print(f"{n:24s} extent x {rel[0]:.2f}  y {rel[1]:.2f}  z {rel[2]:.2f}")
+    return out
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("rows", nargs="*")
@@ -379,6 +400,9 @@ def main(argv=None):
                         "onto SHAPE, and their largest gap, and stop")
     p.add_argument("--extents", action="store_true",
                    help="print the median extent along x, y, z of FAUST_r, TOSCA_r's humans and SCAPE and stop")
+    p.add_argument("--shape-extents", nargs="+", metavar=("DATASET", "SHAPE"),
+                   help="print the extent along x, y, z (relative to the largest) of these shapes of DATASET "
+                        "and stop")
     mode = p.add_mutually_exclusive_group()
     mode.add_argument("--align", nargs="?", const="", default=None, metavar="SHAPE",
                    help="evaluate every test pair of the row's dataset as given and with each test shape turned "
@@ -402,6 +426,11 @@ def main(argv=None):
         return 0
     if a.extents:
         print_extents()
+        return 0
+    if a.shape_extents:
+        if len(a.shape_extents) < 2:
+            p.error("--shape-extents takes a dataset and at least one shape")
+        print_shape_extents(a.shape_extents[0], a.shape_extents[1:])
         return 0
     if not a.rows:
         p.error("give at least one row (and put --align / --objective SHAPE after the row names)")

@@ -353,6 +353,29 @@ def test_rotation_probe_extents_of_a_box():
     assert rp.extents(corners).tolist() == [2.0, 3.0, 0.5]
 
 
+def test_rotation_probe_shape_extents_of_real_shapes(monkeypatch, capsys):
+    """Per shape, relative to the largest extent (FAUST_r is y-up: y is 1); an unknown shape
+    or dataset is refused naming it."""
+    import rotation_probe as rp
+    from conftest import data_path
+
+    data_path("FAUST_r")
+    monkeypatch.setattr(rp, "DATA", data_path())
+    (name, rel), = rp.print_shape_extents("FAUST_r", ["tr_reg_080"])
+    from geofmap.io import load_mesh
+
+    v = load_mesh(data_path("FAUST_r", "shapes", "tr_reg_080.off")).vertices  # the file, read directly
+    ext = v.max(axis=0) - v.min(axis=0)
+    assert name == "tr_reg_080" and rel[1] == 1.0 and np.allclose(rel, ext / ext.max())
+    assert "tr_reg_080" in capsys.readouterr().out
+    with pytest.raises(SystemExit, match="FAUST_r has no shape nope"):
+        rp.print_shape_extents("FAUST_r", ["tr_reg_080", "nope"])
+    with pytest.raises(SystemExit, match="--shape-extents: NOPE_r is absent"):
+        rp.print_shape_extents("NOPE_r", ["a"])
+    with pytest.raises(SystemExit):  # a dataset without a shape
+        rp.main(["--shape-extents", "FAUST_r"])
+
+
 def test_report_symmetric_table_lists_only_results_with_symmetry_aware_errors(tmp_path, monkeypatch):
     import json
 
