@@ -2,6 +2,8 @@
 
     python experiments/report.py                            # print the tables
     python experiments/report.py --update docs/results.md   # replace the tables block of the page
+    python experiments/report.py --split SHAPE... [--dataset D] [--rows ROW...]
+                                  # the pairs with any of these shapes against the others
 
 A row without a results file is printed as "not run"; a row whose results cover fewer
 pairs than its test set, or whose training stopped before its planned iterations, says so.
@@ -207,9 +209,18 @@ def symmetric_table() -> str:
 
 def results_on(dataset: str):
     """``(name, tag, result)`` of every result of the tables evaluated on ``dataset``, in
-    table order."""
+    table order, then the generalisation results ``ROW_on_{dataset}*.json`` (``eval ROW --on
+    DATASET``) in the order of the rows."""
     for _, names in TABLES:
         for name, tag in entries(names):
+            res = load(name, tag)
+            if res is not None and res["meta"].get("dataset") == dataset:
+                yield name, tag, res
+    for name in ROWS:
+        for path in sorted(RESULTS.glob(f"{name}_on_{dataset}*.json")):
+            if path.name.endswith(".metrics.csv"):
+                continue
+            tag = path.stem[len(name):]
             res = load(name, tag)
             if res is not None and res["meta"].get("dataset") == dataset:
                 yield name, tag, res
@@ -223,19 +234,29 @@ def pair_means(pairs, keys=("fm_error", "nn_error")) -> str:
 
 
 def shape_split_table(shapes, label: str, dataset: str = "FAUST_r", rows=None) -> str:
-    """Per result of the tables on ``dataset`` (or only the results named in ``rows``, as
-    ``ROW`` or ``ROW_stepN``): mean errors of the pairs with one of ``shapes`` and of the other
-    pairs (plain, and with a swap forgiven where the result has them). ``label`` names the
-    first group in the header."""
+    """Per result on ``dataset`` (:func:`results_on`; or only the results named in ``rows``,
+    as ``ROW``, ``ROW_stepN`` or ``ROW_on_DATASET``): mean errors of the pairs with one of
+    ``shapes`` and of the other pairs (plain, and with a swap forgiven where the result has
+    them). ``label`` names the first group in the header. A ``SystemExit`` names a row with
+    no result on ``dataset`` and a shape in no pair of the chosen results."""
     shapes = set(shapes)
 
     def means(pairs, sym):
         return pair_means(pairs, ("fm_error_sym", "nn_error_sym") if sym else ("fm_error", "nn_error"))
 
+    chosen = [(name, tag, res) for name, tag, res in results_on(dataset)
+              if rows is None or f"{name}{tag}" in rows]
+    found = {f"{name}{tag}" for name, tag, _ in chosen}
+    missing = [r for r in (rows or ()) if r not in found]
+    if missing or not chosen:
+        raise SystemExit(f"--rows: no result on {dataset} for {', '.join(missing)}" if missing
+                         else f"--dataset: no results on {dataset}")
+    seen = {n for _, _, res in chosen for p in res["pairs"] for n in (p["shape1"], p["shape2"])}
+    absent = sorted(shapes - seen)
+    if absent:
+        raise SystemExit(f"--split: no pair of the chosen results on {dataset} has the shape(s) {', '.join(absent)}")
     out = []
-    for name, tag, res in results_on(dataset):
-        if rows is not None and f"{name}{tag}" not in rows:
-            continue
+    for name, tag, res in chosen:
         pairs = res["pairs"]
         hit = [p for p in pairs if p["shape1"] in shapes or p["shape2"] in shapes]
         rest = [p for p in pairs if p["shape1"] not in shapes and p["shape2"] not in shapes]
@@ -292,7 +313,7 @@ NN_WITHIN = 1.10
 
 def _pct(ours, paper) -> str:
     """``ours`` against ``paper`` as a signed percentage (``-12 %``: 12 % below the paper)."""
-    return f"{100 * (ours / paper - 1):+.0f} %" if paper else ""
+    return f"{100 * (ours / paper - 1):+.1f} %" if paper else ""
 
 
 def _ratio(nn, fm) -> float:
@@ -326,7 +347,9 @@ def targets_summary() -> str:
 
     def partial(group):
         k = sum(j["partial"] for j in group)
-        return f" ({k} of them on part of their test pairs)" if k else ""
+        if not k:
+            return ""
+        return " (on part of its test pairs)" if len(group) == 1 else f" ({k} of them on part of their test pairs)"
 
     met, fm_ok, nn_ok = (sum(j[key] for j in mod) for key in ("met", "fm_ok", "nn_ok"))
     within, gap = sum(j["within"] for j in mod), sum(j["gap"] for j in van)
@@ -377,7 +400,7 @@ def _target_rows():
             if judged["partial"]:
                 verdict += f" ({pairs})"
             out.append((head + [f"{fm:.2f} / {nn:.2f}", _pct(fm, p_fm), _pct(nn, p_nn),
-                                f"{p_nn / p_fm:.3f}", f"{ratio:.3f}", verdict], judged))
+                                f"{_ratio(p_nn, p_fm):.3f}", f"{ratio:.3f}", verdict], judged))
     return out
 
 
@@ -434,13 +457,17 @@ def main(argv=None):
     p.add_argument("--update", help="a markdown page whose tables block is replaced")
     p.add_argument("--split", nargs="+", metavar="SHAPE",
                    help="print only the mean errors of the pairs with one of these shapes against the others")
-    p.add_argument("--dataset", default="FAUST_r", help="with --split: the results on this dataset")
-    p.add_argument("--rows", nargs="+", metavar="ROW", help="with --split: only these results")
+    p.add_argument("--dataset", help="with --split: the results on this dataset (default FAUST_r; TOSCA_r "
+                                     "or SCAPE: the generalisation results)")
+    p.add_argument("--rows", nargs="+", metavar="ROW",
+                   help="with --split: only these results (ROW, ROW_stepN or ROW_on_DATASET)")
     a = p.parse_args(argv)
+    if not a.split and (a.dataset or a.rows):
+        p.error("--dataset and --rows go with --split")
     if a.split:
         if a.update:
             raise SystemExit("report: --split prints a table of its own; it cannot --update a page")
-        print(shape_split_table(a.split, "these shapes", a.dataset, a.rows))
+        print(shape_split_table(a.split, ", ".join(a.split), a.dataset or "FAUST_r", a.rows))
         return
     text = report()
     print(text)

@@ -374,8 +374,11 @@ def print_extents():
 def print_shape_extents(dataset: str, names) -> list:
     """Each named shape's extent along x, y and z relative to its largest (printed, and
     returned as ``[(name, (3,) array)]``); an unknown name is refused naming it."""
-    from geofmap.datasets import load_dataset
+    from geofmap.datasets import DATASETS, load_dataset
 
+
+    if dataset not in DATASETS:
+        raise SystemExit(f"--shape-extents: {dataset!r} is not a dataset (one of {', '.join(DATASETS)})")
     if not (DATA / dataset).is_dir():
         raise SystemExit(f"--shape-extents: {dataset} is absent from {DATA}")
     ds = load_dataset(dataset, str(DATA / dataset))
@@ -418,6 +421,11 @@ def main(argv=None):
     p.add_argument("--threads", type=int, default=0)
     p.add_argument("--progress", action="store_true")
     a = p.parse_args(argv)
+    stops = [f for f, on in (("--yaw-fits", a.yaw_fits), ("--yaws", a.yaws), ("--extents", a.extents),
+                             ("--shape-extents", a.shape_extents)) if on]
+    if len(stops) > 1 or (stops and a.rows):
+        p.error(f"{stops[0]} prints and stops: give it alone"
+                + (f", not with {', '.join(stops[1:])}" if len(stops) > 1 else f", not with the rows {a.rows}"))
     if a.yaw_fits:
         print_yaw_fits(*a.yaw_fits)
         return 0

@@ -317,28 +317,42 @@ def trained_seconds(state: dict) -> float:
     return float("nan") if secs is None else float(secs)
 
 
-def check_same_model(name, state, results=None, tag=""):
-    """A generalisation result (``eval ROW --on DATASET``) must be of the model behind the
-    row's own result ``results/ROW{tag}.json`` (``tag``: ``_stepN`` for a snapshot): the same
-    step and training time (the step alone when neither records a time). A ``SystemExit``
-    otherwise (no own result yet, or a checkpoint that has trained on, or another run of the
-    row), so that a table never sets two different models side by side under one name."""
-    import json
+def _training_time(secs: float) -> str:
+    return "no recorded training time" if math.isnan(secs) else f"{secs:.0f} s of training"
 
-    own = Path(results or RESULTS) / f"{name}{tag}.json"
-    if not own.is_file():
-        raise SystemExit(f"eval --on: {name} has no result of its own ({own}); evaluate the row first "
-                         f"(`run.py eval {name}" + (f" --snapshot {tag[5:]}" if tag else "") + "`), so that its "
-                         "generalisation rows are of the same model")
-    meta = json.loads(own.read_text())["meta"]
+
+def model_mismatch(state: dict, meta: dict):
+    """``None`` when a checkpoint ``state`` is the model a result's ``meta`` was evaluated on:
+    the same step and training time (the step alone when neither records a time); otherwise
+    a description of the difference. A row retrained from scratch to the same step is another
+    model, which its training time tells apart."""
     step, secs = int(state["step"]), trained_seconds(state)
     own_secs = float("nan") if meta.get("train_seconds") is None else float(meta["train_seconds"])
     same_time = (math.isnan(secs) and math.isnan(own_secs)) or math.isclose(secs, own_secs, rel_tol=1e-9,
                                                                              abs_tol=1e-6)
-    if step != int(meta["step"]) or not same_time:
-        raise SystemExit(f"eval --on: the checkpoint of {name} is at step {step} ({secs:.0f} s of training), "
-                         f"but {own.name} is of step {meta['step']} ({own_secs:.0f} s): "
-                         f"another model. Evaluate the row again (`run.py eval {name}`) first")
+    if step == int(meta["step"]) and same_time:
+        return None
+    return (f"the checkpoint is at step {step} ({_training_time(secs)}), the result of step {meta['step']} "
+            f"({_training_time(own_secs)})")
+
+
+def check_same_model(name, state, results=None, tag=""):
+    """A generalisation result (``eval ROW --on DATASET``) must be of the model behind the
+    row's own result ``results/ROW{tag}.json`` (``tag``: ``_stepN`` for a snapshot): the same
+    step and training time (:func:`model_mismatch`). A ``SystemExit`` otherwise (no own result
+    yet, or a checkpoint that has trained on, or another run of the row), so that a table
+    never sets two different models side by side under one name."""
+    import json
+
+    own = Path(results or RESULTS) / f"{name}{tag}.json"
+    again = f"`run.py eval {name}" + (f" --snapshot {tag[5:]}" if tag else "") + "`"
+    if not own.is_file():
+        raise SystemExit(f"eval --on: {name} has no result of its own ({own}); evaluate the row first "
+                         f"({again}), so that its generalisation rows are of the same model")
+    why = model_mismatch(state, json.loads(own.read_text())["meta"])
+    if why:
+        raise SystemExit(f"eval --on: {name}: {why} ({own.name}): another model. Evaluate the row again "
+                         f"({again}) first")
 
 
 def do_eval(name, limit=0, progress=True, split="test", dataset=None, tag="", snapshot=0):

@@ -22,7 +22,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from run import BATCHNORM_EXTRACTORS, DATA, RESULTS, ROWS, RUNS, pairs_total, store_for  # noqa: E402
+from run import BATCHNORM_EXTRACTORS, DATA, RESULTS, ROWS, RUNS, model_mismatch, pairs_total, store_for  # noqa: E402
 
 
 def rerecord(name):
@@ -75,8 +75,9 @@ def main(argv=None):
     selection = meta.get("selection")  # a row evaluated at its best validation step
     ckpt = RUNS / row / (selection["checkpoint"] if selection else "checkpoint.pt")
     state = load_checkpoint(ckpt)
-    if int(meta["step"]) != int(state["step"]):
-        raise SystemExit(f"results of {row} are for step {meta['step']}, the checkpoint is at {state['step']}: "
+    why = model_mismatch(state, meta)
+    if why:
+        raise SystemExit(f"ship {row}: {why}: another model than the result's; "
                          f"rerun `python experiments/run.py eval {row}` first")
     cfg = meta["config"]
     training_data = f"{cfg['dataset']} split '{cfg['split']}'"

@@ -257,10 +257,13 @@ def test_eval_adds_symmetry_aware_errors_when_the_dataset_has_a_flipped_truth(
     with pytest.raises(SystemExit, match="--limit must be >= 0, got -1"):
         runpy_mod.do_eval("row_s", limit=-1, progress=False)
     # --on another dataset goes through check_same_model, before any dataset is opened
+    import geofmap_learn.training as training_mod
+
+    monkeypatch.setattr(training_mod, "open_dataset", lambda *a, **k: pytest.fail("a dataset was opened"))
     own = json.loads(full)
     own["meta"]["step"] = 1
     (results / "row_s.json").write_text(json.dumps(own))
-    with pytest.raises(SystemExit, match="checkpoint of row_s is at step 2 .* row_s.json is of step 1"):
+    with pytest.raises(SystemExit, match=r"row_s: the checkpoint is at step 2 .* the result of step 1 .*row_s.json"):
         runpy_mod.do_eval("row_s", progress=False, dataset="SCAPE", tag="_on_SCAPE")
     (results / "row_s.json").unlink()
     with pytest.raises(SystemExit, match="row_s has no result of its own"):
@@ -274,7 +277,7 @@ def test_generalisation_eval_refuses_a_model_other_than_the_rows(tmp_path):
         runpy_mod.check_same_model("faust_unsup_dfn_feature", state, results=tmp_path)
     own = {"meta": {"step": 1300, "train_seconds": 4758.7}}
     (tmp_path / "faust_unsup_dfn_feature.json").write_text(json.dumps(own))
-    with pytest.raises(SystemExit, match="at step 200 .* but faust_unsup_dfn_feature.json is of step 1300"):
+    with pytest.raises(SystemExit, match=r"at step 200 \(454 s of training\), the result of step 1300 \(4759 s of training\)"):
         runpy_mod.check_same_model("faust_unsup_dfn_feature", state, results=tmp_path)
     with pytest.raises(SystemExit, match="another model"):  # same step, another run
         runpy_mod.check_same_model("faust_unsup_dfn_feature", {"step": 1300, "metrics": {"elapsed": 9.0}},
@@ -284,7 +287,8 @@ def test_generalisation_eval_refuses_a_model_other_than_the_rows(tmp_path):
     # neither records a training time: the step alone decides (NaN never equals NaN)
     (tmp_path / "faust_unsup_dfn_feature.json").write_text(json.dumps({"meta": {"step": 1300, "train_seconds": None}}))
     assert runpy_mod.check_same_model("faust_unsup_dfn_feature", {"step": 1300, "metrics": {}}, results=tmp_path) is None
-    with pytest.raises(SystemExit, match="another model"):
+    with pytest.raises(SystemExit, match=r"\(9 s of training\), the result of step 1300 \(no recorded training "
+                                         r"time\).*another model"):
         runpy_mod.check_same_model("faust_unsup_dfn_feature", {"step": 1300, "metrics": {"elapsed": 9.0}},
                                    results=tmp_path)
     # a snapshot's generalisation result is checked against the row's result at that step
@@ -295,6 +299,11 @@ def test_generalisation_eval_refuses_a_model_other_than_the_rows(tmp_path):
         json.dumps({"meta": {"step": 1000, "train_seconds": 9.0}}))
     assert runpy_mod.check_same_model("faust_unsup_dfn_feature", {"step": 1000, "metrics": {"elapsed": 9.0}},
                                       results=tmp_path, tag="_step1000") is None
+    # another run's snapshot at that step: the advice re-evaluates the snapshot, not the final checkpoint
+    with pytest.raises(SystemExit, match=r"another model\. Evaluate the row again \(`run.py eval "
+                                         r"faust_unsup_dfn_feature --snapshot 1000`\)"):
+        runpy_mod.check_same_model("faust_unsup_dfn_feature", {"step": 1000, "metrics": {"elapsed": 5.0}},
+                                   results=tmp_path, tag="_step1000")
 
 
 def test_committed_generalisation_results_are_of_their_rows_models():
@@ -353,7 +362,7 @@ def test_rotation_probe_extents_of_a_box():
     assert rp.extents(corners).tolist() == [2.0, 3.0, 0.5]
 
 
-def test_rotation_probe_shape_extents_of_real_shapes(monkeypatch, capsys):
+def test_rotation_probe_shape_extents_of_real_shapes(monkeypatch, capsys, tmp_path):
     """Per shape, relative to the largest extent (FAUST_r is y-up: y is 1); an unknown shape
     or dataset is refused naming it."""
     import rotation_probe as rp
@@ -370,10 +379,21 @@ def test_rotation_probe_shape_extents_of_real_shapes(monkeypatch, capsys):
     assert "tr_reg_080" in capsys.readouterr().out
     with pytest.raises(SystemExit, match="FAUST_r has no shape nope"):
         rp.print_shape_extents("FAUST_r", ["tr_reg_080", "nope"])
-    with pytest.raises(SystemExit, match="--shape-extents: NOPE_r is absent"):
-        rp.print_shape_extents("NOPE_r", ["a"])
+    with monkeypatch.context() as m:  # a known dataset missing from the data folder
+        m.setattr(rp, "DATA", tmp_path)
+        with pytest.raises(SystemExit, match="--shape-extents: SCAPE is absent from"):
+            rp.print_shape_extents("SCAPE", ["a"])
+    with pytest.raises(SystemExit, match="--shape-extents: 'pyFM_examples' is not a dataset"):
+        rp.print_shape_extents("pyFM_examples", ["a"])
     with pytest.raises(SystemExit):  # a dataset without a shape
         rp.main(["--shape-extents", "FAUST_r"])
+    assert "--shape-extents takes a dataset and at least one shape" in capsys.readouterr().err
+    with pytest.raises(SystemExit):  # two modes that print and stop: neither silently wins
+        rp.main(["--extents", "--shape-extents", "FAUST_r", "tr_reg_080"])
+    assert "--extents prints and stops: give it alone, not with --shape-extents" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        rp.main(["faust_unsup_dgcnn_ours", "--shape-extents", "FAUST_r", "tr_reg_080"])
+    assert "not with the rows ['faust_unsup_dgcnn_ours']" in capsys.readouterr().err
 
 
 def test_report_symmetric_table_lists_only_results_with_symmetry_aware_errors(tmp_path, monkeypatch):
@@ -486,9 +506,33 @@ def test_report_pose8_table_splits_the_pairs_by_pose_8(tmp_path, monkeypatch, ca
     report.main(["--split", "tr_reg_081", "--rows", "faust_unsup_dgcnn_ours"])
     out = capsys.readouterr().out
     assert "| `faust_unsup_dgcnn_ours` | DGCNN - Ours | 1 / 2 | 3.00 / 2.00 | 30.00 / 20.00 |  |  |" in out
-    assert "pairs: these shapes / other" in out and "faust_unsup_dgcnn_vanilla" not in out
+    assert "pairs: tr_reg_081 / other" in out and "faust_unsup_dgcnn_vanilla" not in out
     with pytest.raises(SystemExit, match="--split prints a table of its own"):
         report.main(["--split", "tr_reg_081", "--update", str(tmp_path / "page.md")])
+    # a snapshot by its ROW_stepN name
+    _write_results(tmp_path, "FAUST_r", pairs[:2], "faust_unsup_dgcnn_ours_step1000")
+    report.main(["--split", "tr_reg_088", "tr_reg_099", "--rows", "faust_unsup_dgcnn_ours_step1000"])
+    out = capsys.readouterr().out
+    assert "| `faust_unsup_dgcnn_ours_step1000` | DGCNN - Ours | 2 / 0 | 30.00 / 20.00 |  |" in out
+    assert "pairs: tr_reg_088, tr_reg_099 / other" in out
+    # a generalisation result, by --dataset: read from ROW_on_DATASET.json, the table results left out
+    tosca = _pairs_result([("david0", "michael0"), ("david0", "victoria0")], [(50.0, 40.0), (10.0, 6.0)])
+    _write_results(tmp_path, "TOSCA_r", tosca, "faust_unsup_dgcnn_ours_on_TOSCA_r")
+    report.main(["--split", "victoria0", "--dataset", "TOSCA_r"])
+    out = capsys.readouterr().out
+    assert "| `faust_unsup_dgcnn_ours_on_TOSCA_r` | DGCNN - Ours | 1 / 1 | 10.00 / 6.00 | 50.00 / 40.00 |" in out
+    assert "tr_reg" not in out and "faust_unsup_dgcnn_vanilla" not in out
+    # mistakes are named, never an empty or plausible table
+    with pytest.raises(SystemExit, match="--split: no pair of the chosen results on FAUST_r has the shape.s. "
+                                         "tr_reg_87"):
+        report.main(["--split", "tr_reg_87", "--rows", "faust_unsup_dgcnn_ours"])
+    with pytest.raises(SystemExit, match="--rows: no result on FAUST_r for faust_unsup_dgcnn_our$"):
+        report.main(["--split", "tr_reg_081", "--rows", "faust_unsup_dgcnn_our"])
+    with pytest.raises(SystemExit, match="--dataset: no results on SCAPE"):
+        report.main(["--split", "mesh000", "--dataset", "SCAPE"])
+    with pytest.raises(SystemExit):
+        report.main(["--rows", "faust_unsup_dgcnn_ours"])
+    assert "--dataset and --rows go with --split" in capsys.readouterr().err
 
 
 def test_report_targets_table_judges_each_row_against_the_paper(tmp_path, monkeypatch):
@@ -512,12 +556,12 @@ def test_report_targets_table_judges_each_row_against_the_paper(tmp_path, monkey
     text = report.targets_table()
     lines = {ln.split(" | ")[0][2:]: ln for ln in text.splitlines()[2:]}
     assert lines["`faust_unsup_dgcnn_ours`"].endswith(
-        "| 3.9 / 2.8 | 3.00 / 3.20 | -23 % | +14 % | 0.718 | 1.067 | missed: NN above the paper |")
+        "| 3.9 / 2.8 | 3.00 / 3.20 | -23.1 % | +14.3 % | 0.718 | 1.067 | missed: NN above the paper |")
     assert lines["`faust_sup_dgcnn_ours`"].endswith("| 1.100 | met |")
     assert lines["`faust_sup_dfn_feature`"].endswith("| met (**first 60 of 190 pairs only**) |")
     assert lines["`faust_unsup_dgcnn_vanilla`"].endswith("| 2.385 | 2.250 | gap shown |")
     assert lines["`faust_sup_dgcnn_vanilla`"].endswith("| 1.105 | gap shown |")
-    assert lines["`smal_sup_dgcnn_vanilla`"].endswith("| 0.00 / 0.00 | -100 % | -100 % | 2.217 | 1.000 | no NN gap |")
+    assert lines["`smal_sup_dgcnn_vanilla`"].endswith("| 0.00 / 0.00 | -100.0 % | -100.0 % | 2.217 | 1.000 | no NN gap |")
     assert lines["`smal_unsup_dgcnn_ours`"].endswith("| nan / 5.00 |  |  |  |  | no valid result (a non-finite mean) |")
     assert lines["`smal_sup_dgcnn_ours`"].endswith("| 5.0 / 4.8 | not run |  |  |  |  | not run |")
     assert "smal_heading" not in text and "abl_" not in text  # no paper numbers / not Tables 1-3
@@ -534,7 +578,7 @@ def test_report_targets_table_judges_each_row_against_the_paper(tmp_path, monkey
                  "smal_sup_dgcnn_vanilla", "smal_unsup_dgcnn_ours"):
         (tmp_path / f"{name}.json").unlink()
     assert report.targets_summary().startswith(  # one of each, in the singular
-        "Of the 1 modified row run (1 of them on part of their test pairs), 1 meets all three targets, 1 has FM "
+        "Of the 1 modified row run (on part of its test pairs), 1 meets all three targets, 1 has FM "
         "at or below the paper's, 1 NN at or below the paper's, and 1 NN within 10 % of FM (or below it). Of the "
         "1 vanilla row run, 1 shows the NN gap.")
 
@@ -624,7 +668,7 @@ def test_ship_takes_best_pt_for_a_row_selected_on_validation(tiny_dataset_root, 
         torch.manual_seed(step)
         model = build_model(cfg)
         weights[step] = next(iter(model.state_dict().values())).clone()
-        save_checkpoint(runs / "row_v" / fname, model, None, cfg, step, None)
+        save_checkpoint(runs / "row_v" / fname, model, None, cfg, step, None, metrics={"elapsed": step / 2})
     monkeypatch.setattr(pretrained, "MODEL_DIR", models)
     monkeypatch.setattr(ship, "RESULTS", results)
     monkeypatch.setattr(ship, "RUNS", runs)
@@ -645,8 +689,16 @@ def test_ship_takes_best_pt_for_a_row_selected_on_validation(tiny_dataset_root, 
     # without the selection the results (step 2) do not describe checkpoint.pt (step 4): refused
     res["meta"] = {k: v for k, v in meta.items() if k != "selection"}
     (results / "row_v.json").write_text(json.dumps(res))
-    with pytest.raises(SystemExit, match="results of row_v are for step 2, the checkpoint is at 4"):
+    with pytest.raises(SystemExit, match=r"ship row_v: the checkpoint is at step 4 \(2 s of training\), the "
+                                         r"result of step 2 \(1 s of training\)"):
         ship.main(["row_v", "tiny_w"])
+    # the same step but another training time: a retraining from scratch, another model, refused
+    res["meta"] = dict(meta, train_seconds=7.0)
+    (results / "row_v.json").write_text(json.dumps(res))
+    with pytest.raises(SystemExit, match=r"ship row_v: the checkpoint is at step 2 \(1 s of training\), the "
+                                         r"result of step 2 \(7 s of training\): another model"):
+        ship.main(["row_v", "tiny_w"])
+    assert not (models / "tiny_w.json").exists()
 
 
 def test_figures_default_rows_are_rows_and_have_results_files():
