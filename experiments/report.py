@@ -218,8 +218,6 @@ def results_on(dataset: str):
                 yield name, tag, res
     for name in ROWS:
         for path in sorted(RESULTS.glob(f"{name}_on_{dataset}*.json")):
-            if path.name.endswith(".metrics.csv"):
-                continue
             tag = path.stem[len(name):]
             res = load(name, tag)
             if res is not None and res["meta"].get("dataset") == dataset:

@@ -376,7 +376,6 @@ def print_shape_extents(dataset: str, names) -> list:
     returned as ``[(name, (3,) array)]``); an unknown name is refused naming it."""
     from geofmap.datasets import DATASETS, load_dataset
 
-
     if dataset not in DATASETS:
         raise SystemExit(f"--shape-extents: {dataset!r} is not a dataset (one of {', '.join(DATASETS)})")
     if not (DATA / dataset).is_dir():
