@@ -127,15 +127,16 @@ def markdown(header, rows):
     return "\n".join(out)
 
 
-def distribution() -> str:
-    """Per evaluated row: shares of pairs under 5 and over 20 and of pairs whose NN error is
+def distribution(tags=("",)) -> str:
+    """Per evaluated row (its result ``ROW{tag}.json`` for each of ``tags``, e.g. ``_on_SCAPE``):
+    the number of pairs, shares of pairs under 5 and over 20 and of pairs whose NN error is
     at most their FM error, the two test shapes whose
     pairs fail most (mean FM error over the pairs that contain them), and the mean errors of
     the pairs that contain neither (a diagnostic of where the failures sit, not a score)."""
     rows = []
-    for name in ROWS:
-        res = load(name)
-        if res is None:
+    for name, tag in ((n, t) for n in ROWS for t in tags):
+        res = load(name, tag)
+        if res is None or not res["pairs"]:
             continue
         pairs = res["pairs"]
 
@@ -150,11 +151,11 @@ def distribution() -> str:
         rest = [p for p in pairs if p["shape1"] not in worst and p["shape2"] not in worst]
         without = (f"{statistics.mean(p['fm_error'] for p in rest):.2f} / "
                    f"{statistics.mean(p['nn_error'] for p in rest):.2f} ({len(rest)})" if rest else "-")
-        rows.append([f"`{name}`", share("fm_error", lambda e: e < 5), share("nn_error", lambda e: e < 5),
+        rows.append([f"`{name}{tag}`", str(len(pairs)), share("fm_error", lambda e: e < 5), share("nn_error", lambda e: e < 5),
                      share("fm_error", lambda e: e > 20), share("nn_error", lambda e: e > 20),
                      f"{100 * sum(p['nn_error'] <= p['fm_error'] for p in pairs) / len(pairs):.0f}%",
                      ", ".join(f"{s} ({statistics.mean(per_shape[s]):.1f})" for s in worst), without])
-    return markdown(["row", "FM < 5", "NN < 5", "FM > 20", "NN > 20", "NN <= FM", "worst shapes (their mean FM)",
+    return markdown(["row", "pairs", "FM < 5", "NN < 5", "FM > 20", "NN > 20", "NN <= FM", "worst shapes (their mean FM)",
                      "mean FM / NN without their pairs (pairs left)"], rows)
 
 
@@ -426,6 +427,8 @@ def report() -> str:
               "10 % of FM; every vanilla row showing the paper's NN gap (NN more than 10 % above FM)", "",
               targets_table(), "", targets_summary(), ""]
     parts += ["### Distribution of the per-pair errors", "", distribution(), ""]
+    parts += ["### Distribution of the per-pair errors, generalisation (FAUST_r-trained models on SCAPE and "
+              "TOSCA_r humans)", "", distribution(("_on_SCAPE", "_on_TOSCA_r")), ""]
     parts += ["### Symmetry-aware errors (a left-right swap forgiven, point by point: a diagnostic, not a score)",
               "", symmetric_table(), ""]
     parts += [f"### FAUST_r: the pairs with a pose-8 test shape ({', '.join(FAUST_POSE8_TEST)}) against the others "

@@ -944,3 +944,23 @@ def test_rotation_probe_yaw_fits_agree_on_a_rigid_turn_and_report_the_gap(tiny_d
     assert a == pytest.approx(-120.0, abs=1e-6) and b == pytest.approx(-120.0, abs=1e-6)
     assert gap == pytest.approx(0.0, abs=1e-6) and gaps["a"][2] == pytest.approx(0.0, abs=1e-6)
     assert all(0.0 <= g <= 180.0 for _, _, g in gaps.values())
+
+
+def test_report_distribution_counts_shares_worst_shapes_and_the_rest(tmp_path, monkeypatch):
+    import report
+
+    monkeypatch.setattr(report, "RESULTS", tmp_path)
+    # a: 4 pairs; shapes s1 and s2 fail (their mean FM 40 and 30), s3 / s4 pairs are good
+    pairs = _pairs_result([("s1", "s2"), ("s1", "s3"), ("s3", "s4"), ("s2", "s4")],
+                          [(50.0, 60.0), (30.0, 10.0), (2.0, 3.0), (10.0, 4.0)])
+    _write_results(tmp_path, "FAUST_r", pairs, "faust_unsup_dgcnn_ours")
+    _write_results(tmp_path, "SCAPE", pairs[2:], "faust_unsup_dgcnn_ours_on_SCAPE")
+    # brute force: FM < 5 on 1 of 4 (25 %), NN < 5 on 2 (50 %), FM > 20 on 2 (50 %), NN > 20 on 1 (25 %),
+    # NN <= FM on 2 ((s1, s3), (s2, s4): 50 %); the pairs with neither s1 nor s2: only (s3, s4)
+    assert ("| `faust_unsup_dgcnn_ours` | 4 | 25% | 50% | 50% | 25% | 50% | s1 (40.0), s2 (30.0) | 2.00 / 3.00 (1) |"
+            in report.distribution())
+    assert "on_SCAPE" not in report.distribution()
+    text = report.distribution(("_on_SCAPE", "_on_TOSCA_r"))
+    # (s3, s4) 2 / 3 and (s2, s4) 10 / 4: worst s2 (10.0), then s4 (6.0); no pair without them
+    assert "| `faust_unsup_dgcnn_ours_on_SCAPE` | 2 | 50% | 100% | 0% | 0% | 50% | s2 (10.0), s4 (6.0) | - |" in text
+    assert text.count("\n") == 2  # the header, its rule and that one row
