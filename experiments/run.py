@@ -311,23 +311,27 @@ def pairs_total(meta: dict):
     return total
 
 
+def seconds_or_nan(secs) -> float:
+    """A recorded time in seconds as a float, NaN when it was not recorded (``None``)."""
+    return float("nan") if secs is None else float(secs)
+
+
 def trained_seconds(state: dict) -> float:
     """The training time recorded in a checkpoint (``metrics.elapsed``), NaN when absent."""
-    secs = (state.get("metrics") or {}).get("elapsed")
-    return float("nan") if secs is None else float(secs)
+    return seconds_or_nan((state.get("metrics") or {}).get("elapsed"))
 
 
 def _training_time(secs: float) -> str:
     return "no recorded training time" if math.isnan(secs) else f"{secs:.0f} s of training"
 
 
-def model_mismatch(state: dict, meta: dict):
-    """``None`` when a checkpoint ``state`` is the model a result's ``meta`` was evaluated on:
-    the same step and training time (the step alone when neither records a time); otherwise
-    a description of the difference. A row retrained from scratch to the same step is another
-    model, which its training time tells apart."""
-    step, secs = int(state["step"]), trained_seconds(state)
-    own_secs = float("nan") if meta.get("train_seconds") is None else float(meta["train_seconds"])
+def model_mismatch(step: int, secs: float, meta: dict):
+    """``None`` when a model trained for ``step`` iterations in ``secs`` seconds (NaN: not
+    recorded) is the model a result's ``meta`` was evaluated on: the same step and training
+    time (the step alone when neither records a time); otherwise a description of the
+    difference. A row retrained from scratch to the same step is another model, which its
+    training time tells apart."""
+    step, own_secs = int(step), seconds_or_nan(meta.get("train_seconds"))
     same_time = (math.isnan(secs) and math.isnan(own_secs)) or math.isclose(secs, own_secs, rel_tol=1e-9,
                                                                              abs_tol=1e-6)
     if step == int(meta["step"]) and same_time:
@@ -349,7 +353,7 @@ def check_same_model(name, state, results=None, tag=""):
     if not own.is_file():
         raise SystemExit(f"eval --on: {name} has no result of its own ({own}); evaluate the row first "
                          f"({again}), so that its generalisation rows are of the same model")
-    why = model_mismatch(state, json.loads(own.read_text())["meta"])
+    why = model_mismatch(state["step"], trained_seconds(state), json.loads(own.read_text())["meta"])
     if why:
         raise SystemExit(f"eval --on: {name}: {why} ({own.name}): another model. Evaluate the row again "
                          f"({again}) first")

@@ -22,7 +22,18 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from run import BATCHNORM_EXTRACTORS, DATA, RESULTS, ROWS, RUNS, model_mismatch, pairs_total, store_for  # noqa: E402
+from run import (  # noqa: E402
+    BATCHNORM_EXTRACTORS,
+    DATA,
+    RESULTS,
+    ROWS,
+    RUNS,
+    model_mismatch,
+    pairs_total,
+    seconds_or_nan,
+    store_for,
+    trained_seconds,
+)
 
 
 def rerecord(name):
@@ -51,7 +62,11 @@ def rerecord(name):
     row_file = RESULTS / f"{meta['row']}.json"
     if row_file.is_file():
         old = json.loads(row_file.read_text())
-        if int(old["meta"]["step"]) == int(meta["iterations"]) and len(old["pairs"]) == len(pairs):
+        # only a result of this very model (step and training time, as ship checks) on the same pairs
+        why = model_mismatch(meta["iterations"], seconds_or_nan(meta.get("train_seconds")), old["meta"])
+        if why:
+            print(f"{row_file} left as it is: the shipped model is another ({why})")
+        elif len(old["pairs"]) == len(pairs):
             new = res.to_dict()
             new["meta"] = {**old["meta"], "re_evaluated_with": f"python experiments/ship.py --rerecord {name}"}
             if meta["extractor"] in BATCHNORM_EXTRACTORS:
@@ -75,7 +90,7 @@ def main(argv=None):
     selection = meta.get("selection")  # a row evaluated at its best validation step
     ckpt = RUNS / row / (selection["checkpoint"] if selection else "checkpoint.pt")
     state = load_checkpoint(ckpt)
-    why = model_mismatch(state, meta)
+    why = model_mismatch(state["step"], trained_seconds(state), meta)
     if why:
         raise SystemExit(f"ship {row}: {why}: another model than the result's; "
                          f"rerun `python experiments/run.py eval {row}` first")

@@ -172,6 +172,11 @@ def test_ship_rerecord_rewrites_the_record_and_only_a_results_file_of_the_same_s
     (results / "row_t.json").write_text(other)
     ship.rerecord("tiny")
     assert (results / "row_t.json").read_text() == other
+    # and so is one of the same step but another training time (the row retrained since it was shipped)
+    retrained = json.dumps({"meta": {"step": 5, "train_seconds": 12.0}, "pairs": [{}, {}]})
+    (results / "row_t.json").write_text(retrained)
+    ship.rerecord("tiny")
+    assert (results / "row_t.json").read_text() == retrained
 
 
 def _as_row(monkeypatch, name, cfg, runs, results, parked):
