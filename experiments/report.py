@@ -25,7 +25,8 @@ from run import BATCHNORM_EXTRACTORS, FAUST_POSE8_TEST, RESULTS, ROWS, pairs_tot
 TABLES = [
     ("Table 1: FAUST_r unsupervised (train 000-079, test 080-099, 190 unordered pairs)",
      ["faust_unsup_dfn_vanilla", "faust_unsup_dfn_feature", "faust_unsup_dfn_wks_vanilla",
-      "faust_unsup_dfn_wks_feature", "faust_unsup_dfn_wks_feature_pw1", "faust_unsup_dgcnn_vanilla",
+      "faust_unsup_dfn_wks_feature", "faust_unsup_dfn_wks_feature_pw1", "faust_unsup_dfn_wks_vanilla_6k",
+      "faust_unsup_dfn_wks_feature_6k", "faust_unsup_dgcnn_vanilla",
       "faust_unsup_dgcnn_ours", "faust_unsup_dgcnn_ours_val", "faust_unsup_deltaconv_vanilla",
       "faust_unsup_deltaconv_ours"]),
     ("Table 2: FAUST_r supervised",
@@ -93,11 +94,22 @@ def row_cells(name, tag=""):
     warm = meta.get("config", {}).get("warm_start")
     if warm:  # a run continued from weights only: Adam's state was reset there
         at = meta.get("warm_start_step")
-        note += f" (warm start from `{warm}`" + (f" at {at}" if at is not None else "") + ", optimiser reset)"
+        note += f" (warm start from `{_spec(warm)}`" + (f" at {at}" if at is not None else "") + ", optimiser reset)"
     return head + [_fmt(paper[0]), _fmt(paper[1]), _fmt(m["fm_error"], 2), _fmt(m["nn_error"], 2),
                    f"{med_fm:.2f} / {med_nn:.2f}",
                    _fmt(m["properness"], 2), _fmt(m["basis_alignment"], 1), _fmt(m["completeness1"], 3),
                    note, f"{_pairs(meta)}, {_hours(meta)} h, seed {meta['seed']}" + _norm_note(meta)]
+
+
+def _spec(warm: str) -> str:
+    """A warm start as the table prints it: a checkpoint of this repository's ``experiments/``
+    by its path from there (``experiments/checkpoints/ROW.pt``, the same in any checkout: the
+    results record the absolute path of the checkout that trained), anything else as given."""
+    parts = Path(warm).parts
+    if Path(warm).is_absolute() and "experiments" in parts:
+        at = len(parts) - 1 - parts[::-1].index("experiments")
+        return Path(*parts[at:]).as_posix()
+    return warm
 
 
 def _hours(meta) -> str:

@@ -77,6 +77,17 @@ ROWS = {
     "faust_unsup_dfn_wks_feature_pw1": ("DiffusionNet (WKS) - Ours, + properness term",
                                         {**_FAUST, **_DFN, "input": "wks", **_FEAT, "loss": "unsupervised",
                                          "proper_weight": 1.0}, 3000, (3.3, 2.6)),
+    # the two WKS rows continued from their 3000-iteration models to 6000 (the vanilla row's loss
+    # was still falling steeply at 3000): both from weights only, so that both restart Adam alike
+    # (the modified row's training state was not kept, only its shipped weights)
+    "faust_unsup_dfn_wks_vanilla_6k": ("DiffusionNet (WKS), 6000 iterations",
+                                       {**_FAUST, **_DFN, "input": "wks", **_VANILLA, "loss": "unsupervised",
+                                        "warm_start": str(PARKED / "faust_unsup_dfn_wks_vanilla.pt")},
+                                       6000, (3.9, 6.5)),
+    "faust_unsup_dfn_wks_feature_6k": ("DiffusionNet (WKS) - Ours, 6000 iterations",
+                                       {**_FAUST, **_DFN, "input": "wks", **_FEAT, "loss": "unsupervised",
+                                        "warm_start": "pretrained:faust_unsup_diffusionnet_wks_feature"},
+                                       6000, (3.3, 2.6)),
     "faust_unsup_dgcnn_vanilla": ("DGCNN", {**_FAUST, **_DGCNN, **_VANILLA, "loss": "unsupervised"}, 3000, (3.9, 9.3)),
     "faust_unsup_dgcnn_ours": ("DGCNN - Ours", {**_FAUST, **_DGCNN, **_OURS_DGCNN, "loss": "unsupervised"}, 3000, (3.9, 2.8)),
     "faust_unsup_deltaconv_vanilla": ("DeltaConv", {**_FAUST, **_DELTA, **_VANILLA, "loss": "unsupervised"}, 3000,
@@ -168,7 +179,8 @@ ROWS = {
 
 
 def config_for(name: str, iterations: int | None = None, threads: int = 0, warm_start: str = ""):
-    """The TrainConfig of a row (``warm_start``: see ``TrainConfig.warm_start``)."""
+    """The TrainConfig of a row (``warm_start``: see ``TrainConfig.warm_start``; default: the
+    row's own, if it names one)."""
     from geofmap_learn.config import TrainConfig
 
     if name not in ROWS:
@@ -176,7 +188,8 @@ def config_for(name: str, iterations: int | None = None, threads: int = 0, warm_
     _, over, iters, _ = ROWS[name]
     run_dir = RUNS / name
     cfg = {**COMMON, **over, "iterations": iterations or iters, "out_dir": str(run_dir),
-           "cache_dir": str(RUNS / "cache"), "threads": threads, "warm_start": warm_start}
+           "cache_dir": str(RUNS / "cache"), "threads": threads,
+           "warm_start": warm_start or over.get("warm_start", "")}
     return TrainConfig.from_dict(cfg)
 
 

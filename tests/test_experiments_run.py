@@ -969,3 +969,36 @@ def test_report_distribution_counts_shares_worst_shapes_and_the_rest(tmp_path, m
     # (s3, s4) 2 / 3 and (s2, s4) 10 / 4: worst s2 (10.0), then s4 (6.0); no pair without them
     assert "| `faust_unsup_dgcnn_ours_on_SCAPE` | 2 | 50% | 100% | 0% | 0% | 50% | s2 (10.0), s4 (6.0) | - |" in text
     assert text.count("\n") == 2  # the header, its rule and that one row
+
+
+def test_a_rows_own_warm_start_is_its_default_and_an_explicit_one_wins():
+    cfg = runpy_mod.config_for("faust_unsup_dfn_wks_vanilla_6k")
+    assert cfg.warm_start == str(runpy_mod.PARKED / "faust_unsup_dfn_wks_vanilla.pt")
+    assert runpy_mod.config_for("faust_unsup_dfn_wks_vanilla_6k", warm_start="elsewhere.pt").warm_start == "elsewhere.pt"
+    assert runpy_mod.config_for("faust_unsup_dfn_wks_vanilla").warm_start == ""
+
+
+def test_every_rows_own_warm_start_exists_and_fits_the_row():
+    """A row that continues another model: its weights are committed (parked or shipped), are
+    the same network, and stop before the row's planned iterations."""
+    from geofmap_learn.training import load_model, resolve_checkpoint
+
+    warm_rows = [n for n, (_, over, _, _) in runpy_mod.ROWS.items() if over.get("warm_start")]
+    assert warm_rows  # the 6000-iteration WKS rows
+    for name in warm_rows:
+        cfg = runpy_mod.config_for(name)
+        state = load_checkpoint(resolve_checkpoint(cfg.warm_start, "warm_start"))
+        load_model(state, cfg=cfg)  # raises on another architecture
+        assert 0 < int(state["step"]) < cfg.iterations, name
+        src = state["config"]
+        assert (src["dataset"], src["split"], src["properness"], src["input"]) == (
+            cfg.dataset, cfg.split, cfg.properness, cfg.input), name
+
+
+def test_a_warm_start_prints_by_its_path_from_experiments_in_any_checkout():
+    import report
+
+    assert report._spec("/a/checkout/experiments/checkpoints/row.pt") == "experiments/checkpoints/row.pt"
+    assert report._spec("/x/experiments/y/experiments/checkpoints/r.pt") == "experiments/checkpoints/r.pt"
+    assert report._spec("pretrained:faust_unsup_dgcnn_ours") == "pretrained:faust_unsup_dgcnn_ours"
+    assert report._spec("/tmp/weights.pt") == "/tmp/weights.pt"
