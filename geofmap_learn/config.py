@@ -12,8 +12,8 @@ from pathlib import Path
 __all__ = ["TrainConfig", "load_config"]
 
 _DATASETS = ("FAUST_r", "SMAL_r", "TOSCA_r", "SCAPE", "folder")
-_FLOAT_KEYS = ("lr", "temperature", "lap_weight", "resolvent_weight", "commute_weight", "noise", "scale_min", "scale_max",
-               "proper_weight")
+_FLOAT_KEYS = ("lr", "lr_decay", "grad_clip", "temperature", "lap_weight", "resolvent_weight", "commute_weight",
+               "noise", "scale_min", "scale_max", "proper_weight")
 
 
 @dataclass(frozen=True)
@@ -56,6 +56,15 @@ class TrainConfig:
         reversal, for one). Default 0: the paper's losses. Its value is part of ``fmap_loss``
         in ``metrics.csv``.
     iterations, lr, seed : int, float, int
+    lr_decay_every, lr_decay : int, float
+        A step schedule: the learning rate of step ``s`` (counted from 0 over the whole run,
+        a warm start's steps included) is ``lr * lr_decay ** (s // lr_decay_every)``, as
+        DiffusionNet's training scripts decay theirs. ``lr_decay_every = 0`` (default): a
+        constant ``lr``, the paper's protocol. ``lr_decay`` in (0, 1] (0.5).
+    grad_clip : float
+        Scale the gradients down to this global L2 norm when it is larger
+        (``torch.nn.utils.clip_grad_norm_``'s rule). 0 (default): no clipping. Either way
+        ``metrics.csv`` logs the norm before clipping (``grad_norm``).
     k : int
         Fmap size (30).
     n_eig : int
@@ -136,6 +145,9 @@ class TrainConfig:
     commute_weight: float = 0.0
     iterations: int = 1000
     lr: float = 1e-3
+    lr_decay_every: int = 0
+    lr_decay: float = 0.5
+    grad_clip: float = 0.0
     seed: int = 0
     k: int = 30
     n_eig: int = 128
@@ -199,7 +211,8 @@ class TrainConfig:
         for key in ("iterations", "k", "n_eig", "width", "n_blocks", "out_channels", "checkpoint_every", "log_every"):
             if getattr(self, key) < 1:
                 raise ValueError(f"config `{key}` must be >= 1, got {getattr(self, key)}")
-        for key in ("max_shapes", "threads", "snapshot_every", "val_shapes", "val_pairs", "val_every", "patience"):
+        for key in ("max_shapes", "threads", "snapshot_every", "val_shapes", "val_pairs", "val_every", "patience",
+                    "lr_decay_every"):
             if getattr(self, key) < 0:
                 raise ValueError(f"config `{key}` must be >= 0, got {getattr(self, key)}")
         if not 0 <= self.seed < 2**63:
@@ -207,7 +220,9 @@ class TrainConfig:
         for key in ("lr", "temperature"):
             if not 0 < getattr(self, key) < math.inf:
                 raise ValueError(f"config `{key}` must be finite and > 0, got {getattr(self, key)}")
-        for key in ("lap_weight", "resolvent_weight", "commute_weight", "noise"):
+        if not 0 < self.lr_decay <= 1:
+            raise ValueError(f"config `lr_decay` must be in (0, 1], got {self.lr_decay}")
+        for key in ("lap_weight", "resolvent_weight", "commute_weight", "noise", "grad_clip"):
             if not 0 <= getattr(self, key) < math.inf:
                 raise ValueError(f"config `{key}` must be finite and >= 0, got {getattr(self, key)}")
         if self.proper_weight is not None and not 0 <= self.proper_weight < math.inf:
@@ -225,6 +240,12 @@ class TrainConfig:
         if self.patience and not self.val_every:
             raise ValueError(f"config `patience` ({self.patience}) needs `val_every` (validations to count), "
                              f"which is 0")
+
+    def lr_at(self, step: int) -> float:
+        """The learning rate of step ``step`` (counted from 0) under the step schedule."""
+        if not self.lr_decay_every:
+            return self.lr
+        return self.lr * self.lr_decay ** (int(step) // self.lr_decay_every)
 
     @property
     def effective_proper_weight(self) -> float:

@@ -33,7 +33,7 @@ __all__ = ["ShapeStore", "operators_for", "build_model", "train", "save_checkpoi
 
 CHECKPOINT_FORMAT = "geofmap_learn-checkpoint-v1"
 #: Columns of metrics.csv; ``seconds`` is the training wall time so far (across resumes).
-_METRICS = ("step", "loss", "fmap_loss", "proper_loss", "seconds", "lr")
+_METRICS = ("step", "loss", "fmap_loss", "proper_loss", "seconds", "lr", "grad_norm")
 #: Columns of validation.csv: mean errors (x100) on the validation pairs, the mean
 #: properness of their fmaps, the step of the best FM error so far, the validation's seconds.
 _VALIDATION = ("step", "val_fm", "val_nn", "val_properness", "best_step", "val_seconds")
@@ -352,6 +352,21 @@ def load_model(path_or_state, *, cfg: TrainConfig | None = None) -> tuple[DeepFm
     return model, saved
 
 
+def clip_gradients(parameters, max_norm: float) -> float:
+    """The global L2 norm of the gradients (before clipping); when ``max_norm`` > 0 and the
+    norm is larger, every gradient is scaled by ``max_norm / norm`` (``clip_grad_norm_``'s
+    rule, without its epsilon). ``max_norm = 0`` leaves the gradients untouched."""
+    grads = [p.grad for p in parameters if p.grad is not None]
+    if not grads:
+        return 0.0
+    norm = float(torch.linalg.vector_norm(torch.stack([torch.linalg.vector_norm(g.detach()) for g in grads])))
+    if max_norm and norm > max_norm:
+        scale = max_norm / norm
+        for g in grads:
+            g.mul_(scale)
+    return norm
+
+
 def _read_metrics(path: Path, max_step: int) -> list:
     if not path.is_file():
         return []
@@ -540,6 +555,10 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True, stor
         losses = pair_losses(out, cfg, gt, (ops1.evals, ops2.evals))
         optimizer.zero_grad(set_to_none=True)
         losses["loss"].backward()
+        lr_now = cfg.lr_at(step)
+        for group in optimizer.param_groups:
+            group["lr"] = lr_now
+        grad_norm = clip_gradients(model.parameters(), cfg.grad_clip)
         optimizer.step()
         step += 1
         last = {k: float(v.detach()) for k, v in losses.items()}
@@ -568,7 +587,8 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True, stor
             stopped = bool(cfg.patience) and vstate["bad_validations"] >= cfg.patience
         if step % cfg.log_every == 0 or step == cfg.iterations or stopped:
             rows.append({"step": step, **{k: f"{v:.6g}" for k, v in last.items()},
-                         "seconds": f"{elapsed0 + time.perf_counter() - t0:.3f}", "lr": cfg.lr})
+                         "seconds": f"{elapsed0 + time.perf_counter() - t0:.3f}", "lr": f"{lr_now:.6g}",
+                         "grad_norm": f"{grad_norm:.6g}"})
         vmetrics = vstate if (cfg.val_every or carried) else {}
         # a checkpoint at every validation too: best.pt is never ahead of the checkpoint's record
         if step % cfg.checkpoint_every == 0 or step == cfg.iterations or stopped or validated:

@@ -183,6 +183,14 @@ def test_config_unknown_keys_raise_naming_them():
     ("patience", -1, ValueError, r"`patience` must be >= 0"),
     ("patience", 3, ValueError, r"`patience` \(3\) needs `val_every`"),
     ("val_shapes", 2.0, TypeError, r"`val_shapes` must be an integer"),
+    ("lr_decay_every", -1, ValueError, r"`lr_decay_every` must be >= 0"),
+    ("lr_decay_every", 1.5, TypeError, r"`lr_decay_every` must be an integer"),
+    ("lr_decay", 0.0, ValueError, r"`lr_decay` must be in \(0, 1\]"),
+    ("lr_decay", 1.5, ValueError, r"`lr_decay` must be in \(0, 1\]"),
+    ("lr_decay", float("nan"), ValueError, r"`lr_decay` must be in \(0, 1\]"),
+    ("grad_clip", -1.0, ValueError, r"`grad_clip` must be finite and >= 0"),
+    ("grad_clip", float("inf"), ValueError, r"`grad_clip` must be finite and >= 0"),
+    ("grad_clip", "1", TypeError, r"`grad_clip` must be a number"),
 ])
 def test_config_invalid_values_raise_naming_the_key(key, value, exc, pattern):
     with pytest.raises(exc, match=pattern):
@@ -373,7 +381,7 @@ def check_resumed_metrics(out_dir, reference_metrics, n_steps):
     rows = read_metrics(out_dir)
     steps = [int(r["step"]) for r in rows]
     assert steps == list(range(1, n_steps + 1))  # one row per logged step, no duplicates, no gaps
-    assert list(rows[0]) == ["step", "loss", "fmap_loss", "proper_loss", "seconds", "lr"]
+    assert list(rows[0]) == ["step", "loss", "fmap_loss", "proper_loss", "seconds", "lr", "grad_norm"]
     assert without_seconds(rows) == without_seconds(reference_metrics)
     seconds = [float(r["seconds"]) for r in rows]
     assert seconds == sorted(seconds)  # cumulative across the resume
@@ -466,6 +474,8 @@ def test_resume_after_a_failed_checkpoint_save(reference_run, tmp_path, monkeypa
     ({"smooth": True}, "smooth (False vs True)"),
     ({"extractor": "dgcnn"}, "extractor ('diffusionnet' vs 'dgcnn')"),
     ({"lr": 0.01}, "lr (0.001 vs 0.01)"),
+    ({"lr_decay_every": 100}, "lr_decay_every (0 vs 100)"),
+    ({"grad_clip": 1.0}, "grad_clip (0.0 vs 1.0)"),
 ])
 def test_resume_with_another_config_raises_naming_the_option(reference_run, tmp_path, changes, named):
     ref_cfg = reference_run[0]
@@ -1322,3 +1332,67 @@ def test_align_to_turns_every_shape_onto_the_reference_heading(tiny_ds, tmp_path
     assert TrainConfig.from_dict(dict(load_checkpoint(res["checkpoint"])["config"])).align_to == "a"
     with pytest.raises(ValueError, match="`align_to`.*'zebra'"):
         open_dataset(cfg.replace(align_to="zebra"))
+
+
+def test_lr_at_is_the_step_schedule_counted_over_the_whole_run():
+    assert [TrainConfig(lr=1e-3).lr_at(s) for s in (0, 10**6)] == [1e-3, 1e-3]  # default: constant
+    cfg = TrainConfig(lr=1e-3, lr_decay_every=3, lr_decay=0.5)
+    assert [cfg.lr_at(s) for s in range(7)] == [1e-3] * 3 + [5e-4] * 3 + [2.5e-4]
+    assert TrainConfig.from_dict({"lr_decay": 1, "grad_clip": 2}).lr_decay == 1.0  # ints for floats
+
+
+def _toy_grads(seed=0):
+    g = torch.Generator().manual_seed(seed)
+    params = [torch.nn.Parameter(torch.zeros(s)) for s in ((3, 4), (5,), (2, 2, 2))]
+    for p in params:
+        p.grad = torch.randn(p.shape, generator=g) * 10
+    params.append(torch.nn.Parameter(torch.zeros(2)))  # no gradient: skipped
+    return params
+
+
+def test_clip_gradients_matches_torch_clip_grad_norm_():
+    from geofmap_learn.training import clip_gradients
+
+    mine, ref = _toy_grads(), _toy_grads()
+    norm_ref = torch.nn.utils.clip_grad_norm_(ref, max_norm=1.5)
+    norm = clip_gradients(mine, 1.5)
+    assert norm == pytest.approx(float(norm_ref), rel=1e-6) and norm > 1.5
+    brute = math.sqrt(sum(float((p.grad ** 2).sum()) for p in _toy_grads() if p.grad is not None))
+    assert norm == pytest.approx(brute, rel=1e-6)  # the pre-clip norm, by a loop
+    for a, b in zip(mine, ref):
+        assert (a.grad is None) == (b.grad is None)
+        if a.grad is not None:  # torch divides by norm + 1e-6
+            torch.testing.assert_close(a.grad, b.grad, rtol=1e-5, atol=0)
+    clipped = math.sqrt(sum(float((p.grad ** 2).sum()) for p in mine if p.grad is not None))
+    assert clipped == pytest.approx(1.5, rel=1e-6)
+
+
+def test_clip_gradients_off_or_below_the_bound_leaves_them_bitwise():
+    from geofmap_learn.training import clip_gradients
+
+    for bound in (0.0, 1e9):
+        params, orig = _toy_grads(), _toy_grads()
+        clip_gradients(params, bound)
+        assert all(torch.equal(a.grad, b.grad) for a, b in zip(params[:3], orig[:3]))
+    assert clip_gradients([torch.nn.Parameter(torch.zeros(2))], 1.0) == 0.0
+
+
+def test_training_logs_the_scheduled_lr_and_the_gradient_norm_and_clips(tiny_ds, tmp_path):
+    cfg = tiny_cfg(tiny_ds, tmp_path / "sched", iterations=5, lr_decay_every=2, lr_decay=0.5)
+    res, _ = run(cfg)
+    rows = read_metrics(cfg.out_dir)
+    assert [float(r["lr"]) for r in rows] == pytest.approx([1e-3, 1e-3, 5e-4, 5e-4, 2.5e-4])
+    norms = [float(r["grad_norm"]) for r in rows]
+    assert all(math.isfinite(n) and n > 0 for n in norms)
+    # clipping far below the norms: the same first gradient (same seed), other weights after
+    clip = tiny_cfg(tiny_ds, tmp_path / "clip", iterations=5, lr_decay_every=2, lr_decay=0.5,
+                    grad_clip=norms[0] * 1e-3)
+    res_clip, _ = run(clip)
+    assert float(read_metrics(clip.out_dir)[0]["grad_norm"]) == pytest.approx(norms[0], rel=1e-5)
+    assert not same_weights(weights(res), weights(res_clip))
+    # and a resumed scheduled run is the uninterrupted one
+    part = tiny_cfg(tiny_ds, tmp_path / "resume", iterations=2, lr_decay_every=2, lr_decay=0.5)
+    run(part)
+    res_resumed, _ = run(part.replace(iterations=5), resume=True)
+    assert same_weights(weights(res), weights(res_resumed))
+    assert without_seconds(read_metrics(part.out_dir)) == without_seconds(rows)
