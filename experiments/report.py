@@ -94,22 +94,11 @@ def row_cells(name, tag=""):
     warm = meta.get("config", {}).get("warm_start")
     if warm:  # a run continued from weights only: Adam's state was reset there
         at = meta.get("warm_start_step")
-        note += f" (warm start from `{_spec(warm)}`" + (f" at {at}" if at is not None else "") + ", optimiser reset)"
+        note += f" (warm start from `{warm}`" + (f" at {at}" if at is not None else "") + ", optimiser reset)"
     return head + [_fmt(paper[0]), _fmt(paper[1]), _fmt(m["fm_error"], 2), _fmt(m["nn_error"], 2),
                    f"{med_fm:.2f} / {med_nn:.2f}",
                    _fmt(m["properness"], 2), _fmt(m["basis_alignment"], 1), _fmt(m["completeness1"], 3),
                    note, f"{_pairs(meta)}, {_hours(meta)} h, seed {meta['seed']}" + _norm_note(meta)]
-
-
-def _spec(warm: str) -> str:
-    """A warm start as the table prints it: a checkpoint of this repository's ``experiments/``
-    by its path from there (``experiments/checkpoints/ROW.pt``, the same in any checkout: the
-    results record the absolute path of the checkout that trained), anything else as given."""
-    parts = Path(warm).parts
-    if Path(warm).is_absolute() and "experiments" in parts:
-        at = len(parts) - 1 - parts[::-1].index("experiments")
-        return Path(*parts[at:]).as_posix()
-    return warm
 
 
 def _hours(meta) -> str:

@@ -994,11 +994,3 @@ def test_every_rows_own_warm_start_exists_and_fits_the_row():
         assert (src["dataset"], src["split"], src["properness"], src["input"]) == (
             cfg.dataset, cfg.split, cfg.properness, cfg.input), name
 
-
-def test_a_warm_start_prints_by_its_path_from_experiments_in_any_checkout():
-    import report
-
-    assert report._spec("/a/checkout/experiments/checkpoints/row.pt") == "experiments/checkpoints/row.pt"
-    assert report._spec("/x/experiments/y/experiments/checkpoints/r.pt") == "experiments/checkpoints/r.pt"
-    assert report._spec("pretrained:faust_unsup_dgcnn_ours") == "pretrained:faust_unsup_dgcnn_ours"
-    assert report._spec("/tmp/weights.pt") == "/tmp/weights.pt"
