@@ -993,4 +993,9 @@ def test_every_rows_own_warm_start_exists_and_fits_the_row():
         src = state["config"]
         assert (src["dataset"], src["split"], src["properness"], src["input"]) == (
             cfg.dataset, cfg.split, cfg.properness, cfg.input), name
+        # the source is still the model the row's result continued: a source re-parked (or
+        # re-shipped) at another step since would silently change the row's origin
+        result = runpy_mod.RESULTS / f"{name}.json"
+        if result.is_file():
+            assert json.loads(result.read_text())["meta"]["warm_start_step"] == int(state["step"]), name
 
