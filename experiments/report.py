@@ -24,7 +24,8 @@ from run import BATCHNORM_EXTRACTORS, FAUST_POSE8_TEST, RESULTS, ROWS, pairs_tot
 
 TABLES = [
     ("Table 1: FAUST_r unsupervised (train 000-079, test 080-099, 190 unordered pairs)",
-     ["faust_unsup_dfn_vanilla", "faust_unsup_dfn_feature", "faust_unsup_dfn_wks_vanilla",
+     ["faust_unsup_dfn_vanilla", "faust_unsup_dfn_feature", "faust_unsup_dfn_feature_pw1",
+      "faust_unsup_dfn_wks_vanilla",
       "faust_unsup_dfn_wks_feature", "faust_unsup_dfn_wks_feature_pw1", "faust_unsup_dfn_wks_vanilla_6k",
       "faust_unsup_dfn_wks_feature_6k", "faust_unsup_dgcnn_vanilla",
       "faust_unsup_dgcnn_ours", "faust_unsup_dgcnn_ours_val", "faust_unsup_deltaconv_vanilla",
@@ -34,7 +35,7 @@ TABLES = [
       "faust_sup_deltaconv_vanilla", "faust_sup_deltaconv_ours"]),
     ("Table 3: SMAL_r (train shapes_train, test shapes_test, unordered pairs)",
      ["smal_sup_dfn_vanilla", "smal_sup_dfn_feature", "smal_unsup_dfn_vanilla", "smal_unsup_dfn_feature",
-      "smal_unsup_dfn_wks_vanilla", "smal_unsup_dfn_wks_feature",
+      "smal_unsup_dfn_wks_vanilla", "smal_unsup_dfn_wks_feature", "smal_unsup_dfn_wks_feature_pw1",
       "smal_sup_dgcnn_vanilla", "smal_sup_dgcnn_ours", "smal_unsup_dgcnn_vanilla", "smal_unsup_dgcnn_ours",
       "smal_unsup_dgcnn_ours_commute",
       "smal_sup_deltaconv_vanilla", "smal_sup_deltaconv_ours", "smal_unsup_deltaconv_vanilla",
@@ -404,15 +405,24 @@ def _target_rows():
     return out
 
 
+#: The sets the FAUST_r-trained models are evaluated on (``run.py eval ROW --on SET``).
+GENERALISATION_SETS = ("SCAPE", "TOSCA_r")
+
+
+def generalisation_entries():
+    """``(row, "_on_SET")`` for every Table 1 row with a result on another set, in Table 1's
+    order (a row evaluated on one set only lists that one)."""
+    return [(name, f"_on_{s}") for name, tag in entries(TABLES[0][1]) if not tag
+            for s in GENERALISATION_SETS if (RESULTS / f"{name}_on_{s}.json").is_file()]
+
+
 def report() -> str:
     parts = []
     for title, names in TABLES:
         parts += [f"### {title}", "", markdown(HEADER, [row_cells(n, t) for n, t in entries(names)]), ""]
     gen = []
-    for name in ("faust_unsup_dfn_vanilla", "faust_unsup_dfn_feature", "faust_unsup_dfn_wks_vanilla",
-                 "faust_unsup_dfn_wks_feature", "faust_unsup_dgcnn_vanilla", "faust_unsup_dgcnn_ours"):
-        for tag in ("_on_SCAPE", "_on_TOSCA_r"):
-            gen.append(row_cells(name, tag)[:2] + [tag[4:]] + row_cells(name, tag)[5:])
+    for name, tag in generalisation_entries():
+        gen.append(row_cells(name, tag)[:2] + [tag[4:]] + row_cells(name, tag)[5:])
     parts += ["### Generalisation: FAUST_r-trained models on SCAPE (original meshes, not SCAPE_r) and TOSCA_r humans",
               "", markdown(["row", "paper row", "tested on", "our FM", "our NN", "median FM / NN", "properness",
                             "basis align.",

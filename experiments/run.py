@@ -88,6 +88,10 @@ ROWS = {
                                        {**_FAUST, **_DFN, "input": "wks", **_FEAT, "loss": "unsupervised",
                                         "warm_start": "pretrained:faust_unsup_diffusionnet_wks_feature"},
                                        6000, (3.3, 2.6)),
+    # the same term on the xyz row (does the term carry over from WKS input?)
+    "faust_unsup_dfn_feature_pw1": ("DiffusionNet - Ours, + properness term",
+                                    {**_FAUST, **_DFN, **_FEAT, "loss": "unsupervised", "proper_weight": 1.0},
+                                    3000, (3.3, 2.6)),
     "faust_unsup_dgcnn_vanilla": ("DGCNN", {**_FAUST, **_DGCNN, **_VANILLA, "loss": "unsupervised"}, 3000, (3.9, 9.3)),
     "faust_unsup_dgcnn_ours": ("DGCNN - Ours", {**_FAUST, **_DGCNN, **_OURS_DGCNN, "loss": "unsupervised"}, 3000, (3.9, 2.8)),
     "faust_unsup_deltaconv_vanilla": ("DeltaConv", {**_FAUST, **_DELTA, **_VANILLA, "loss": "unsupervised"}, 3000,
@@ -113,6 +117,10 @@ ROWS = {
                                                           "loss": "unsupervised"}, 3000, (8.0, 16.6)),
     "smal_unsup_dfn_wks_feature": ("DiffusionNet (WKS) - Ours", {**_SMAL, **_DFN, "input": "wks", **_FEAT,
                                                                  "loss": "unsupervised"}, 3000, (6.4, 10.1)),
+    # with the properness term of faust_unsup_dfn_wks_feature_pw1 (not the paper's loss)
+    "smal_unsup_dfn_wks_feature_pw1": ("DiffusionNet (WKS) - Ours, + properness term",
+                                       {**_SMAL, **_DFN, "input": "wks", **_FEAT, "loss": "unsupervised",
+                                        "proper_weight": 1.0}, 3000, (6.4, 10.1)),
     "smal_sup_dgcnn_vanilla": ("DGCNN", {**_SMAL, **_DGCNN, **_VANILLA, "loss": "supervised"}, 3000, (8.3, 18.4)),
     "smal_sup_dgcnn_ours": ("DGCNN - Ours", {**_SMAL, **_DGCNN, **_OURS_DGCNN, "loss": "supervised"}, 3000, (5.0, 4.8)),
     "smal_unsup_dgcnn_vanilla": ("DGCNN", {**_SMAL, **_DGCNN, **_VANILLA, "loss": "unsupervised"}, 3000, (10.9, 19.1)),

@@ -999,3 +999,30 @@ def test_every_rows_own_warm_start_exists_and_fits_the_row():
         if result.is_file():
             assert json.loads(result.read_text())["meta"]["warm_start_step"] == int(state["step"]), name
 
+
+
+def test_report_generalisation_table_lists_each_table1_row_evaluated_elsewhere(tmp_path, monkeypatch):
+    import report
+
+    monkeypatch.setattr(report, "RESULTS", tmp_path)
+    assert report.generalisation_entries() == []
+    first, second = report.TABLES[0][1][0], report.TABLES[0][1][1]
+    for name in (f"{second}_on_SCAPE", f"{first}_on_TOSCA_r", f"{first}_on_SCAPE",
+                 "smal_unsup_dfn_vanilla_on_SCAPE"):  # not a Table 1 row: left out
+        (tmp_path / f"{name}.json").write_text("{}")
+    # Table 1's order, then SCAPE before TOSCA_r; a row evaluated on one set lists that one
+    assert report.generalisation_entries() == [(first, "_on_SCAPE"), (first, "_on_TOSCA_r"),
+                                               (second, "_on_SCAPE")]
+
+
+def test_every_committed_generalisation_result_is_in_the_results_page():
+    import report
+
+    page = (runpy_mod.REPO / "docs" / "results.md").read_text()
+    listed = report.generalisation_entries()
+    table1 = {n for n, t in report.entries(report.TABLES[0][1]) if not t}
+    for path in runpy_mod.RESULTS.glob("*_on_*.json"):
+        row, _, dataset = path.stem.partition("_on_")
+        if row in table1 and dataset in report.GENERALISATION_SETS:
+            assert (row, f"_on_{dataset}") in listed
+            assert f"| `{row}` | {report.ROWS[row][0]} | {dataset} |" in page, path.name
