@@ -92,6 +92,14 @@ ROWS = {
     "faust_unsup_dfn_feature_pw1": ("DiffusionNet - Ours, + properness term",
                                     {**_FAUST, **_DFN, **_FEAT, "loss": "unsupervised", "proper_weight": 1.0},
                                     3000, (3.3, 2.6)),
+    # the vanilla WKS continuation again, with the step schedule halving the rate every 2000
+    # steps (5e-4 for 3000-3999, 2.5e-4 for 4000-5999; not the paper's constant 1e-3): does a
+    # smaller rate keep the low-loss state that the constant rate reached and then lost?
+    "faust_unsup_dfn_wks_vanilla_6k_decay": ("DiffusionNet (WKS), 6000 iterations, lr halved every 2000",
+                                             {**_FAUST, **_DFN, "input": "wks", **_VANILLA, "loss": "unsupervised",
+                                              "warm_start": str(PARKED / "faust_unsup_dfn_wks_vanilla.pt"),
+                                              "lr_decay_every": 2000, "lr_decay": 0.5},
+                                             6000, (3.9, 6.5)),
     "faust_unsup_dgcnn_vanilla": ("DGCNN", {**_FAUST, **_DGCNN, **_VANILLA, "loss": "unsupervised"}, 3000, (3.9, 9.3)),
     "faust_unsup_dgcnn_ours": ("DGCNN - Ours", {**_FAUST, **_DGCNN, **_OURS_DGCNN, "loss": "unsupervised"}, 3000, (3.9, 2.8)),
     "faust_unsup_deltaconv_vanilla": ("DeltaConv", {**_FAUST, **_DELTA, **_VANILLA, "loss": "unsupervised"}, 3000,
