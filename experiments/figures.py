@@ -59,6 +59,27 @@ def curves(rows, out_name="curves_fm_nn.png", title="FAUST_r test: FM vs NN"):
     print(f"wrote {out}")
 
 
+def curve_table(rows, at) -> str:
+    """The fractions of points under each threshold of ``at`` (linear interpolation of the
+    stored curves, whose grid is 0.001), FM and NN, one line per row: the numbers a reader
+    quotes from the curves figure. Rows without a result or curves are left out."""
+    import numpy as np
+
+    if not at or any(not 0 <= t <= 0.25 for t in at):
+        raise SystemExit(f"--at takes thresholds in [0, 0.25] (the curves' range), got {at}")
+    head = "| row | " + " | ".join(f"FM / NN under {t:g}" for t in at) + " |"
+    lines = [head, "|---|" + "---|" * len(at)]
+    for name in rows:
+        path = RESULTS / f"{name}.json"
+        c = json.loads(path.read_text()).get("curves") if path.is_file() else None
+        if not c:
+            continue
+        cells = [f"{100 * np.interp(t, c['thresholds'], c['fm']):.1f} % / "
+                 f"{100 * np.interp(t, c['thresholds'], c['nn']):.1f} %" for t in at]
+        lines.append(f"| `{name}` | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def features(rows, shapes=("tr_reg_080", "tr_reg_085", "tr_reg_090", "tr_reg_095")):
     import numpy as np
 
@@ -155,10 +176,14 @@ def main(argv=None):
     p.add_argument("--rows", nargs="+")
     p.add_argument("--out", default="curves_fm_nn.png", help="curves: the file name under docs/img")
     p.add_argument("--title", default="FAUST_r test: FM vs NN", help="curves: the plot title")
+    p.add_argument("--at", type=float, nargs="+",
+                   help="curves: also print the fractions of points under these thresholds")
     p.add_argument("--layer", type=int, default=0, help="smoothing: the inner layer (0 = the first)")
     a = p.parse_args(argv)
     if a.what == "curves":
         curves(a.rows or DEFAULT_CURVES, a.out, a.title)
+        if a.at:
+            print(curve_table(a.rows or DEFAULT_CURVES, a.at))
     elif a.what == "features":
         features(a.rows or DEFAULT_FEATURES)
     else:

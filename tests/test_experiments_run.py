@@ -1026,3 +1026,21 @@ def test_every_committed_generalisation_result_is_in_the_results_page():
         if row in table1 and dataset in report.GENERALISATION_SETS:
             assert (row, f"_on_{dataset}") in listed
             assert f"| `{row}` | {report.ROWS[row][0]} | {dataset} |" in page, path.name
+
+
+def test_figures_curve_table_interpolates_the_stored_curves_and_rejects_bad_thresholds(tmp_path, monkeypatch):
+    import figures
+
+    monkeypatch.setattr(figures, "RESULTS", tmp_path)
+    curve = {"thresholds": [0.0, 0.1, 0.2], "fm": [0.1, 0.8, 1.0], "nn": [0.0, 0.5, 0.9]}
+    (tmp_path / "faust_unsup_dfn_vanilla.json").write_text(json.dumps({"curves": curve}))
+    (tmp_path / "faust_sup_dfn_vanilla.json").write_text(json.dumps({"mean": {}}))  # no curves: left out
+    text = figures.curve_table(["faust_unsup_dfn_vanilla", "faust_sup_dfn_vanilla", "faust_sup_dfn_feature"],
+                               [0.05, 0.2])
+    lines = text.splitlines()
+    assert lines[0] == "| row | FM / NN under 0.05 | FM / NN under 0.2 |"
+    # halfway between the grid points 0 and 0.1: (0.1 + 0.8) / 2 and (0 + 0.5) / 2
+    assert lines[2:] == ["| `faust_unsup_dfn_vanilla` | 45.0 % / 25.0 % | 100.0 % / 90.0 % |"]
+    for bad in ([], [0.3], [-0.01]):
+        with pytest.raises(SystemExit, match="--at takes thresholds"):
+            figures.curve_table(["faust_unsup_dfn_vanilla"], bad)
