@@ -100,6 +100,14 @@ ROWS = {
                                               "warm_start": str(PARKED / "faust_unsup_dfn_wks_vanilla.pt"),
                                               "lr_decay_every": 2000, "lr_decay": 0.5},
                                              6000, (3.9, 6.5)),
+    # the same schedule for the row with the properness term (from its parked 3000-iteration model)
+    "faust_unsup_dfn_wks_feature_pw1_6k_decay": ("DiffusionNet (WKS) - Ours, + properness term, 6000 iterations, "
+                                                 "lr halved every 2000",
+                                                 {**_FAUST, **_DFN, "input": "wks", **_FEAT, "loss": "unsupervised",
+                                                  "proper_weight": 1.0,
+                                                  "warm_start": str(PARKED / "faust_unsup_dfn_wks_feature_pw1.pt"),
+                                                  "lr_decay_every": 2000, "lr_decay": 0.5},
+                                                 6000, (3.3, 2.6)),
     "faust_unsup_dgcnn_vanilla": ("DGCNN", {**_FAUST, **_DGCNN, **_VANILLA, "loss": "unsupervised"}, 3000, (3.9, 9.3)),
     "faust_unsup_dgcnn_ours": ("DGCNN - Ours", {**_FAUST, **_DGCNN, **_OURS_DGCNN, "loss": "unsupervised"}, 3000, (3.9, 2.8)),
     "faust_unsup_deltaconv_vanilla": ("DeltaConv", {**_FAUST, **_DELTA, **_VANILLA, "loss": "unsupervised"}, 3000,
