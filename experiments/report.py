@@ -28,7 +28,7 @@ TABLES = [
       "faust_unsup_dfn_wks_vanilla",
       "faust_unsup_dfn_wks_feature", "faust_unsup_dfn_wks_feature_pw1", "faust_unsup_dfn_wks_vanilla_6k",
       "faust_unsup_dfn_wks_feature_6k", "faust_unsup_dfn_wks_vanilla_6k_decay",
-      "faust_unsup_dfn_wks_feature_pw1_6k_decay", "faust_unsup_dgcnn_vanilla",
+      "faust_unsup_dfn_wks_feature_6k_decay", "faust_unsup_dfn_wks_feature_pw1_6k_decay", "faust_unsup_dgcnn_vanilla",
       "faust_unsup_dgcnn_ours", "faust_unsup_dgcnn_ours_val", "faust_unsup_deltaconv_vanilla",
       "faust_unsup_deltaconv_ours"]),
     ("Table 2: FAUST_r supervised",

@@ -100,6 +100,13 @@ ROWS = {
                                               "warm_start": str(PARKED / "faust_unsup_dfn_wks_vanilla.pt"),
                                               "lr_decay_every": 2000, "lr_decay": 0.5},
                                              6000, (3.9, 6.5)),
+    # the same schedule for the modified row with the paper's loss (from its shipped 3000-iteration
+    # model, as `faust_unsup_dfn_wks_feature_6k`): beside the vanilla decay row, both trained stably
+    "faust_unsup_dfn_wks_feature_6k_decay": ("DiffusionNet (WKS) - Ours, 6000 iterations, lr halved every 2000",
+                                             {**_FAUST, **_DFN, "input": "wks", **_FEAT, "loss": "unsupervised",
+                                              "warm_start": "pretrained:faust_unsup_diffusionnet_wks_feature",
+                                              "lr_decay_every": 2000, "lr_decay": 0.5},
+                                             6000, (3.3, 2.6)),
     # the same schedule for the row with the properness term (from its parked 3000-iteration model)
     "faust_unsup_dfn_wks_feature_pw1_6k_decay": ("DiffusionNet (WKS) - Ours, + properness term, 6000 iterations, "
                                                  "lr halved every 2000",

@@ -1044,3 +1044,111 @@ def test_figures_curve_table_interpolates_the_stored_curves_and_rejects_bad_thre
     for bad in ([], [0.3], [-0.01]):
         with pytest.raises(SystemExit, match="--at takes thresholds"):
             figures.curve_table(["faust_unsup_dfn_vanilla"], bad)
+
+
+def _box_points():
+    """A grid of 20 x 10 x 6 points in a box 4 long (x), 2 high (y), 1.2 across (z), centred
+    (no point on a plane of symmetry), turned by 30 degrees about y; and the grid unturned."""
+    axes = [(np.arange(n) - (n - 1) / 2) * 0.2 for n in (20, 10, 6)]
+    pts = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+    return turn_about_vertical(pts, 30.0), pts
+
+
+def test_shape_probe_body_frame_finds_the_long_axis_of_a_turned_box():
+    import shape_probe as sp
+
+    turned, _ = _box_points()
+    frame = sp.body_frame(turned)
+    assert np.allclose(frame @ frame.T, np.eye(3), atol=1e-12)
+    assert np.allclose(frame[2], [0.0, 1.0, 0.0])
+    # the long axis is the box's x axis turned by the same 30 degrees: its projection on that
+    # direction (brute force over the circle) is the largest spread
+    c = turned - turned.mean(0)
+    angles = np.radians(np.arange(0.0, 180.0, 0.5))
+    spread = [np.var(c @ np.array([np.cos(a), 0.0, np.sin(a)])) for a in angles]
+    best = angles[int(np.argmax(spread))]
+    assert abs(abs(frame[0] @ np.array([np.cos(best), 0.0, np.sin(best)])) - 1.0) < 1e-3
+    assert abs(frame[1, 1]) < 1e-12 and abs(frame[0, 1]) < 1e-12
+    for bad in (np.zeros((2, 3)), np.zeros((5, 2))):
+        with pytest.raises(ValueError, match="`vertices`"):
+            sp.body_frame(bad)
+    with pytest.raises(ValueError, match="`up`"):
+        sp.body_frame(turned, up=3)
+
+
+def test_shape_probe_correlations_and_quadrants_of_mirrored_maps():
+    """On the turned grid: the identity keeps every order; the map onto the mirror image of
+    each point front to back reverses the long axis alone; mirrored both ways it is a half
+    turn about the vertical; a random map keeps no order."""
+    import shape_probe as sp
+
+    from geofmap.conversion import nearest_neighbors
+
+    turned, pts = _box_points()
+    ident = np.arange(len(pts))
+    r = sp.axis_correlations(turned, ident, ident)
+    assert r == pytest.approx({"long": 1.0, "across": 1.0, "up": 1.0})
+    assert sp.quadrant_shares(turned, ident, ident) == pytest.approx(
+        {"same": 1.0, "long": 0.0, "across": 0.0, "turned": 0.0})
+    frame = sp.body_frame(turned)
+    c = (turned - turned.mean(0)) @ frame.T  # coordinates in the frame
+    for flip, want in (((-1, 1, 1), {"long": -1, "across": 1, "up": 1}),
+                       ((-1, -1, 1), {"long": -1, "across": -1, "up": 1})):
+        mirrored = nearest_neighbors(c, c * np.array(flip))  # point i -> the point nearest its mirror image
+        r = sp.axis_correlations(turned, mirrored, ident, frame)
+        assert r == pytest.approx(want), flip  # the grid's mirror images are grid points
+        q = sp.quadrant_shares(turned, mirrored, ident, frame)
+        key = "long" if flip[1] == 1 else "turned"
+        assert q[key] == pytest.approx(1.0) and sum(q.values()) == pytest.approx(1.0)
+    rng = np.random.default_rng(0)
+    noise = rng.permutation(len(pts))
+    assert all(abs(v) < 0.2 for v in sp.axis_correlations(turned, noise, ident).values())
+    assert all(abs(v - 0.25) < 0.08 for v in sp.quadrant_shares(turned, noise, ident).values())
+    one_point = np.zeros(len(pts), dtype=int)
+    assert all(np.isnan(v) for v in sp.axis_correlations(turned, one_point, ident).values())
+    for fn in (sp.axis_correlations, sp.quadrant_shares):
+        with pytest.raises(ValueError, match="`predicted` and `truth`"):
+            fn(turned, ident[:5], ident[:6])
+
+
+def test_shape_probe_reads_the_evaluations_errors(tiny_dataset_root, tmp_path, monkeypatch):
+    """The probe's FM and NN errors of the pairs with ``a`` are the plain evaluation's; its
+    groups count the pairs; unknown shapes are refused by name; main writes the JSON."""
+    import shape_probe as sp
+
+    from geofmap_learn.evaluate import evaluate_model
+    from geofmap_learn.training import open_dataset
+
+    runs = tmp_path / "runs"
+    cfg = TrainConfig(dataset="folder", root=str(tiny_dataset_root / "shapes"),
+                      corres_dir=str(tiny_dataset_root / "corres"), split="all", extractor="dgcnn", n_eig=32, k=10,
+                      out_channels=8, iterations=1, out_dir=str(runs / "row_s"), cache_dir=str(tmp_path / "cache"))
+    torch.manual_seed(0)
+    save_checkpoint(runs / "row_s" / "checkpoint.pt", build_model(cfg), None, cfg, 1, None)
+    _as_row(monkeypatch, "row_s", cfg, runs, tmp_path / "results", tmp_path / "checkpoints")
+    out = sp.probe("row_s", ["a", "a"])
+    assert out["shapes"] == ["a"]
+    assert [(p["shape1"], p["shape2"]) for p in out["pairs"]] == [("a", "b"), ("a", "c")]
+    state, model, saved = runpy_mod.load_row("row_s")
+    ds = open_dataset(saved)
+    pairs = [("a", "b"), ("a", "c")]
+    plain = evaluate_model(model, runpy_mod.store_for(ds, pairs, saved), pairs).rows
+    for mine, ref in zip(out["pairs"], plain):
+        assert mine["fm_error"] == pytest.approx(ref["fm_error"]) and mine["nn_error"] == pytest.approx(ref["nn_error"])
+        assert sum(mine[f"fm_q_{q}"] for q in sp.QUADRANTS) == pytest.approx(1.0)
+    groups = {g["pairs"]: g for g in out["summary"]}
+    assert groups["with one"]["n_pairs"] == 2 and groups["between"]["n_pairs"] == 0
+    assert groups["with one"]["fm_error"] == pytest.approx(np.mean([r["fm_error"] for r in plain]))
+    both = sp.probe("row_s", ["a", "b"])
+    assert {g["pairs"]: g["n_pairs"] for g in both["summary"]} == {"with one": 2, "between": 1}
+    with pytest.raises(SystemExit, match=r"\['zzz'\] not among the test shapes"):
+        sp.probe("row_s", ["a", "zzz"])
+    with pytest.raises(SystemExit, match="--shapes"):
+        sp.probe("row_s", [])
+    results = tmp_path / "results"
+    monkeypatch.setattr(sp, "RESULTS", results)
+    assert sp.main(["row_s", "--shapes", "a", "b"]) == 0
+    written = json.loads((results / "shape_probe_row_s_test_a+b.json").read_text())
+    assert written["summary"][1]["n_pairs"] == 1 and written["command"].endswith("--threads 1")
+    with pytest.raises(SystemExit):
+        sp.main(["row_s", "--shapes", "a", "--threads", "-1"])

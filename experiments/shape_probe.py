@@ -1,0 +1,209 @@
+"""Where a row's maps send the points of chosen shapes: a probe of failures that gather on a few shapes.
+
+For every pair of a split that has one of the given shapes (``--shapes``), the FM and NN maps of
+the row's model are read as :func:`geofmap_learn.evaluate.evaluate_model` reads them (``p2p_21``,
+for each vertex of shape 2 one of shape 1, at the ground-truth points), and for both maps this
+prints:
+
+* the error (x100), the evaluation's;
+* along each axis of shape 1's own frame, the Pearson correlation between the coordinate of each
+  predicted point and that of its true point on shape 1. The frame (:func:`body_frame`): ``up``,
+  the vertical (y in these datasets); in the horizontal plane, ``long``, the axis of largest
+  spread (head to tail for a quadruped), and ``across``, the axis at right angles to it (left to
+  right). +1 is a map that keeps the order along the axis, -1 one that reverses it (a front-back
+  flip on ``long``, a left-right swap on ``across``), 0 one that keeps no order;
+* the shares of the points sent to the true point's quadrant of the horizontal plane, to the
+  quadrant mirrored front to back, left to right, or to the opposite one (a half turn about the
+  vertical; :func:`quadrant_shares`; stored for both maps, printed for FM).
+
+The SMAL_r question behind it: the WKS rows fail on every pair of a hippo with another species
+and read 3.0 on the pair of the two test hippos. Is that a flip (a map that is right up to a
+symmetry), or no map at all? And does it happen on the training hippos too (``--split train``)?
+
+Usage (from the repository root)::
+
+    python experiments/shape_probe.py smal_unsup_dfn_wks_feature_pw1 --shapes hippo_alpha hippos
+    python experiments/shape_probe.py smal_unsup_dfn_wks_feature_pw1 --split train \\
+        --shapes Hippo_for_Nat hippo5 hippo_alpha_mouthopen2 hippo_walking --threads 1
+
+and writes ``experiments/results/shape_probe_ROW_SPLIT_SHAPES.json`` (``SHAPES``: the shapes
+joined by ``+``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+
+from run import RESULTS, load_row, store_for  # noqa: E402
+
+AXES = ("long", "across", "up")
+MAPS = ("fm", "nn")
+
+
+def body_frame(vertices, up: int = 1) -> np.ndarray:
+    """``(3, 3)`` rows: the unit axes ``long``, ``across`` and ``up`` of a shape (module
+    docstring). ``up`` is the coordinate axis of the vertical; ``long`` is the principal axis of
+    the vertices' horizontal coordinates, ``across`` the horizontal axis at right angles to it.
+    The signs are arbitrary: the probe compares two points of one shape along the same axis."""
+    v = np.asarray(vertices, dtype=np.float64)
+    if v.ndim != 2 or v.shape[1] != 3 or v.shape[0] < 3:
+        raise ValueError(f"`vertices` must be (n, 3) with n >= 3, got shape {v.shape}")
+    if up not in (0, 1, 2):
+        raise ValueError(f"`up` must be 0, 1 or 2, got {up!r}")
+    flat = [i for i in range(3) if i != up]
+    h = v[:, flat] - v[:, flat].mean(0)
+    _, vecs = np.linalg.eigh(h.T @ h)  # ascending: the last is the axis of largest spread
+    frame = np.zeros((3, 3))
+    frame[0, flat], frame[1, flat] = vecs[:, 1], vecs[:, 0]
+    frame[2, up] = 1.0
+    return frame
+
+
+def axis_correlations(vertices, predicted, truth, frame=None) -> dict:
+    """Per axis of ``frame`` (default :func:`body_frame`), the Pearson correlation between the
+    coordinates of ``vertices[predicted]`` and ``vertices[truth]`` (``predicted``, ``truth``:
+    ``(m,)`` int vertex indices of one shape, point for point). NaN on an axis where either set
+    of coordinates is constant (a map onto one point has no order)."""
+    v = np.asarray(vertices, dtype=np.float64)
+    predicted, truth = np.asarray(predicted), np.asarray(truth)
+    if predicted.shape != truth.shape or predicted.ndim != 1:
+        raise ValueError(f"`predicted` and `truth` must be (m,) of one shape, got {predicted.shape} and "
+                         f"{truth.shape}")
+    frame = body_frame(v) if frame is None else np.asarray(frame, dtype=np.float64)
+    a, b = v[predicted] @ frame.T, v[truth] @ frame.T
+    out = {}
+    for i, axis in enumerate(AXES):
+        if np.ptp(a[:, i]) == 0 or np.ptp(b[:, i]) == 0:  # constant: no order to compare
+            out[axis] = float("nan")
+            continue
+        x, y = a[:, i] - a[:, i].mean(), b[:, i] - b[:, i].mean()
+        out[axis] = float(x @ y / np.sqrt((x @ x) * (y @ y)))
+    return out
+
+
+def quadrant_shares(vertices, predicted, truth, frame=None) -> dict:
+    """The share of the points whose predicted point lies in the same horizontal quadrant of
+    shape 1 as the true point (``same``), in the quadrant mirrored front to back (``long``:
+    the other side of the centre along ``long``, the same side along ``across``), mirrored left
+    to right (``across``), or in the opposite quadrant (``turned``: both sides changed, as a
+    half turn about the vertical would). The quadrants are the signs of the coordinates along
+    ``long`` and ``across`` of :func:`body_frame` (or ``frame``) about the vertices' centroid;
+    a map that keeps no order scores about a quarter on each."""
+    v = np.asarray(vertices, dtype=np.float64)
+    predicted, truth = np.asarray(predicted), np.asarray(truth)
+    if predicted.shape != truth.shape or predicted.ndim != 1:
+        raise ValueError(f"`predicted` and `truth` must be (m,) of one shape, got {predicted.shape} and "
+                         f"{truth.shape}")
+    frame = body_frame(v) if frame is None else np.asarray(frame, dtype=np.float64)
+    side = ((v - v.mean(0)) @ frame[:2].T) >= 0  # (n, 2): the side along long, across
+    flip = side[predicted] != side[truth]
+    return {"same": float(np.mean(~flip[:, 0] & ~flip[:, 1])), "long": float(np.mean(flip[:, 0] & ~flip[:, 1])),
+            "across": float(np.mean(~flip[:, 0] & flip[:, 1])), "turned": float(np.mean(flip[:, 0] & flip[:, 1]))}
+
+
+QUADRANTS = ("same", "long", "across", "turned")
+#: every number of a pair's row, and the ones printed (the quadrant shares of FM only)
+STORED = (tuple(f"{m}_error" for m in MAPS) + tuple(f"{m}_r_{ax}" for m in MAPS for ax in AXES)
+          + tuple(f"{m}_q_{q}" for m in MAPS for q in QUADRANTS))
+COLUMNS = tuple(c for c in STORED if not c.startswith("nn_q_"))
+
+
+def _group(rows, keep) -> dict:
+    sel = [r for r in rows if keep(r)]
+    cols = list(STORED)
+    return {"n_pairs": len(sel), **{c: float(np.nanmean([r[c] for r in sel])) if sel else float("nan")
+                                    for c in cols}}
+
+
+def probe(name: str, shapes, split: str = "test") -> dict:
+    """The rows of the module docstring for the pairs of ``split`` with a shape in ``shapes``,
+    and their means over the pairs with one of them (``with one``) and with two (``between``)."""
+    import torch
+
+    from geofmap import conversion
+    from geofmap.evaluation import geodesic_errors
+    from geofmap_learn.evaluate import core_basis, descriptors, evaluating
+    from geofmap_learn.training import open_dataset
+
+    shapes = list(dict.fromkeys(shapes))
+    if not shapes:
+        raise SystemExit("--shapes: give at least one shape")
+    state, model, saved = load_row(name)
+    ds = open_dataset(saved)
+    all_pairs = ds.pairs(split, "unordered")
+    names = {n for p in all_pairs for n in p}
+    missing = [s for s in shapes if s not in names]
+    if missing:
+        raise SystemExit(f"--shapes: {missing} not among the {split} shapes of {name} ({saved.dataset})")
+    pairs = [p for p in all_pairs if p[0] in shapes or p[1] in shapes]
+    store = store_for(ds, pairs, saved)
+    feats, bases, descr, rows = {}, {}, {}, []
+    with evaluating(model):
+        for n1, n2 in pairs:
+            t0 = time.perf_counter()
+            for n in (n1, n2):
+                if n not in feats:
+                    feats[n] = model.features(store.network_input(n), store.ops[n])
+                    bases[n], descr[n] = core_basis(store.ops[n], model.k), descriptors(model, feats[n])
+            c12 = model.fmap_12(feats[n1], feats[n2], store.ops[n1], store.ops[n2]).double().cpu().numpy()
+            maps = {"fm": conversion.fmap_to_p2p(c12, bases[n1], bases[n2]),
+                    "nn": conversion.features_to_p2p(descr[n1], descr[n2])}
+            mesh1 = ds.mesh(n1)
+            vts1, vts2 = ds.ground_truth(n1, n2)
+            preds = np.stack([maps[m][vts2] for m in MAPS])
+            errors = geodesic_errors(mesh1, preds, vts1)
+            frame = body_frame(mesh1.vertices)
+            row = {"shape1": n1, "shape2": n2, "probed": sum(n in shapes for n in (n1, n2))}
+            for m, pred, err in zip(MAPS, preds, errors):
+                row[f"{m}_error"] = 100 * float(np.mean(err))
+                for ax, r in axis_correlations(mesh1.vertices, pred, vts1, frame).items():
+                    row[f"{m}_r_{ax}"] = r
+                for q, share in quadrant_shares(mesh1.vertices, pred, vts1, frame).items():
+                    row[f"{m}_q_{q}"] = share
+            row["seconds"] = time.perf_counter() - t0
+            rows.append(row)
+            print(f"{n1:>30s} {n2:>30s} " + " ".join(f"{row[c]:7.2f}" for c in COLUMNS), flush=True)
+    summary = [{"pairs": label, **_group(rows, keep)} for label, keep in
+               (("with one", lambda r: r["probed"] == 1), ("between", lambda r: r["probed"] == 2))]
+    return {"row": name, "step": int(state["step"]), "dataset": saved.dataset, "split": split,
+            "shapes": shapes, "eval_threads": torch.get_num_threads(), "pairs": rows, "summary": summary,
+            "command": f"python experiments/shape_probe.py {name} --split {split} --shapes {' '.join(shapes)} "
+                       f"--threads 1"}
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("row")
+    p.add_argument("--shapes", nargs="+", required=True)
+    p.add_argument("--split", default="test", choices=("test", "train"))
+    p.add_argument("--threads", type=int, default=0)
+    a = p.parse_args(argv)
+    if a.threads < 0:
+        p.error(f"--threads must be >= 0, got {a.threads}")
+    if a.threads:
+        import torch
+
+        torch.set_num_threads(a.threads)
+    print(f"{'shape1':>30s} {'shape2':>30s} " + " ".join(f"{c[:7]:>7s}" for c in COLUMNS))
+    res = probe(a.row, a.shapes, a.split)
+    for g in res["summary"]:
+        print(f"{'mean, ' + g['pairs']:>30s} {g['n_pairs']:>30d} " + " ".join(f"{g[c]:7.2f}" for c in COLUMNS))
+    from geofmap.io import atomic_write
+
+    out = RESULTS / f"shape_probe_{a.row}_{a.split}_{'+'.join(res['shapes'])}.json"
+    atomic_write(out, lambda fh: fh.write(json.dumps(res, indent=2)), mode="w")
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
