@@ -14,7 +14,12 @@ prints:
   flip on ``long``, a left-right swap on ``across``), 0 one that keeps no order;
 * the shares of the points sent to the true point's quadrant of the horizontal plane, to the
   quadrant mirrored front to back, left to right, or to the opposite one (a half turn about the
-  vertical; :func:`quadrant_shares`; stored for both maps, printed for FM).
+  vertical; :func:`quadrant_shares`), and the shares on the wrong half along ``long`` and along
+  ``across`` (stored for both maps, printed for FM).
+
+Means over the pairs with one of the shapes, split by whether it is shape 1 (the errors and
+the frame are shape 1's) or shape 2, and over the pairs of two of them. ``--summary JSON``
+reprints the means of a written file from its pairs.
 
 The SMAL_r question behind it: the WKS rows fail on every pair of a hippo with another species
 and read 3.0 on the pair of the two test hippos. Is that a flip (a map that is right up to a
@@ -111,22 +116,54 @@ def quadrant_shares(vertices, predicted, truth, frame=None) -> dict:
 
 
 QUADRANTS = ("same", "long", "across", "turned")
-#: every number of a pair's row, and the ones printed (the quadrant shares of FM only)
+#: every number of a pair's row: the errors, the correlations, the quadrant shares, and the
+#: shares of the points on the wrong half along ``long`` (``long`` + ``turned``) and along
+#: ``across`` (``across`` + ``turned``)
 STORED = (tuple(f"{m}_error" for m in MAPS) + tuple(f"{m}_r_{ax}" for m in MAPS for ax in AXES)
-          + tuple(f"{m}_q_{q}" for m in MAPS for q in QUADRANTS))
-COLUMNS = tuple(c for c in STORED if not c.startswith("nn_q_"))
+          + tuple(f"{m}_q_{q}" for m in MAPS for q in QUADRANTS)
+          + tuple(f"{m}_wrong_{ax}" for m in MAPS for ax in AXES[:2]))
+#: the columns printed, with their headers
+COLUMNS = {"fm_error": "FM err", "nn_error": "NN err", "fm_r_long": "r long", "fm_r_across": "r across",
+           "fm_r_up": "r up", "fm_q_same": "same q", "fm_wrong_long": "off long", "fm_wrong_across": "off acr"}
 
 
-def _group(rows, keep) -> dict:
-    sel = [r for r in rows if keep(r)]
-    cols = list(STORED)
-    return {"n_pairs": len(sel), **{c: float(np.nanmean([r[c] for r in sel])) if sel else float("nan")
-                                    for c in cols}}
+def with_wrong_halves(row: dict) -> dict:
+    """``row`` with its ``{map}_wrong_{long,across}`` shares, from its quadrant shares."""
+    out = dict(row)
+    for m in MAPS:
+        out[f"{m}_wrong_long"] = row[f"{m}_q_long"] + row[f"{m}_q_turned"]
+        out[f"{m}_wrong_across"] = row[f"{m}_q_across"] + row[f"{m}_q_turned"]
+    return out
+
+
+GROUPS = ("with one", "with one, it as shape 1", "with one, it as shape 2", "between")
+
+
+def summarise(rows, shapes) -> list:
+    """Means of :data:`STORED` over the pairs with one of ``shapes`` (all of them; those where it
+    is shape 1, on which the errors are measured; those where it is shape 2) and over the pairs
+    of two of them (``between``); NaN for an empty group."""
+    shapes = set(shapes)
+    keep = {"with one": lambda r: r["probed"] == 1,
+            "with one, it as shape 1": lambda r: r["probed"] == 1 and r["shape1"] in shapes,
+            "with one, it as shape 2": lambda r: r["probed"] == 1 and r["shape1"] not in shapes,
+            "between": lambda r: r["probed"] == 2}
+    out = []
+    for label in GROUPS:
+        sel = [with_wrong_halves(r) for r in rows if keep[label](r)]
+        out.append({"pairs": label, "n_pairs": len(sel),
+                    **{c: float(np.nanmean([r[c] for r in sel])) if sel else float("nan") for c in STORED}})
+    return out
+
+
+def print_summary(summary) -> None:
+    for g in summary:
+        print(f"{'mean, ' + g['pairs']:>40s} {g['n_pairs']:>20d} " + " ".join(f"{g[c]:8.2f}" for c in COLUMNS))
 
 
 def probe(name: str, shapes, split: str = "test") -> dict:
     """The rows of the module docstring for the pairs of ``split`` with a shape in ``shapes``,
-    and their means over the pairs with one of them (``with one``) and with two (``between``)."""
+    and their means (:func:`summarise`)."""
     import torch
 
     from geofmap import conversion
@@ -169,11 +206,11 @@ def probe(name: str, shapes, split: str = "test") -> dict:
                     row[f"{m}_r_{ax}"] = r
                 for q, share in quadrant_shares(mesh1.vertices, pred, vts1, frame).items():
                     row[f"{m}_q_{q}"] = share
+            row = with_wrong_halves(row)
             row["seconds"] = time.perf_counter() - t0
             rows.append(row)
-            print(f"{n1:>30s} {n2:>30s} " + " ".join(f"{row[c]:7.2f}" for c in COLUMNS), flush=True)
-    summary = [{"pairs": label, **_group(rows, keep)} for label, keep in
-               (("with one", lambda r: r["probed"] == 1), ("between", lambda r: r["probed"] == 2))]
+            print(f"{n1:>40s} {n2:>20s} " + " ".join(f"{row[c]:8.2f}" for c in COLUMNS), flush=True)
+    summary = summarise(rows, shapes)
     return {"row": name, "step": int(state["step"]), "dataset": saved.dataset, "split": split,
             "shapes": shapes, "eval_threads": torch.get_num_threads(), "pairs": rows, "summary": summary,
             "command": f"python experiments/shape_probe.py {name} --split {split} --shapes {' '.join(shapes)} "
@@ -182,23 +219,38 @@ def probe(name: str, shapes, split: str = "test") -> dict:
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("row")
-    p.add_argument("--shapes", nargs="+", required=True)
+    p.add_argument("row", nargs="?")
+    p.add_argument("--shapes", nargs="+")
     p.add_argument("--split", default="test", choices=("test", "train"))
     p.add_argument("--threads", type=int, default=0)
+    p.add_argument("--summary", metavar="JSON", help="print (and write back) the means of a written probe file, "
+                                                     "recomputed from its pairs, without the model")
     a = p.parse_args(argv)
     if a.threads < 0:
         p.error(f"--threads must be >= 0, got {a.threads}")
+    from geofmap.io import atomic_write
+
+    if a.summary:
+        if a.row or a.shapes:
+            p.error("--summary reads a written file: give no row and no --shapes")
+        path = Path(a.summary)
+        if not path.is_file():
+            p.error(f"--summary: no file {path}")
+        res = json.loads(path.read_text())
+        res["summary"] = summarise(res["pairs"], res["shapes"])
+        print(f"{res['row']} ({res['split']}, {' '.join(res['shapes'])}) " + " ".join(f"{h:>8s}" for h in COLUMNS.values()))
+        print_summary(res["summary"])
+        atomic_write(path, lambda fh: fh.write(json.dumps(res, indent=2)), mode="w")
+        return 0
+    if not a.row or not a.shapes:
+        p.error("give a row and --shapes (or --summary JSON)")
     if a.threads:
         import torch
 
         torch.set_num_threads(a.threads)
-    print(f"{'shape1':>30s} {'shape2':>30s} " + " ".join(f"{c[:7]:>7s}" for c in COLUMNS))
+    print(f"{'shape1':>40s} {'shape2':>20s} " + " ".join(f"{h:>8s}" for h in COLUMNS.values()))
     res = probe(a.row, a.shapes, a.split)
-    for g in res["summary"]:
-        print(f"{'mean, ' + g['pairs']:>30s} {g['n_pairs']:>30d} " + " ".join(f"{g[c]:7.2f}" for c in COLUMNS))
-    from geofmap.io import atomic_write
-
+    print_summary(res["summary"])
     out = RESULTS / f"shape_probe_{a.row}_{a.split}_{'+'.join(res['shapes'])}.json"
     atomic_write(out, lambda fh: fh.write(json.dumps(res, indent=2)), mode="w")
     print(f"wrote {out}")

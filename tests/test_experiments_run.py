@@ -1136,11 +1136,19 @@ def test_shape_probe_reads_the_evaluations_errors(tiny_dataset_root, tmp_path, m
     for mine, ref in zip(out["pairs"], plain):
         assert mine["fm_error"] == pytest.approx(ref["fm_error"]) and mine["nn_error"] == pytest.approx(ref["nn_error"])
         assert sum(mine[f"fm_q_{q}"] for q in sp.QUADRANTS) == pytest.approx(1.0)
+        assert mine["fm_wrong_long"] == pytest.approx(mine["fm_q_long"] + mine["fm_q_turned"])
     groups = {g["pairs"]: g for g in out["summary"]}
-    assert groups["with one"]["n_pairs"] == 2 and groups["between"]["n_pairs"] == 0
+    assert {k: g["n_pairs"] for k, g in groups.items()} == {
+        "with one": 2, "with one, it as shape 1": 2, "with one, it as shape 2": 0, "between": 0}
     assert groups["with one"]["fm_error"] == pytest.approx(np.mean([r["fm_error"] for r in plain]))
+    assert np.isnan(groups["between"]["fm_error"])
     both = sp.probe("row_s", ["a", "b"])
-    assert {g["pairs"]: g["n_pairs"] for g in both["summary"]} == {"with one": 2, "between": 1}
+    assert {g["pairs"]: g["n_pairs"] for g in both["summary"]} == {
+        "with one": 2, "with one, it as shape 1": 2, "with one, it as shape 2": 0, "between": 1}
+    last = sp.probe("row_s", ["c"])  # c is shape 2 of both its pairs (a, c) and (b, c)
+    as2 = {g["pairs"]: g for g in last["summary"]}["with one, it as shape 2"]
+    assert as2["n_pairs"] == 2
+    assert as2["nn_error"] == pytest.approx(np.mean([p["nn_error"] for p in last["pairs"]]))
     with pytest.raises(SystemExit, match=r"\['zzz'\] not among the test shapes"):
         sp.probe("row_s", ["a", "zzz"])
     with pytest.raises(SystemExit, match="--shapes"):
@@ -1148,7 +1156,17 @@ def test_shape_probe_reads_the_evaluations_errors(tiny_dataset_root, tmp_path, m
     results = tmp_path / "results"
     monkeypatch.setattr(sp, "RESULTS", results)
     assert sp.main(["row_s", "--shapes", "a", "b"]) == 0
-    written = json.loads((results / "shape_probe_row_s_test_a+b.json").read_text())
-    assert written["summary"][1]["n_pairs"] == 1 and written["command"].endswith("--threads 1")
-    with pytest.raises(SystemExit):
-        sp.main(["row_s", "--shapes", "a", "--threads", "-1"])
+    path = results / "shape_probe_row_s_test_a+b.json"
+    written = json.loads(path.read_text())
+    assert written["summary"][3]["n_pairs"] == 1 and written["command"].endswith("--threads 1")
+    # --summary: the means again from the file's pairs alone (a file without them, rewritten)
+    kept = written["summary"]
+    path.write_text(json.dumps({**written, "summary": []}))
+    assert sp.main(["--summary", str(path)]) == 0
+    again = json.loads(path.read_text())["summary"]
+    assert [g["n_pairs"] for g in again] == [g["n_pairs"] for g in kept]
+    assert [g["fm_error"] for g in again] == pytest.approx([g["fm_error"] for g in kept], nan_ok=True)
+    for argv in (["row_s", "--shapes", "a", "--threads", "-1"], ["--summary", str(path), "row_s"],
+                 ["--summary", str(tmp_path / "none.json")], ["row_s"], []):
+        with pytest.raises(SystemExit):
+            sp.main(argv)
