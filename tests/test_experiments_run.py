@@ -1170,3 +1170,29 @@ def test_shape_probe_reads_the_evaluations_errors(tiny_dataset_root, tmp_path, m
                  ["--summary", str(tmp_path / "none.json")], ["row_s"], []):
         with pytest.raises(SystemExit):
             sp.main(argv)
+
+
+def test_results_md_curve_fraction_tables_are_the_commands_output():
+    """Every ``figures.py curves ... --at ...`` command quoted in docs/results.md is followed by
+    the table that :func:`figures.curve_table` prints for its rows and thresholds, verbatim
+    (the table is pasted by hand; this keeps it in step with the committed results)."""
+    import re
+    import shlex
+
+    import figures
+
+    text = (REPO / "docs" / "results.md").read_text()
+    found = 0
+    for m in re.finditer(r"`(python experiments/figures\.py curves [^`]*--at [^`]*)`", text):
+        argv = shlex.split(m.group(1))[3:]
+
+        def values(flag):  # the arguments after flag, up to the next flag
+            rest = argv[argv.index(flag) + 1:]
+            return rest[:next((i for i, a in enumerate(rest) if a.startswith("--")), len(rest))]
+
+        rows, at = values("--rows"), [float(a) for a in values("--at")]
+        start = text.index("| row | FM / NN under", m.end())
+        quoted = text[start:text.index("\n\n", start)]
+        assert quoted == figures.curve_table(rows, at), m.group(1)
+        found += 1
+    assert found >= 1
