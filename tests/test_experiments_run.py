@@ -1196,3 +1196,26 @@ def test_results_md_curve_fraction_tables_are_the_commands_output():
         assert quoted == figures.curve_table(rows, at), m.group(1)
         found += 1
     assert found >= 1
+
+
+def test_results_md_shape_probe_table_is_the_probe_files_means():
+    """The rows of the shape-probe table in docs/results.md are the means (:func:`shape_probe.summarise`)
+    of the committed probe files they name, to the two decimals shown, and every file is a
+    probe of the row and shapes its command in the text names."""
+    import re
+
+    import shape_probe as sp
+
+    text = (REPO / "docs" / "results.md").read_text()
+    cols = ["fm_r_long", "fm_r_across", "fm_r_up", "fm_q_same", "fm_wrong_long", "fm_wrong_across"]
+    rows = re.findall(r"^\| `(shape_probe_[^`]+\.json)` \| ([^|]+) \| (\d+) \| ([^|]+) \|(.*)\|$", text, re.M)
+    assert len(rows) >= 4
+    for name, group, n, errors, rest in rows:
+        res = json.loads((runpy_mod.RESULTS / name).read_text())
+        means = {g["pairs"]: g for g in sp.summarise(res["pairs"], res["shapes"])}[group.strip()]
+        assert int(n) == means["n_pairs"], name
+        assert errors.strip() == f"{means['fm_error']:.2f} / {means['nn_error']:.2f}", name
+        assert [c.strip() for c in rest.split("|")] == [f"{means[c]:.2f}" for c in cols], name
+        command = (f"python experiments/shape_probe.py {res['row']}"
+                   + (" --split train" if res["split"] == "train" else "") + f" --shapes {' '.join(res['shapes'])}")
+        assert command in text, name
