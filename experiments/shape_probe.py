@@ -24,6 +24,7 @@ reprints the means of a written file from its pairs.
 The SMAL_r question behind it: the WKS rows fail on every pair of a hippo with another species
 and read 3.0 on the pair of the two test hippos. Is that a flip (a map that is right up to a
 symmetry), or no map at all? And does it happen on the training hippos too (``--split train``)?
+The answers, with the commands: docs/results.md, "Where the hippo maps go".
 
 Usage (from the repository root)::
 
