@@ -15,7 +15,10 @@ prints:
 * the shares of the points sent to the true point's quadrant of the horizontal plane, to the
   quadrant mirrored front to back, left to right, or to the opposite one (a half turn about the
   vertical; :func:`quadrant_shares`), and the shares on the wrong half along ``long`` and along
-  ``across`` (stored for both maps, printed for FM).
+  ``across`` (stored for both maps, printed for FM);
+* what the training objective says (:data:`OBJECTIVE`, no geodesics): the row's own training
+  loss of the pair, and eq. 8 of the hard NN maps' fmaps against eq. 8 of the ground truth's.
+  A failed pair whose maps score as well as the truth is a failure the loss cannot see.
 
 Means over the pairs with one of the shapes, split by whether it is shape 1 (the errors and
 the frame are shape 1's) or shape 2, and over the pairs of two of them. ``--summary JSON``
@@ -120,12 +123,18 @@ QUADRANTS = ("same", "long", "across", "turned")
 #: every number of a pair's row: the errors, the correlations, the quadrant shares, and the
 #: shares of the points on the wrong half along ``long`` (``long`` + ``turned``) and along
 #: ``across`` (``across`` + ``turned``)
+#: what the training objective says about the pair (no geodesics): ``loss``, the row's own
+#: training loss of the pair (:func:`geofmap_learn.training.pair_losses`, the model in eval
+#: mode); ``eq8_nn`` and ``eq8_truth``, eq. 8 (bijectivity + orthogonality) of the fmaps of the
+#: hard NN maps in both directions and of the ground truth, both read from point maps alike
+OBJECTIVE = ("loss", "eq8_nn", "eq8_truth")
 STORED = (tuple(f"{m}_error" for m in MAPS) + tuple(f"{m}_r_{ax}" for m in MAPS for ax in AXES)
           + tuple(f"{m}_q_{q}" for m in MAPS for q in QUADRANTS)
-          + tuple(f"{m}_wrong_{ax}" for m in MAPS for ax in AXES[:2]))
+          + tuple(f"{m}_wrong_{ax}" for m in MAPS for ax in AXES[:2]) + OBJECTIVE)
 #: the columns printed, with their headers
 COLUMNS = {"fm_error": "FM err", "nn_error": "NN err", "fm_r_long": "r long", "fm_r_across": "r across",
-           "fm_r_up": "r up", "fm_q_same": "same q", "fm_wrong_long": "off long", "fm_wrong_across": "off acr"}
+           "fm_r_up": "r up", "fm_q_same": "same q", "fm_wrong_long": "off long", "fm_wrong_across": "off acr",
+           "loss": "loss", "eq8_nn": "eq8 NN", "eq8_truth": "eq8 GT"}
 
 
 def with_wrong_halves(row: dict) -> dict:
@@ -152,14 +161,16 @@ def summarise(rows, shapes) -> list:
     out = []
     for label in GROUPS:
         sel = [with_wrong_halves(r) for r in rows if keep[label](r)]
+        cols = [c for c in STORED if all(c in r for r in sel)]  # files written before OBJECTIVE lack it
         out.append({"pairs": label, "n_pairs": len(sel),
-                    **{c: float(np.nanmean([r[c] for r in sel])) if sel else float("nan") for c in STORED}})
+                    **{c: float(np.nanmean([r[c] for r in sel])) if sel else float("nan") for c in cols}})
     return out
 
 
 def print_summary(summary) -> None:
     for g in summary:
-        print(f"{'mean, ' + g['pairs']:>40s} {g['n_pairs']:>20d} " + " ".join(f"{g[c]:8.2f}" for c in COLUMNS))
+        print(f"{'mean, ' + g['pairs']:>40s} {g['n_pairs']:>20d} "
+              + " ".join(f"{g.get(c, float('nan')):8.2f}" for c in COLUMNS))
 
 
 def probe(name: str, shapes, split: str = "test") -> dict:
@@ -169,8 +180,9 @@ def probe(name: str, shapes, split: str = "test") -> dict:
 
     from geofmap import conversion
     from geofmap.evaluation import geodesic_errors
+    from geofmap_learn import functional as Fm
     from geofmap_learn.evaluate import core_basis, descriptors, evaluating
-    from geofmap_learn.training import open_dataset
+    from geofmap_learn.training import open_dataset, pair_losses
 
     shapes = list(dict.fromkeys(shapes))
     if not shapes:
@@ -192,9 +204,24 @@ def probe(name: str, shapes, split: str = "test") -> dict:
                 if n not in feats:
                     feats[n] = model.features(store.network_input(n), store.ops[n])
                     bases[n], descr[n] = core_basis(store.ops[n], model.k), descriptors(model, feats[n])
-            c12 = model.fmap_12(feats[n1], feats[n2], store.ops[n1], store.ops[n2]).double().cpu().numpy()
+            o1, o2 = store.ops[n1], store.ops[n2]
+            t12, t21 = model.fmaps(feats[n1], feats[n2], o1, o2)
+            p12, p21 = model.proper_fmaps(feats[n1], feats[n2], t12, t21, o1, o2)
+            loss = pair_losses({"fmap_12": t12, "fmap_21": t21, "fmap_12_proper": p12, "fmap_21_proper": p21},
+                               saved, gt=(store.gt_fmap(n1, n2, model.k), store.gt_fmap(n2, n1, model.k)),
+                               evals=(o1.evals, o2.evals))["loss"]
+            c12 = t12.double().cpu().numpy()
             maps = {"fm": conversion.fmap_to_p2p(c12, bases[n1], bases[n2]),
                     "nn": conversion.features_to_p2p(descr[n1], descr[n2])}
+            v1, v2 = store.vts[n1], store.vts[n2]
+            phi1, phi2 = o1.evecs[:, :model.k], o2.evecs[:, :model.k]
+            nn21 = torch.as_tensor(maps["nn"])  # (n2,) into shape 1
+            nn12 = torch.as_tensor(conversion.features_to_p2p(descr[n2], descr[n1]))  # (n1,) into shape 2
+            objective = {"loss": float(loss),
+                         "eq8_nn": float(Fm.unsupervised_loss(Fm.gt_fmap(nn21[v2], v2, phi1, phi2),
+                                                              Fm.gt_fmap(nn12[v1], v1, phi2, phi1))),
+                         "eq8_truth": float(Fm.unsupervised_loss(store.gt_fmap(n1, n2, model.k),
+                                                                 store.gt_fmap(n2, n1, model.k)))}
             mesh1 = ds.mesh(n1)
             vts1, vts2 = ds.ground_truth(n1, n2)
             preds = np.stack([maps[m][vts2] for m in MAPS])
@@ -207,7 +234,7 @@ def probe(name: str, shapes, split: str = "test") -> dict:
                     row[f"{m}_r_{ax}"] = r
                 for q, share in quadrant_shares(mesh1.vertices, pred, vts1, frame).items():
                     row[f"{m}_q_{q}"] = share
-            row = with_wrong_halves(row)
+            row = {**with_wrong_halves(row), **objective}
             row["seconds"] = time.perf_counter() - t0
             rows.append(row)
             print(f"{n1:>40s} {n2:>20s} " + " ".join(f"{row[c]:8.2f}" for c in COLUMNS), flush=True)

@@ -1137,9 +1137,31 @@ def test_shape_probe_reads_the_evaluations_errors(tiny_dataset_root, tmp_path, m
         assert mine["fm_error"] == pytest.approx(ref["fm_error"]) and mine["nn_error"] == pytest.approx(ref["nn_error"])
         assert sum(mine[f"fm_q_{q}"] for q in sp.QUADRANTS) == pytest.approx(1.0)
         assert mine["fm_wrong_long"] == pytest.approx(mine["fm_q_long"] + mine["fm_q_turned"])
+    # the objective columns against their formulas: this row's loss is eq. 8 of the fmap
+    # layer's maps (unsupervised, no properness); eq. 8 of the brute-force NN maps and of the truth
+    from geofmap_learn import functional as Fm
+    from geofmap_learn.evaluate import descriptors, evaluating
+
+    store = runpy_mod.store_for(ds, pairs, saved)
+    assert model.properness == "none" and saved.loss == "unsupervised" and not saved.commute_weight
+    for mine, (n1, n2) in zip(out["pairs"], pairs):
+        o1, o2 = store.ops[n1], store.ops[n2]
+        with evaluating(model):
+            f1, f2 = model.features(store.network_input(n1), o1), model.features(store.network_input(n2), o2)
+            assert mine["loss"] == pytest.approx(float(Fm.unsupervised_loss(*model.fmaps(f1, f2, o1, o2))), rel=1e-5)
+        d1, d2 = descriptors(model, f1), descriptors(model, f2)
+        sq = ((d2[:, None, :] - d1[None, :, :]) ** 2).sum(-1)  # (n2, n1)
+        nn21, nn12 = torch.as_tensor(sq.argmin(1)), torch.as_tensor(sq.argmin(0))
+        v1, v2 = store.vts[n1], store.vts[n2]
+        phi1, phi2 = o1.evecs[:, :10], o2.evecs[:, :10]
+        want = Fm.unsupervised_loss(Fm.gt_fmap(nn21[v2], v2, phi1, phi2), Fm.gt_fmap(nn12[v1], v1, phi2, phi1))
+        assert mine["eq8_nn"] == pytest.approx(float(want), rel=1e-5)
+        truth = Fm.unsupervised_loss(Fm.gt_fmap(v1, v2, phi1, phi2), Fm.gt_fmap(v2, v1, phi2, phi1))
+        assert mine["eq8_truth"] == pytest.approx(float(truth), rel=1e-5) and mine["eq8_truth"] < mine["eq8_nn"]
     groups = {g["pairs"]: g for g in out["summary"]}
     assert {k: g["n_pairs"] for k, g in groups.items()} == {
         "with one": 2, "with one, it as shape 1": 2, "with one, it as shape 2": 0, "between": 0}
+    assert groups["with one"]["loss"] == pytest.approx(np.mean([p["loss"] for p in out["pairs"]]))
     assert groups["with one"]["fm_error"] == pytest.approx(np.mean([r["fm_error"] for r in plain]))
     assert np.isnan(groups["between"]["fm_error"])
     both = sp.probe("row_s", ["a", "b"])
