@@ -22,7 +22,8 @@ prints:
 
 Means over the pairs with one of the shapes, split by whether it is shape 1 (the errors and
 the frame are shape 1's) or shape 2, and over the pairs of two of them. ``--summary JSON``
-reprints the means of a written file from its pairs.
+reprints the means of a written file from its pairs; ``--table JSON...`` prints the markdown
+table of written files that docs/results.md quotes.
 
 The SMAL_r question behind it: the WKS rows fail on every pair of a hippo with another species
 and read 3.0 on the pair of the two test hippos. Is that a flip (a map that is right up to a
@@ -167,6 +168,31 @@ def summarise(rows, shapes) -> list:
     return out
 
 
+#: the columns of :func:`markdown_table`: summary keys and headers
+TABLE_COLUMNS = {"fm_r_long": "r long", "fm_r_across": "r across", "fm_r_up": "r up", "fm_q_same": "same q",
+                 "fm_wrong_long": "off long", "fm_wrong_across": "off acr", "loss": "loss", "eq8_nn": "eq8 NN",
+                 "eq8_truth": "eq8 GT"}
+
+
+def markdown_table(paths) -> str:
+    """A markdown table of written probe files: per file, its groups ``with one`` and
+    ``between`` that have pairs, the means recomputed from the file's pairs
+    (:func:`summarise`; FM / NN errors and :data:`TABLE_COLUMNS`, two decimals)."""
+    head = ("| probe file (`experiments/results/`) | pairs | n | FM / NN | "
+            + " | ".join(TABLE_COLUMNS.values()) + " |")
+    lines = [head, "|" + "---|" * (4 + len(TABLE_COLUMNS))]
+    for path in paths:
+        path = Path(path)
+        res = json.loads(path.read_text())
+        for g in summarise(res["pairs"], res["shapes"]):
+            if g["pairs"] not in ("with one", "between") or not g["n_pairs"]:
+                continue
+            cells = [f"{g[c]:.2f}" if c in g else "" for c in TABLE_COLUMNS]
+            lines.append(f"| `{path.name}` | {g['pairs']} | {g['n_pairs']} | {g['fm_error']:.2f} / "
+                         f"{g['nn_error']:.2f} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def print_summary(summary) -> None:
     for g in summary:
         print(f"{'mean, ' + g['pairs']:>40s} {g['n_pairs']:>20d} "
@@ -253,10 +279,21 @@ def main(argv=None):
     p.add_argument("--threads", type=int, default=0)
     p.add_argument("--summary", metavar="JSON", help="print (and write back) the means of a written probe file, "
                                                      "recomputed from its pairs, without the model")
+    p.add_argument("--table", nargs="+", metavar="JSON", help="print the markdown table of written probe files "
+                                                              "(docs/results.md quotes it)")
     a = p.parse_args(argv)
     if a.threads < 0:
         p.error(f"--threads must be >= 0, got {a.threads}")
     from geofmap.io import atomic_write
+
+    if a.table:
+        if a.row or a.shapes or a.summary:
+            p.error("--table reads written files: give no row, --shapes or --summary")
+        missing = [f for f in a.table if not Path(f).is_file()]
+        if missing:
+            p.error(f"--table: no file {missing}")
+        print(markdown_table(a.table))
+        return 0
 
     if a.summary:
         if a.row or a.shapes:

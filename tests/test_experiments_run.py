@@ -1188,8 +1188,14 @@ def test_shape_probe_reads_the_evaluations_errors(tiny_dataset_root, tmp_path, m
     again = json.loads(path.read_text())["summary"]
     assert [g["n_pairs"] for g in again] == [g["n_pairs"] for g in kept]
     assert [g["fm_error"] for g in again] == pytest.approx([g["fm_error"] for g in kept], nan_ok=True)
+    table = sp.markdown_table([path]).splitlines()
+    assert len(table) == 2 + 2  # header, rule, "with one" and "between" (the empty groups left out)
+    assert table[3].startswith("| `shape_probe_row_s_test_a+b.json` | between | 1 | ")
+    assert table[2].count("|") == table[0].count("|")
+    assert sp.main(["--table", str(path)]) == 0
     for argv in (["row_s", "--shapes", "a", "--threads", "-1"], ["--summary", str(path), "row_s"],
-                 ["--summary", str(tmp_path / "none.json")], ["row_s"], []):
+                 ["--summary", str(tmp_path / "none.json")], ["row_s"], [], ["--table", str(tmp_path / "none.json")],
+                 ["--table", str(path), "--shapes", "a"]):
         with pytest.raises(SystemExit):
             sp.main(argv)
 
@@ -1221,23 +1227,25 @@ def test_results_md_curve_fraction_tables_are_the_commands_output():
 
 
 def test_results_md_shape_probe_table_is_the_probe_files_means():
-    """The rows of the shape-probe table in docs/results.md are the means (:func:`shape_probe.summarise`)
-    of the committed probe files they name, to the two decimals shown, and every file is a
-    probe of the row and shapes its command in the text names."""
+    """The shape-probe table in docs/results.md is the output of the ``shape_probe.py --table``
+    command quoted above it (the means of the committed probe files, recomputed from their
+    pairs), and every file is a probe of the row and shapes its command in the text names."""
     import re
+    import shlex
 
     import shape_probe as sp
 
     text = (REPO / "docs" / "results.md").read_text()
-    cols = ["fm_r_long", "fm_r_across", "fm_r_up", "fm_q_same", "fm_wrong_long", "fm_wrong_across"]
-    rows = re.findall(r"^\| `(shape_probe_[^`]+\.json)` \| ([^|]+) \| (\d+) \| ([^|]+) \|(.*)\|$", text, re.M)
-    assert len(rows) >= 4
-    for name, group, n, errors, rest in rows:
-        res = json.loads((runpy_mod.RESULTS / name).read_text())
-        means = {g["pairs"]: g for g in sp.summarise(res["pairs"], res["shapes"])}[group.strip()]
-        assert int(n) == means["n_pairs"], name
-        assert errors.strip() == f"{means['fm_error']:.2f} / {means['nn_error']:.2f}", name
-        assert [c.strip() for c in rest.split("|")] == [f"{means[c]:.2f}" for c in cols], name
+    m = re.search(r"`(python experiments/shape_probe\.py --table [^`]+)`", text)
+    assert m, "no --table command in docs/results.md"
+    paths = [REPO / a for a in shlex.split(m.group(1))[3:]]
+    assert len(paths) >= 4
+    start = text.index("| probe file (`experiments/results/`)", m.end())
+    assert text[start:text.index("\n\n", start)] == sp.markdown_table(paths)
+    for path in paths:
+        res = json.loads(path.read_text())
         command = (f"python experiments/shape_probe.py {res['row']}"
                    + (" --split train" if res["split"] == "train" else "") + f" --shapes {' '.join(res['shapes'])}")
-        assert command in text, name
+        assert command in text, path.name
+        assert path.name == f"shape_probe_{res['row']}_{res['split']}_{'+'.join(res['shapes'])}.json"
+        assert all(c in r for r in res["pairs"] for c in sp.OBJECTIVE), path.name  # written by this version
