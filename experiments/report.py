@@ -49,7 +49,7 @@ TABLES = [
      "step-1000 snapshots of Table 1's runs)",
      [("faust_unsup_dgcnn_vanilla", "_step1000"), "abl_dgcnn_adjoint", "abl_dgcnn_adjoint_pw1",
       "abl_dgcnn_adjoint_euclidean", "abl_dgcnn_feature", "abl_dgcnn_smooth", "abl_dgcnn_adjoint_smooth",
-      ("faust_unsup_dgcnn_ours", "_step1000"), "abl_dgcnn_ours_norot"]),
+      ("faust_unsup_dgcnn_ours", "_step1000"), "abl_dgcnn_ours_pw1", "abl_dgcnn_ours_norot"]),
 ]
 
 

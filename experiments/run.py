@@ -195,6 +195,12 @@ ROWS = {
     "abl_dgcnn_adjoint_euclidean": ("DGCNN - adjoint, euclidean soft map",
                                     {**_FAUST, **_DGCNN, **_ADJ, "loss": "unsupervised", "similarity": "euclidean"},
                                     1000, (3.5, 5.6)),
+    # the modified DGCNN (feature-based properness + smoothing) with the explicit properness term
+    # that made the WKS DiffusionNet's fmap proper (faust_unsup_dfn_wks_feature_pw1); compared
+    # with the step-1000 snapshot of faust_unsup_dgcnn_ours (same seed and sampler)
+    "abl_dgcnn_ours_pw1": ("DGCNN - Ours, + properness term",
+                           {**_FAUST, **_DGCNN, **_OURS_DGCNN, "loss": "unsupervised", "proper_weight": 1.0}, 1000,
+                           (3.9, 2.8)),
     # the orientation test (docs/results.md, rotation probe): the modified DGCNN without rotation
     # augmentation, so that it sees every shape, pose 8 included, in the orientation of the data;
     # compared with the step-1000 snapshot of faust_unsup_dgcnn_ours (same seed and sampler)
