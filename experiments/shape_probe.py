@@ -78,17 +78,24 @@ def body_frame(vertices, up: int = 1) -> np.ndarray:
     return frame
 
 
-def axis_correlations(vertices, predicted, truth, frame=None) -> dict:
-    """Per axis of ``frame`` (default :func:`body_frame`), the Pearson correlation between the
-    coordinates of ``vertices[predicted]`` and ``vertices[truth]`` (``predicted``, ``truth``:
-    ``(m,)`` int vertex indices of one shape, point for point). NaN on an axis where either set
-    of coordinates is constant (a map onto one point has no order)."""
+def _point_pairs(vertices, predicted, truth, frame):
+    """The inputs of :func:`axis_correlations` and :func:`quadrant_shares` as arrays, checked;
+    ``frame`` defaults to :func:`body_frame`."""
     v = np.asarray(vertices, dtype=np.float64)
     predicted, truth = np.asarray(predicted), np.asarray(truth)
     if predicted.shape != truth.shape or predicted.ndim != 1:
         raise ValueError(f"`predicted` and `truth` must be (m,) of one shape, got {predicted.shape} and "
                          f"{truth.shape}")
     frame = body_frame(v) if frame is None else np.asarray(frame, dtype=np.float64)
+    return v, predicted, truth, frame
+
+
+def axis_correlations(vertices, predicted, truth, frame=None) -> dict:
+    """Per axis of ``frame`` (default :func:`body_frame`), the Pearson correlation between the
+    coordinates of ``vertices[predicted]`` and ``vertices[truth]`` (``predicted``, ``truth``:
+    ``(m,)`` int vertex indices of one shape, point for point). NaN on an axis where either set
+    of coordinates is constant (a map onto one point has no order)."""
+    v, predicted, truth, frame = _point_pairs(vertices, predicted, truth, frame)
     a, b = v[predicted] @ frame.T, v[truth] @ frame.T
     out = {}
     for i, axis in enumerate(AXES):
@@ -108,12 +115,7 @@ def quadrant_shares(vertices, predicted, truth, frame=None) -> dict:
     half turn about the vertical would). The quadrants are the signs of the coordinates along
     ``long`` and ``across`` of :func:`body_frame` (or ``frame``) about the vertices' centroid;
     a map that keeps no order scores about a quarter on each."""
-    v = np.asarray(vertices, dtype=np.float64)
-    predicted, truth = np.asarray(predicted), np.asarray(truth)
-    if predicted.shape != truth.shape or predicted.ndim != 1:
-        raise ValueError(f"`predicted` and `truth` must be (m,) of one shape, got {predicted.shape} and "
-                         f"{truth.shape}")
-    frame = body_frame(v) if frame is None else np.asarray(frame, dtype=np.float64)
+    v, predicted, truth, frame = _point_pairs(vertices, predicted, truth, frame)
     side = ((v - v.mean(0)) @ frame[:2].T) >= 0  # (n, 2): the side along long, across
     flip = side[predicted] != side[truth]
     return {"same": float(np.mean(~flip[:, 0] & ~flip[:, 1])), "long": float(np.mean(flip[:, 0] & ~flip[:, 1])),
