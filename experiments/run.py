@@ -101,7 +101,8 @@ ROWS = {
                                               "lr_decay_every": 2000, "lr_decay": 0.5},
                                              6000, (3.9, 6.5)),
     # the same schedule for the modified row with the paper's loss (from its shipped 3000-iteration
-    # model, as `faust_unsup_dfn_wks_feature_6k`): beside the vanilla decay row, both trained stably
+    # model, as `faust_unsup_dfn_wks_feature_6k`), to set beside the vanilla decay row; its loss
+    # broke down all the same (step 3540; docs/results.md)
     "faust_unsup_dfn_wks_feature_6k_decay": ("DiffusionNet (WKS) - Ours, 6000 iterations, lr halved every 2000",
                                              {**_FAUST, **_DFN, "input": "wks", **_FEAT, "loss": "unsupervised",
                                               "warm_start": "pretrained:faust_unsup_diffusionnet_wks_feature",

@@ -164,9 +164,8 @@ def summarise(rows, shapes) -> list:
     out = []
     for label in GROUPS:
         sel = [with_wrong_halves(r) for r in rows if keep[label](r)]
-        cols = [c for c in STORED if all(c in r for r in sel)]  # files written before OBJECTIVE lack it
         out.append({"pairs": label, "n_pairs": len(sel),
-                    **{c: float(np.nanmean([r[c] for r in sel])) if sel else float("nan") for c in cols}})
+                    **{c: float(np.nanmean([r[c] for r in sel])) if sel else float("nan") for c in STORED}})
     return out
 
 
@@ -189,7 +188,7 @@ def markdown_table(paths) -> str:
         for g in summarise(res["pairs"], res["shapes"]):
             if g["pairs"] not in ("with one", "between") or not g["n_pairs"]:
                 continue
-            cells = [f"{g[c]:.2f}" if c in g else "" for c in TABLE_COLUMNS]
+            cells = [f"{g[c]:.2f}" for c in TABLE_COLUMNS]
             lines.append(f"| `{path.name}` | {g['pairs']} | {g['n_pairs']} | {g['fm_error']:.2f} / "
                          f"{g['nn_error']:.2f} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
@@ -197,8 +196,7 @@ def markdown_table(paths) -> str:
 
 def print_summary(summary) -> None:
     for g in summary:
-        print(f"{'mean, ' + g['pairs']:>40s} {g['n_pairs']:>20d} "
-              + " ".join(f"{g.get(c, float('nan')):8.2f}" for c in COLUMNS))
+        print(f"{'mean, ' + g['pairs']:>40s} {g['n_pairs']:>20d} " + " ".join(f"{g[c]:8.2f}" for c in COLUMNS))
 
 
 def probe(name: str, shapes, split: str = "test") -> dict:
