@@ -237,11 +237,11 @@ def probe(name: str, shapes, split: str = "test") -> dict:
                                saved, gt=(store.gt_fmap(n1, n2, model.k), store.gt_fmap(n2, n1, model.k)),
                                evals=(o1.evals, o2.evals))["loss"]
             c12 = t12.double().cpu().numpy()
-            maps = {"fm": conversion.fmap_to_p2p(c12, bases[n1], bases[n2]),
-                    "nn": conversion.features_to_p2p(descr[n1], descr[n2])}
+            p2p_21 = {"fm": conversion.fmap_to_p2p(c12, bases[n1], bases[n2]),
+                      "nn": conversion.features_to_p2p(descr[n1], descr[n2])}
             v1, v2 = store.vts[n1], store.vts[n2]
             phi1, phi2 = o1.evecs[:, :model.k], o2.evecs[:, :model.k]
-            nn21 = torch.as_tensor(maps["nn"])  # (n2,) into shape 1
+            nn21 = torch.as_tensor(p2p_21["nn"])  # (n2,) into shape 1
             nn12 = torch.as_tensor(conversion.features_to_p2p(descr[n2], descr[n1]))  # (n1,) into shape 2
             objective = {"loss": float(loss),
                          "eq8_nn": float(Fm.unsupervised_loss(Fm.gt_fmap(nn21[v2], v2, phi1, phi2),
@@ -250,7 +250,7 @@ def probe(name: str, shapes, split: str = "test") -> dict:
                                                                  store.gt_fmap(n2, n1, model.k)))}
             mesh1 = ds.mesh(n1)
             vts1, vts2 = ds.ground_truth(n1, n2)
-            preds = np.stack([maps[m][vts2] for m in MAPS])
+            preds = np.stack([p2p_21[m][vts2] for m in MAPS])
             errors = geodesic_errors(mesh1, preds, vts1)
             frame = body_frame(mesh1.vertices)
             row = {"shape1": n1, "shape2": n2, "probed": sum(n in shapes for n in (n1, n2))}
