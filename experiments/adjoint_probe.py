@@ -26,7 +26,6 @@ and writes ``experiments/results/adjoint_probe_ROW.json``.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -35,7 +34,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from run import RESULTS, load_row, store_for  # noqa: E402
+from run import RESULTS, load_row, store_for, write_json  # noqa: E402
 
 SIMILARITIES = ("dot", "euclidean")
 
@@ -134,10 +133,8 @@ def main(argv=None):
     res = probe(a.row, a.pairs)
     for src, m in res["mean"].items():
         print(f"{'mean':21s} {src:8s} " + " ".join(f"{m[c]:8.3f}" for c in COLUMNS))
-    from geofmap.io import atomic_write
-
     out = RESULTS / f"adjoint_probe_{a.row}.json"
-    atomic_write(out, lambda fh: fh.write(json.dumps(res, indent=2)), mode="w")
+    write_json(out, res)
     print(f"wrote {out}")
     return 0
 

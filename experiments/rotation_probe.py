@@ -33,7 +33,6 @@ Writes ``experiments/results/ROW_rotation.json`` (``--align``: ``ROW_aligned.jso
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from pathlib import Path
@@ -46,7 +45,16 @@ from geofmap.datasets import turn_about_vertical
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from run import DATA, FAUST_POSE8_TEST, RESULTS, config_for, is_tosca_human, load_row, store_for  # noqa: E402
+from run import (  # noqa: E402
+    DATA,
+    FAUST_POSE8_TEST,
+    RESULTS,
+    config_for,
+    is_tosca_human,
+    load_row,
+    store_for,
+    write_json,
+)
 
 #: Test shapes that face as most FAUST_r shapes do, and the pose-8 test shapes.
 CONTROL = ("tr_reg_080", "tr_reg_081", "tr_reg_082", "tr_reg_083", "tr_reg_084", "tr_reg_085")
@@ -447,8 +455,6 @@ def main(argv=None):
         import torch
 
         torch.set_num_threads(a.threads)
-    from geofmap.io import atomic_write
-
     for name in a.rows:
         tag = _tag(a.snapshot)
         if a.objective is not None:
@@ -459,7 +465,7 @@ def main(argv=None):
         else:
             out, path = probe(name, a.progress), RESULTS / f"{name}_rotation.json"
         RESULTS.mkdir(parents=True, exist_ok=True)
-        atomic_write(path, lambda fh: fh.write(json.dumps(out, indent=2)), mode="w")
+        write_json(path, out)
     return 0
 
 

@@ -362,6 +362,16 @@ def pairs_total(meta: dict):
     return total
 
 
+def write_json(path, obj) -> None:
+    """``obj`` as indented JSON at ``path``, written atomically (a half-written file never
+    replaces a good one): the one way the experiment scripts write their result files."""
+    import json
+
+    from geofmap.io import atomic_write
+
+    atomic_write(Path(path), lambda fh: fh.write(json.dumps(obj, indent=2)), mode="w")
+
+
 def seconds_or_nan(secs) -> float:
     """A recorded time in seconds as a float, NaN when it was not recorded (``None``)."""
     return float("nan") if secs is None else float(secs)

@@ -53,7 +53,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from run import RESULTS, load_row, store_for  # noqa: E402
+from run import RESULTS, load_row, store_for, write_json  # noqa: E402
 
 AXES = ("long", "across", "up")
 MAPS = ("fm", "nn")
@@ -231,11 +231,11 @@ def probe(name: str, shapes, split: str = "test") -> dict:
                     feats[n] = model.features(store.network_input(n), store.ops[n])
                     bases[n], descr[n] = core_basis(store.ops[n], model.k), descriptors(model, feats[n])
             o1, o2 = store.ops[n1], store.ops[n2]
-            t12, t21 = model.fmaps(feats[n1], feats[n2], o1, o2)
+            t12, t21 = model.fmaps(feats[n1], feats[n2], o1, o2)  # the fmap layer's fmap_12, fmap_21
             p12, p21 = model.proper_fmaps(feats[n1], feats[n2], t12, t21, o1, o2)
+            gt = (store.gt_fmap(n1, n2, model.k), store.gt_fmap(n2, n1, model.k))  # fmap_12, fmap_21
             loss = pair_losses({"fmap_12": t12, "fmap_21": t21, "fmap_12_proper": p12, "fmap_21_proper": p21},
-                               saved, gt=(store.gt_fmap(n1, n2, model.k), store.gt_fmap(n2, n1, model.k)),
-                               evals=(o1.evals, o2.evals))["loss"]
+                               saved, gt=gt, evals=(o1.evals, o2.evals))["loss"]
             c12 = t12.double().cpu().numpy()
             p2p_21 = {"fm": conversion.fmap_to_p2p(c12, bases[n1], bases[n2]),
                       "nn": conversion.features_to_p2p(descr[n1], descr[n2])}
@@ -246,8 +246,7 @@ def probe(name: str, shapes, split: str = "test") -> dict:
             objective = {"loss": float(loss),
                          "eq8_nn": float(Fm.unsupervised_loss(Fm.gt_fmap(nn21[v2], v2, phi1, phi2),
                                                               Fm.gt_fmap(nn12[v1], v1, phi2, phi1))),
-                         "eq8_truth": float(Fm.unsupervised_loss(store.gt_fmap(n1, n2, model.k),
-                                                                 store.gt_fmap(n2, n1, model.k)))}
+                         "eq8_truth": float(Fm.unsupervised_loss(*gt))}
             mesh1 = ds.mesh(n1)
             vts1, vts2 = ds.ground_truth(n1, n2)
             preds = np.stack([p2p_21[m][vts2] for m in MAPS])
@@ -284,8 +283,6 @@ def main(argv=None):
     a = p.parse_args(argv)
     if a.threads < 0:
         p.error(f"--threads must be >= 0, got {a.threads}")
-    from geofmap.io import atomic_write
-
     if a.table:
         if a.row or a.shapes or a.summary:
             p.error("--table reads written files: give no row, --shapes or --summary")
@@ -305,7 +302,7 @@ def main(argv=None):
         res["summary"] = summarise(res["pairs"], res["shapes"])
         print(f"{res['row']} ({res['split']}, {' '.join(res['shapes'])}) " + " ".join(f"{h:>8s}" for h in COLUMNS.values()))
         print_summary(res["summary"])
-        atomic_write(path, lambda fh: fh.write(json.dumps(res, indent=2)), mode="w")
+        write_json(path, res)
         return 0
     if not a.row or not a.shapes:
         p.error("give a row and --shapes (or --summary JSON)")
@@ -317,7 +314,7 @@ def main(argv=None):
     res = probe(a.row, a.shapes, a.split)
     print_summary(res["summary"])
     out = RESULTS / f"shape_probe_{a.row}_{a.split}_{'+'.join(res['shapes'])}.json"
-    atomic_write(out, lambda fh: fh.write(json.dumps(res, indent=2)), mode="w")
+    write_json(out, res)
     print(f"wrote {out}")
     return 0
 

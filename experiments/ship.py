@@ -33,11 +33,11 @@ from run import (  # noqa: E402
     seconds_or_nan,
     store_for,
     trained_seconds,
+    write_json,
 )
 
 
 def rerecord(name):
-    from geofmap.io import atomic_write
     from geofmap_learn import pretrained
     from geofmap_learn.evaluate import evaluate_model
     from geofmap_learn.training import open_dataset
@@ -57,7 +57,7 @@ def rerecord(name):
                  "pairs": [[r["shape1"], r["shape2"], r["fm_error"], r["nn_error"]] for r in res.rows],
                  "evaluated_with": f"python experiments/ship.py --rerecord {name}"})
     path = pretrained.MODEL_DIR / f"{name}.json"
-    atomic_write(path, lambda fh: fh.write(json.dumps(meta, indent=2)), mode="w")
+    write_json(path, meta)
     print(f"wrote {path}")
     row_file = RESULTS / f"{meta['row']}.json"
     if row_file.is_file():
@@ -71,7 +71,7 @@ def rerecord(name):
             new["meta"] = {**old["meta"], "re_evaluated_with": f"python experiments/ship.py --rerecord {name}"}
             if meta["extractor"] in BATCHNORM_EXTRACTORS:
                 new["meta"]["batchnorm"] = "per-shape statistics"
-            atomic_write(row_file, lambda fh: fh.write(json.dumps(new, indent=2)), mode="w")
+            write_json(row_file, new)
             print(f"wrote {row_file}")
 
 
