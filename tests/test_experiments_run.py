@@ -1249,3 +1249,16 @@ def test_results_md_shape_probe_table_is_the_probe_files_means():
         assert command in text, path.name
         assert path.name == f"shape_probe_{res['row']}_{res['split']}_{'+'.join(res['shapes'])}.json"
         assert all(c in r for r in res["pairs"] for c in sp.OBJECTIVE), path.name  # written by this version
+    # the ranges quoted for the fox's pairs without a hippo come from its file's pairs
+    fox = json.loads((runpy_mod.RESULTS / "shape_probe_smal_unsup_dfn_wks_feature_pw1_test_fox.json").read_text())
+    right = [p for p in fox["pairs"] if "hippo" not in p["shape1"] + p["shape2"]]
+    assert len(right) == 14
+
+    def span(c, d=2):
+        v = [p[c] for p in right]
+        return f"{min(v):.{d}f} to {max(v):.{d}f}"
+
+    assert f"read FM {span('fm_error', 1)}, `same q` {span('fm_q_same')}" in " ".join(text.split())
+    for c in ("loss", "eq8_nn", "eq8_truth"):
+        mean = np.mean([p[c] for p in right])
+        assert f"{span(c)} (mean {mean:.2f})" in " ".join(text.split()), c
