@@ -50,6 +50,9 @@ TABLES = [
      [("faust_unsup_dgcnn_vanilla", "_step1000"), "abl_dgcnn_adjoint", "abl_dgcnn_adjoint_pw1",
       "abl_dgcnn_adjoint_euclidean", "abl_dgcnn_feature", "abl_dgcnn_smooth", "abl_dgcnn_adjoint_smooth",
       ("faust_unsup_dgcnn_ours", "_step1000"), "abl_dgcnn_ours_pw1", "abl_dgcnn_ours_norot"]),
+    ("Other seeds: rows of Table 1 trained again with another seed (not counted in the targets, which "
+     "judge the seed-0 rows)",
+     [n for n in ROWS if n.rpartition("_seed")[2].isdigit()]),
 ]
 
 
@@ -188,6 +191,57 @@ def table_s1(before="faust_unsup_dgcnn_vanilla", after="faust_unsup_dgcnn_ours",
         rows.append([label, *paper, ours(before), ours(after)])
     return markdown(["property", "paper before", "paper after", f"ours before (`{before}{tag}`)",
                      f"ours after (`{after}{tag}`)"], rows)
+
+
+def seed_groups() -> dict:
+    """``{row: {seed: name}}`` for every row with rows of other seeds (``ROW_seedN``, in the
+    order of ``ROWS``); the row itself is seed 0's (``COMMON``)."""
+    groups = {}
+    for name in ROWS:
+        base, sep, seed = name.rpartition("_seed")
+        if sep and seed.isdigit() and base in ROWS:
+            groups.setdefault(base, {0: base})[int(seed)] = name
+    return groups
+
+
+def seeds_table() -> str:
+    """Per row with other seeds (:func:`seed_groups`): FM / NN of each seed, their mean, sample
+    standard deviation and range over the seeds run, and the mean against the paper. A seed
+    without a result reads "not run" and is left out of the statistics, which say how many
+    seeds they cover. A result whose recorded seed is not its name's raises."""
+    groups = seed_groups()
+    seeds = sorted({s for g in groups.values() for s in g})
+    rows = []
+    for base, names in groups.items():
+        _, _, iters, (p_fm, p_nn) = ROWS[base]
+        cells, runs = [], []
+        for seed in seeds:
+            res = load(names[seed]) if seed in names else None
+            if seed not in names:
+                cells.append("")
+            elif res is None:
+                cells.append("not run")
+            else:
+                if res["meta"]["seed"] != seed:
+                    raise SystemExit(f"{names[seed]}: its results were trained with seed {res['meta']['seed']}, "
+                                     f"not {seed}")
+                fm, nn = float(res["mean"]["fm_error"]), float(res["mean"]["nn_error"])
+                pairs = _pairs(res["meta"])
+                cells.append(f"{fm:.2f} / {nn:.2f}" + ("" if pairs.endswith(" pairs") else f" ({pairs})"))
+                runs.append((fm, nn))
+        stats = ["", "", "", ""]
+        if len(runs) >= 2:
+            fms, nns = [r[0] for r in runs], [r[1] for r in runs]
+            mean = (statistics.mean(fms), statistics.mean(nns))
+            stats = [f"{mean[0]:.2f} / {mean[1]:.2f}", f"{statistics.stdev(fms):.2f} / {statistics.stdev(nns):.2f}",
+                     f"{min(fms):.2f}-{max(fms):.2f} / {min(nns):.2f}-{max(nns):.2f}",
+                     f"{_pct(mean[0], p_fm)} / {_pct(mean[1], p_nn)}" if p_fm and p_nn else ""]
+        rows.append([f"`{base}` ({iters} iterations)", f"{p_fm} / {p_nn}", *cells, str(len(runs)), *stats])
+    if not rows:
+        return "No row has results of other seeds."
+    return markdown(["row", "paper FM / NN", *(f"seed {s}" + (" (the row)" if s == 0 else " (`_seed" + str(s) + "`)")
+                                              for s in seeds),
+                     "seeds run", "mean FM / NN", "sd FM / NN", "range FM / NN", "mean vs paper"], rows)
 
 
 def symmetric_table() -> str:
@@ -438,6 +492,10 @@ def report() -> str:
     parts += ["### Targets (the issue's): every modified row at or below the paper's FM and NN, with NN within "
               "10 % of FM; every vanilla row showing the paper's NN gap (NN more than 10 % above FM)", "",
               targets_table(), "", targets_summary(), ""]
+    parts += ["### Seeds: the spread of the rows trained with more than one seed", "",
+              "Each seed sets the initial weights, the order of the training pairs and the augmentation; "
+              "the evaluation (all test pairs) is the same. sd: the sample standard deviation over the "
+              "seeds run.", "", seeds_table(), ""]
     parts += ["### Distribution of the per-pair errors", "", distribution(), ""]
     parts += ["### Distribution of the per-pair errors, generalisation (FAUST_r-trained models on SCAPE and "
               "TOSCA_r humans)", "", distribution(("_on_SCAPE", "_on_TOSCA_r")), ""]

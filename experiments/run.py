@@ -216,6 +216,15 @@ ROWS = {
 }
 
 
+# seeds 1 and 2 of faust_unsup_dfn_wks_feature_pw1 (initialisation, pair order, augmentation): is
+# the spread of seeds larger than the 0.014 by which the decay row's NN 2.61 misses the paper's 2.6?
+for _seed in (1, 2):
+    ROWS[f"faust_unsup_dfn_wks_feature_pw1_seed{_seed}"] = (
+        f"DiffusionNet (WKS) - Ours, + properness term, seed {_seed}",
+        {**ROWS["faust_unsup_dfn_wks_feature_pw1"][1], "seed": _seed}, 3000, (3.3, 2.6))
+del _seed
+
+
 def config_for(name: str, iterations: int | None = None, threads: int = 0, warm_start: str = ""):
     """The TrainConfig of a row (``warm_start``: see ``TrainConfig.warm_start``; default: the
     row's own, if it names one)."""

@@ -1262,3 +1262,39 @@ def test_results_md_shape_probe_table_is_the_probe_files_means():
     for c in ("loss", "eq8_nn", "eq8_truth"):
         mean = np.mean([p[c] for p in right])
         assert f"{span(c)} (mean {mean:.2f})" in " ".join(text.split()), c
+
+def test_report_seeds_table_spreads_each_rows_seeds_and_checks_the_recorded_seed(tmp_path, monkeypatch):
+    import statistics
+
+    import report
+
+    monkeypatch.setattr(report, "RESULTS", tmp_path)
+    groups = report.seed_groups()
+    base = "faust_unsup_dfn_wks_feature_pw1"
+    assert groups[base] == {0: base, 1: f"{base}_seed1", 2: f"{base}_seed2"}
+    for name, (_, over, _, _) in runpy_mod.ROWS.items():  # each seed row trains with its name's seed
+        if "_seed" in name:
+            assert over["seed"] == int(name.rpartition("_seed")[2]), name
+            assert runpy_mod.config_for(name).seed == over["seed"]
+
+    def write(name, seed, fm, nn, n_pairs=190):
+        (tmp_path / f"{name}.json").write_text(json.dumps({
+            "mean": {"fm_error": fm, "nn_error": nn},
+            "meta": {"seed": seed, "n_pairs": n_pairs, "dataset": "FAUST_r", "split": "test"}}))
+
+    def cells_of(text):
+        row = next(line for line in text.splitlines() if line.startswith(f"| `{base}` "))
+        return [c.strip() for c in row.strip("|").split("|")]
+
+    write(base, 0, 3.0, 2.0)
+    # one seed run: no statistics
+    assert cells_of(report.seeds_table())[2:] == ["3.00 / 2.00", "not run", "not run", "1", "", "", "", ""]
+    write(f"{base}_seed1", 1, 3.4, 2.9)
+    cells = cells_of(report.seeds_table())
+    sd_fm, sd_nn = statistics.stdev([3.0, 3.4]), statistics.stdev([2.0, 2.9])
+    # paper 3.3 / 2.6: the mean 3.2 / 2.45 is -3.0 % / -5.8 %
+    assert cells[1:] == ["3.3 / 2.6", "3.00 / 2.00", "3.40 / 2.90", "not run", "2", "3.20 / 2.45",
+                         f"{sd_fm:.2f} / {sd_nn:.2f}", "3.00-3.40 / 2.00-2.90", "-3.0 % / -5.8 %"]
+    write(f"{base}_seed2", 5, 3.1, 2.1)  # a result of another seed than its name says
+    with pytest.raises(SystemExit, match="seed 5, not 2"):
+        report.seeds_table()
