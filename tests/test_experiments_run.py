@@ -1298,3 +1298,128 @@ def test_report_seeds_table_spreads_each_rows_seeds_and_checks_the_recorded_seed
     write(f"{base}_seed2", 5, 3.1, 2.1)  # a result of another seed than its name says
     with pytest.raises(SystemExit, match="seed 5, not 2"):
         report.seeds_table()
+
+
+def test_descriptor_probe_shared_energies_and_truth_ranks_against_their_definitions():
+    import descriptor_probe as dp
+
+    from geofmap import spectral
+    from geofmap.shapes import demo_pair
+
+    # pooled spectra: log-eigenvalues 0..2 and 1..3 span 0..3; sigma = 7 * 3 / 100
+    energies, sigma = dp.shared_energies([np.array([0.0, 1.0, np.e ** 2]), np.array([0.0, np.e, np.e ** 3])], 100)
+    assert sigma == pytest.approx(0.21)
+    assert energies == pytest.approx(np.linspace(0.42, 2.58, 100))
+    # one spectrum alone: the grid is wks's own default, so the descriptors are the same
+    mesh = demo_pair(subdivisions=2)[0]
+    basis = spectral.laplacian_basis(mesh, k=20)
+    e1, s1 = dp.shared_energies([basis.evals], 64)
+    assert spectral.wks(basis, e1, sigma=s1) == pytest.approx(spectral.wks(basis, n_energies=64), rel=1e-12)
+    with pytest.raises(ValueError, match="evals_list"):
+        dp.shared_energies([np.zeros(3)])
+    # truth ranks against a loop: the share of shape 1's rows nearer than the true row
+    rng = np.random.default_rng(0)
+    d1, d2 = rng.normal(size=(50, 4)), rng.normal(size=(40, 4))
+    vts1, vts2 = rng.integers(0, 50, 30), rng.integers(0, 40, 30)
+    ref = [100 * np.sum(np.linalg.norm(d1 - d2[j], axis=1) < np.linalg.norm(d1[i] - d2[j])) / 50
+           for i, j in zip(vts1, vts2)]
+    assert dp.truth_ranks(d1, d2, vts1, vts2, chunk=7) == pytest.approx(ref)
+    assert np.all(dp.truth_ranks(d1, d1 + 1e-9, np.arange(50), np.arange(50)) == 0)  # the nearest is the truth
+    with pytest.raises(ValueError, match="vts1"):
+        dp.truth_ranks(d1, d2, vts1, vts2[:3])
+
+
+def test_descriptor_probe_errors_are_those_of_the_rows_wks_input(tiny_dataset_root, tmp_path, monkeypatch):
+    """The ``shape`` grid is the network input of a WKS row (``input_features``); its NN map's
+    error is the evaluation's; the groups split the pairs; unknown shapes are refused."""
+    import descriptor_probe as dp
+
+    from geofmap import conversion, spectral
+    from geofmap.evaluation import geodesic_errors
+    from geofmap_learn.models import input_features
+    from geofmap_learn.operators import core_basis
+    from geofmap_learn.training import open_dataset
+
+    cfg = TrainConfig(dataset="folder", root=str(tiny_dataset_root / "shapes"), input="wks",
+                      corres_dir=str(tiny_dataset_root / "corres"), split="all", n_eig=32, k=10, out_channels=8,
+                      iterations=1, out_dir=str(tmp_path / "runs" / "row_d"), cache_dir=str(tmp_path / "cache"))
+    monkeypatch.setattr(dp, "config_for", lambda row: cfg)
+    monkeypatch.setattr(dp, "RESULTS", tmp_path / "results")
+    (tmp_path / "results").mkdir()
+    runpy_mod.write_json(tmp_path / "results" / "row_d.json", {"meta": {"split": "test"}, "pairs": [
+        {"shape1": "a", "shape2": "b", "fm_error": 1.5, "nn_error": 2.5}]})  # the row's evaluation, one pair
+    out = dp.probe("row_d", ["a"], split="test")
+    assert [(p["shape1"], p["shape2"], p["group"]) for p in out["pairs"]] == [
+        ("a", "b", "with one"), ("a", "c", "with one"), ("b", "c", "others")]
+    assert (out["pairs"][0]["model_fm_error"], out["pairs"][0]["model_nn_error"]) == (1.5, 2.5)
+    assert "model_fm_error" not in out["pairs"][1]
+    poor = out["pairs"][2]["shape_rank"] >= min(p["shape_rank"] for p in out["pairs"][:2])
+    assert [(g["pairs"], g["n_pairs"]) for g in out["summary"]] == [
+        ("with one", 2), ("between", 0), ("others", 1), ("others, input as poor", int(poor))]
+    assert out["summary"][0]["shape_rank"] == pytest.approx(np.mean([p["shape_rank"] for p in out["pairs"][:2]]))
+    ds = open_dataset(cfg)
+    store = runpy_mod.store_for(ds, [("a", "b")], cfg)
+    d = {n: spectral.normalize_descriptors(input_features(store.ops[n], "wks").double().numpy(),
+                                           core_basis(store.ops[n])) for n in "ab"}
+    vts1, vts2 = ds.ground_truth("a", "b")
+    err = geodesic_errors(ds.mesh("a"), conversion.features_to_p2p(d["a"], d["b"])[vts2], vts1)
+    assert out["pairs"][0]["shape_error"] == pytest.approx(100 * np.mean(err))
+    assert 0 <= out["pairs"][0]["shared_rank"] <= 100
+    with pytest.raises(SystemExit, match="zebra"):
+        dp.probe("row_d", ["zebra"], split="test")
+    assert dp.main(["row_d", "--shapes", "a", "--threads", "1"]) == 0
+    written = tmp_path / "results" / "descriptor_probe_row_d_test_a.json"
+    table = dp.markdown_table(written)
+    assert "| with one | 2 | " in table and "| between |" not in table  # empty groups are left out
+    # the spectrum: unit-area shapes, lambda_1 the first positive eigenvalue, the ranges per group
+    spec = dp.spectrum("row_d", ["a"])
+    lam = store.ops["a"].evals.double().numpy()
+    row_a = next(r for r in spec["spectra"] if r["shape"] == "a")
+    assert row_a["area"] == pytest.approx(1.0) and row_a["lambda_1"] == pytest.approx(lam[1])
+    assert row_a["log_span"] == pytest.approx(np.log(lam[-1] / lam[1]))
+    others = [r for r in spec["spectra"] if r["shape"] != "a"]
+    assert spec["summary"][1]["lambda_2"] == pytest.approx([min(r["lambda_2"] for r in others),
+                                                            max(r["lambda_2"] for r in others)])
+    assert dp.main(["--table", str(written)]) == 0
+    for bad in (["row_d", "--spectrum", "--shapes", "zebra"], ["--table", str(written), "--shapes", "a"],
+                ["--threads", "1"], ["--table", str(tmp_path / "none.json")]):
+        with pytest.raises(SystemExit):
+            dp.main(bad)
+
+
+def test_results_md_descriptor_probe_tables_are_the_probe_files():
+    """The descriptor-probe tables in docs/results.md are the output of the
+    ``descriptor_probe.py --table`` command quoted above them, and each file is the probe its
+    command in the text names, written by this version (the pair file has the row's FM / NN)."""
+    import re
+    import shlex
+
+    import descriptor_probe as dp
+
+    text = (REPO / "docs" / "results.md").read_text()
+    m = re.search(r"`(python experiments/descriptor_probe\.py --table [^`]+)`", text)
+    assert m, "no --table command in docs/results.md"
+    paths = [REPO / a for a in shlex.split(m.group(1))[3:]]
+    assert len(paths) == 2
+    start = text.index("| shapes | n |", m.end())
+    end = text.index("\n\n", text.index("| pairs | n |", start))
+    assert text[start:end] == "\n\n".join(dp.markdown_table(p) for p in paths)
+    flat = " ".join(text.split())
+    for path in paths:
+        res = json.loads(path.read_text())
+        assert res["command"].replace(" --split test", "").replace(" --threads 1", "") in flat, path.name
+        if "spectra" in res:
+            assert path.name == f"descriptor_probe_{res['row']}_spectrum_{'+'.join(res['shapes'])}.json"
+        else:
+            assert path.name == f"descriptor_probe_{res['row']}_{res['split']}_{'+'.join(res['shapes'])}.json"
+            assert all("model_fm_error" in p for p in res["pairs"]), path.name
+    # the numbers quoted from the pair file's pairs
+    pairs = json.loads(paths[1].read_text())["pairs"]
+    hippo = [p for p in pairs if p["group"] == "with one"]
+    others = [p for p in pairs if p["group"] == "others"]
+    floor, worst = min(p["shape_rank"] for p in hippo), max(p["shape_rank"] for p in others)
+    assert f"at least the lowest of the hippo pairs' ({floor:.2f} %)" in flat
+    assert f"(rank {floor:.2f} % or more, up to {worst:.2f} %" in flat
+    assert (f"read at most {max(p['model_fm_error'] for p in others):.2f} FM and the hippo pairs at least "
+            f"{min(p['model_fm_error'] for p in hippo):.2f}") in flat
+    assert f"{sum(p['shape_rank'] < worst for p in hippo)} of the {len(hippo)} hippo pairs" in flat
