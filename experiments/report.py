@@ -4,6 +4,8 @@
     python experiments/report.py --update docs/results.md   # replace the tables block of the page
     python experiments/report.py --split SHAPE... [--dataset D] [--rows ROW...]
                                   # the pairs with any of these shapes against the others
+    python experiments/report.py --losses ROW... [--window 250]
+                                  # the training loss of each row, in windows of its steps
 
 A row without a results file is printed as "not run"; a row whose results cover fewer
 pairs than its test set, or whose training stopped before its planned iterations, says so.
@@ -523,6 +525,52 @@ def update(page: Path, text: str) -> None:
     atomic_write(page, lambda fh: fh.write(head + BEGIN + "\n\n" + text + "\n" + END + tail), mode="w")
 
 
+def loss_windows(name: str, window: int = 250) -> list:
+    """The training curve of a row (``experiments/results/ROW.metrics.csv``, the log that
+    ``run.py park`` / ``eval`` copy beside its results) in windows of ``window`` steps: per
+    window ``(end - window, end]`` (``end`` a multiple of ``window``; the docs' "250-step mean at
+    S" or "over steps S-250 to S"), the logged steps in it, the mean and largest loss, the mean
+    properness term and the median gradient norm (NaN where the log has no such column)."""
+    import csv
+
+    if window < 1:
+        raise ValueError(f"`window` must be >= 1, got {window}")
+    path = RESULTS / f"{name}.metrics.csv"
+    if not path.is_file():
+        raise SystemExit(f"report: no training log {path} (run.py eval or park ROW writes it)")
+    with open(path, newline="") as fh:
+        logged = list(csv.DictReader(fh))
+    if not logged or "loss" not in logged[0]:
+        raise SystemExit(f"report: {path} has no loss column")
+    by_end: dict = {}
+    for r in logged:
+        by_end.setdefault(-(-int(r["step"]) // window) * window, []).append(r)
+
+    def column(rows, key):
+        return [float(r[key]) for r in rows if r.get(key) not in (None, "")]
+
+    out = []
+    for end, rows in sorted(by_end.items()):
+        loss, proper, grad = column(rows, "loss"), column(rows, "proper_loss"), column(rows, "grad_norm")
+        out.append({"end": end, "n_logged": len(rows), "mean_loss": statistics.fmean(loss), "max_loss": max(loss),
+                    "mean_proper": statistics.fmean(proper) if proper else math.nan,
+                    "median_grad": statistics.median(grad) if grad else math.nan})
+    return out
+
+
+def loss_table(names, window: int = 250) -> str:
+    """:func:`loss_windows` of each row, one markdown table per row."""
+    blocks = []
+    for name in names:
+        rows = [[f"{w['end'] - window}-{w['end']}", str(w["n_logged"]), f"{w['mean_loss']:.2f}", f"{w['max_loss']:.2f}",
+                 *("-" if math.isnan(w[k]) else f"{w[k]:.{d}f}" for k, d in (("mean_proper", 2), ("median_grad", 0)))]
+                for w in loss_windows(name, window)]
+        blocks.append(f"`{name}` ({window}-step windows of `experiments/results/{name}.metrics.csv`)\n\n"
+                      + markdown(["steps", "logged", "mean loss", "largest", "mean properness term",
+                                  "median grad norm"], rows))
+    return "\n\n".join(blocks)
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--update", help="a markdown page whose tables block is replaced")
@@ -532,7 +580,17 @@ def main(argv=None):
                                      "or SCAPE: the generalisation results)")
     p.add_argument("--rows", nargs="+", metavar="ROW",
                    help="with --split: only these results (ROW, ROW_stepN or ROW_on_DATASET)")
+    p.add_argument("--losses", nargs="+", metavar="ROW",
+                   help="print the training loss of these rows in windows of --window steps")
+    p.add_argument("--window", type=int, default=250, help="with --losses: the window in steps (default 250)")
     a = p.parse_args(argv)
+    if a.window < 1:
+        p.error(f"--window must be >= 1, got {a.window}")
+    if a.losses:
+        if a.update or a.split:
+            p.error("--losses prints a table of its own: no --update or --split")
+        print(loss_table(a.losses, a.window))
+        return
     if not a.split and (a.dataset or a.rows):
         p.error("--dataset and --rows go with --split")
     if a.split:

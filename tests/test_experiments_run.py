@@ -1423,3 +1423,71 @@ def test_results_md_descriptor_probe_tables_are_the_probe_files():
     assert (f"read at most {max(p['model_fm_error'] for p in others):.2f} FM and the hippo pairs at least "
             f"{min(p['model_fm_error'] for p in hippo):.2f}") in flat
     assert f"{sum(p['shape_rank'] < worst for p in hippo)} of the {len(hippo)} hippo pairs" in flat
+
+
+def test_report_loss_windows_against_a_loop_and_the_means_quoted_in_results_md(tmp_path, monkeypatch):
+    """``report.py --losses``: windows ``(end - w, end]`` of a row's training log, against a
+    plain loop; and every 250-step loss mean that docs/results.md quotes is its row's window."""
+    import report
+
+    # the quotes: (row, window end, quoted text, the number as quoted); each row's log is committed
+    quoted = [
+        ("faust_unsup_dfn_wks_vanilla_6k", 4250, "250-step means 6.1 at 4250", "6.1"),
+        ("faust_unsup_dfn_wks_vanilla_6k", 4750, "4.3 at 4750; lowest logged", "4.3"),
+        ("faust_unsup_dfn_wks_vanilla_6k", 3250, "against 29.27 at the constant rate", "29.27"),
+        ("faust_unsup_dfn_wks_vanilla_6k", 5000, "250-step mean was 23.89 over steps 4750-5000", "23.89"),
+        ("faust_unsup_dfn_wks_vanilla_6k_decay", 3250, "250-step means 9.51 over steps 3000-3250", "9.51"),
+        ("faust_unsup_dfn_wks_vanilla_6k_decay", 4000, "3.23 at 4000", "3.23"),
+        ("faust_unsup_dfn_wks_vanilla_6k_decay", 4750, "2.25 at 4750", "2.25"),
+        ("faust_unsup_dfn_wks_vanilla_6k_decay", 6000, "1.90 at 6000", "1.90"),
+        ("faust_unsup_dfn_wks_feature_6k_decay", 3250, "250-step means 7.02 over 3000-3250", "7.02"),
+        ("faust_unsup_dfn_wks_feature_6k_decay", 3500, "5.73 over 3250-3500", "5.73"),
+        ("faust_unsup_dfn_wks_feature_6k_decay", 6000, "10.66 over the last 250 steps", "10.66"),
+        ("faust_unsup_dfn_wks_feature_pw1_6k_decay", 3250, "250-step means 11.00 over steps 3000-3250", "11.00"),
+        ("faust_unsup_dfn_wks_feature_pw1_6k_decay", 4250, "10.55 at 4250", "10.55"),
+        ("faust_unsup_dfn_wks_feature_pw1_6k_decay", 5000, "9.38 at 5000", "9.38"),
+        ("faust_unsup_dfn_wks_feature_pw1_6k_decay", 6000, "9.70 at 6000", "9.70"),
+        ("faust_unsup_dfn_wks_feature_pw1", 500, "250-step means 74.1 at 500", "74.1"),
+        ("faust_unsup_dfn_wks_feature_pw1", 750, "71.6 at 750", "71.6"),
+        ("faust_unsup_dfn_wks_feature", 500, "was at 15.8 over steps 250-500", "15.8"),
+        ("faust_unsup_dfn_wks_feature_pw1", 1000, "(51.4 at 1000", "51.4"),
+        ("faust_unsup_dfn_wks_feature_pw1", 1250, "18.7 at 1250", "18.7"),
+        ("faust_unsup_dfn_wks_feature_pw1", 3000, "12.0 at 3000, of which", "12.0"),
+        ("faust_unsup_dfn_feature_pw1", 1000, "250-step means 59.5 at 1000", "59.5"),
+        ("faust_unsup_dfn_feature_pw1", 2000, "42.5 at 2000", "42.5"),
+        ("faust_unsup_dfn_feature_pw1", 3000, "36.5 at 3000", "36.5"),
+    ]
+    flat = " ".join((REPO / "docs" / "results.md").read_text().split())
+    assert "python experiments/report.py --losses ROW" in flat
+    for row, end, text, value in quoted:
+        assert text in flat, text
+        window = {w["end"]: w for w in report.loss_windows(row)}[end]
+        assert value in text and f"{window['mean_loss']:.{len(value.partition('.')[2])}f}" == value, (row, end, text)
+    # against a loop, on a log with a gap, a partial last window and no grad-norm column
+    monkeypatch.setattr(report, "RESULTS", tmp_path)
+    steps = [10, 20, 30, 60, 70, 100, 110]
+    losses = [5.0, 4.0, 3.0, 9.0, 1.0, 2.0, 8.0]
+    (tmp_path / "row_l.metrics.csv").write_text(
+        "step,loss,proper_loss\n" + "".join(f"{s},{v},{v / 10}\n" for s, v in zip(steps, losses)))
+    got = report.loss_windows("row_l", window=30)
+    ref = {}
+    for s, v in zip(steps, losses):
+        end = 30 * ((s + 29) // 30)
+        ref.setdefault(end, []).append(v)
+    assert [w["end"] for w in got] == sorted(ref)
+    for w in got:
+        assert w["n_logged"] == len(ref[w["end"]])
+        assert w["mean_loss"] == pytest.approx(np.mean(ref[w["end"]]))
+        assert w["max_loss"] == max(ref[w["end"]])
+        assert w["mean_proper"] == pytest.approx(np.mean(ref[w["end"]]) / 10)
+        assert np.isnan(w["median_grad"])
+    assert "| 0-30 | 3 | 4.00 | 5.00 | 0.40 | - |" in report.loss_table(["row_l"], 30)
+    with pytest.raises(ValueError, match="window"):
+        report.loss_windows("row_l", window=0)
+    with pytest.raises(SystemExit, match="no training log"):
+        report.loss_windows("row_none")
+    for argv in (["--losses", "row_l", "--window", "0"], ["--losses", "row_l", "--update", "x.md"],
+                 ["--losses", "row_l", "--split", "a"]):
+        with pytest.raises(SystemExit):
+            report.main(argv)
+    report.main(["--losses", "row_l", "--window", "30"])
