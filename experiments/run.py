@@ -222,6 +222,11 @@ for _seed in (1, 2):
     ROWS[f"faust_unsup_dfn_wks_feature_pw1_seed{_seed}"] = (
         f"DiffusionNet (WKS) - Ours, + properness term, seed {_seed}",
         {**ROWS["faust_unsup_dfn_wks_feature_pw1"][1], "seed": _seed}, 3000, (3.3, 2.6))
+    # and each continued as the decay row is, from its own parked 3000-iteration model
+    ROWS[f"faust_unsup_dfn_wks_feature_pw1_6k_decay_seed{_seed}"] = (
+        f"DiffusionNet (WKS) - Ours, + properness term, 6000 iterations, lr halved every 2000, seed {_seed}",
+        {**ROWS["faust_unsup_dfn_wks_feature_pw1_6k_decay"][1], "seed": _seed,
+         "warm_start": str(PARKED / f"faust_unsup_dfn_wks_feature_pw1_seed{_seed}.pt")}, 6000, (3.3, 2.6))
 del _seed
 
 

@@ -1456,6 +1456,13 @@ def test_report_loss_windows_against_a_loop_and_the_means_quoted_in_results_md(t
         ("faust_unsup_dfn_feature_pw1", 1000, "250-step means 59.5 at 1000", "59.5"),
         ("faust_unsup_dfn_feature_pw1", 2000, "42.5 at 2000", "42.5"),
         ("faust_unsup_dfn_feature_pw1", 3000, "36.5 at 3000", "36.5"),
+        ("faust_unsup_dfn_wks_feature_pw1_seed1", 500, "250-step means 74.04 and", "74.04"),
+        ("faust_unsup_dfn_wks_feature_pw1_seed2", 500, "74.04 and 74.20 at 500", "74.20"),
+        ("faust_unsup_dfn_wks_feature_pw1_seed1", 750, "70.58 and", "70.58"),
+        ("faust_unsup_dfn_wks_feature_pw1_seed2", 750, "70.58 and 69.97 at 750", "69.97"),
+        ("faust_unsup_dfn_wks_feature_pw1_seed1", 3000, "ended at 12.14 and", "12.14"),
+        ("faust_unsup_dfn_wks_feature_pw1_seed2", 3000, "12.14 and 12.64 over the last 250", "12.64"),
+        ("faust_unsup_dfn_wks_feature_pw1", 3000, "(seed 0: 12.0)", "12.0"),
     ]
     flat = " ".join((REPO / "docs" / "results.md").read_text().split())
     assert "python experiments/report.py --losses ROW" in flat
@@ -1491,3 +1498,22 @@ def test_report_loss_windows_against_a_loop_and_the_means_quoted_in_results_md(t
         with pytest.raises(SystemExit):
             report.main(argv)
     report.main(["--losses", "row_l", "--window", "30"])
+
+
+def test_results_md_seed_paragraph_is_the_seed_rows_results():
+    """The seeds paragraph of docs/results.md quotes each seed's FM / NN and their mean and
+    sample standard deviation as the committed results give them (the seeds table's numbers)."""
+    import statistics
+
+    base = "faust_unsup_dfn_wks_feature_pw1"
+    runs = [json.loads((runpy_mod.RESULTS / f"{n}.json").read_text())["mean"]
+            for n in (base, f"{base}_seed1", f"{base}_seed2")]
+    fm, nn = [r["fm_error"] for r in runs], [r["nn_error"] for r in runs]
+    flat = " ".join((REPO / "docs" / "results.md").read_text().split())
+    assert (f"They read FM {fm[1]:.2f} / NN {nn[1]:.2f} and {fm[2]:.2f} / {nn[2]:.2f}, against seed 0's "
+            f"{fm[0]:.2f} / {nn[0]:.2f}") in flat
+    assert (f"FM {statistics.mean(fm):.2f} / NN {statistics.mean(nn):.2f} on average, sample standard deviation "
+            f"{statistics.stdev(fm):.2f} / {statistics.stdev(nn):.2f}") in flat
+    assert all(f < 3.3 for f in fm) and all(n > 2.6 for n in nn) and nn[0] == min(nn)  # as the text says
+    assert f"({100 * (1 - statistics.mean(fm) / 3.3):.1f} % on average)" in flat
+    assert f"({100 * (statistics.mean(nn) / 2.6 - 1):.1f} % on average)" in flat
