@@ -186,6 +186,7 @@ def probe(name: str, shapes, split: str = "test") -> dict:
     for n1, n2 in pairs:
         t0 = time.perf_counter()
         vts1, vts2 = ds.ground_truth(n1, n2)
+        # each grid's p2p_21 (n2,) into shape 1, read at shape 2's ground-truth points
         preds = np.stack([conversion.features_to_p2p(descr[n1][g], descr[n2][g])[vts2] for g in GRIDS])
         errors = geodesic_errors(ds.mesh(n1), preds, vts1)
         row = {"shape1": n1, "shape2": n2, "group": group_of(n1, n2, set(shapes))}

@@ -15,6 +15,7 @@ Numbers are read from the files ``experiments/run.py eval`` writes, never typed 
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import math
 import statistics
@@ -531,8 +532,6 @@ def loss_windows(name: str, window: int = 250) -> list:
     window ``(end - window, end]`` (``end`` a multiple of ``window``; the docs' "250-step mean at
     S" or "over steps S-250 to S"), the logged steps in it, the mean and largest loss, the mean
     properness term and the median gradient norm (NaN where the log has no such column)."""
-    import csv
-
     if window < 1:
         raise ValueError(f"`window` must be >= 1, got {window}")
     path = RESULTS / f"{name}.metrics.csv"
