@@ -54,7 +54,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from run import RESULTS, config_for, store_for, write_json  # noqa: E402
+from run import RESULTS, check_table_files, config_for, store_for, write_json  # noqa: E402
 
 GRIDS = ("shape", "shared")
 GROUPS = ("with one", "between", "others", "others, input as poor")
@@ -246,11 +246,7 @@ def main(argv=None):
     if a.threads < 0:
         p.error(f"--threads must be >= 0, got {a.threads}")
     if a.table:
-        if a.row or a.shapes or a.spectrum:
-            p.error("--table reads written files: give no row, --shapes or --spectrum")
-        missing = [f for f in a.table if not Path(f).is_file()]
-        if missing:
-            p.error(f"--table: no file {missing}")
+        check_table_files(p, a.table, row=a.row, **{"--shapes": a.shapes, "--spectrum": a.spectrum})
         print("\n\n".join(markdown_table(f) for f in a.table))
         return 0
     if not a.row:

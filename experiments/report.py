@@ -25,6 +25,18 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from run import BATCHNORM_EXTRACTORS, FAUST_POSE8_TEST, RESULTS, ROWS, pairs_total  # noqa: E402
 
+
+def seed_groups() -> dict:
+    """``{row: {seed: name}}`` for every row with rows of other seeds (``ROW_seedN``, in the
+    order of ``ROWS``); the row itself is seed 0's (``run.COMMON``)."""
+    groups = {}
+    for name in ROWS:
+        base, sep, seed = name.rpartition("_seed")
+        if sep and seed.isdigit() and base in ROWS:
+            groups.setdefault(base, {0: base})[int(seed)] = name
+    return groups
+
+
 TABLES = [
     ("Table 1: FAUST_r unsupervised (train 000-079, test 080-099, 190 unordered pairs)",
      ["faust_unsup_dfn_vanilla", "faust_unsup_dfn_feature", "faust_unsup_dfn_feature_pw1",
@@ -55,7 +67,7 @@ TABLES = [
       ("faust_unsup_dgcnn_ours", "_step1000"), "abl_dgcnn_ours_pw1", "abl_dgcnn_ours_norot"]),
     ("Other seeds: rows of Table 1 trained again with another seed (not counted in the targets, which "
      "judge the seed-0 rows)",
-     [n for n in ROWS if n.rpartition("_seed")[2].isdigit()]),
+     [n for g in seed_groups().values() for s, n in g.items() if s]),
 ]
 
 
@@ -194,17 +206,6 @@ def table_s1(before="faust_unsup_dgcnn_vanilla", after="faust_unsup_dgcnn_ours",
         rows.append([label, *paper, ours(before), ours(after)])
     return markdown(["property", "paper before", "paper after", f"ours before (`{before}{tag}`)",
                      f"ours after (`{after}{tag}`)"], rows)
-
-
-def seed_groups() -> dict:
-    """``{row: {seed: name}}`` for every row with rows of other seeds (``ROW_seedN``, in the
-    order of ``ROWS``); the row itself is seed 0's (``COMMON``)."""
-    groups = {}
-    for name in ROWS:
-        base, sep, seed = name.rpartition("_seed")
-        if sep and seed.isdigit() and base in ROWS:
-            groups.setdefault(base, {0: base})[int(seed)] = name
-    return groups
 
 
 def seeds_table() -> str:

@@ -386,6 +386,17 @@ def write_json(path, obj) -> None:
     atomic_write(Path(path), lambda fh: fh.write(json.dumps(obj, indent=2)), mode="w")
 
 
+def check_table_files(parser, files, **others) -> None:
+    """The probes' ``--table JSON...``: it reads written files, so every other argument given
+    with it (``others``: name -> value) and every missing file is a parser error."""
+    given = [name for name, value in others.items() if value]
+    if given:
+        parser.error(f"--table reads written files: give no {', '.join(given)}")
+    missing = [f for f in files if not Path(f).is_file()]
+    if missing:
+        parser.error(f"--table: no file {missing}")
+
+
 def seconds_or_nan(secs) -> float:
     """A recorded time in seconds as a float, NaN when it was not recorded (``None``)."""
     return float("nan") if secs is None else float(secs)

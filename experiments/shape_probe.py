@@ -53,7 +53,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from run import RESULTS, load_row, store_for, write_json  # noqa: E402
+from run import RESULTS, check_table_files, load_row, store_for, write_json  # noqa: E402
 
 AXES = ("long", "across", "up")
 MAPS = ("fm", "nn")
@@ -284,11 +284,7 @@ def main(argv=None):
     if a.threads < 0:
         p.error(f"--threads must be >= 0, got {a.threads}")
     if a.table:
-        if a.row or a.shapes or a.summary:
-            p.error("--table reads written files: give no row, --shapes or --summary")
-        missing = [f for f in a.table if not Path(f).is_file()]
-        if missing:
-            p.error(f"--table: no file {missing}")
+        check_table_files(p, a.table, row=a.row, **{"--shapes": a.shapes, "--summary": a.summary})
         print(markdown_table(a.table))
         return 0
 
