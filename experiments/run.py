@@ -53,6 +53,8 @@ _DGCNN = {"extractor": "dgcnn", "input": "xyz"}
 _DELTA = {"extractor": "deltaconv", "input": "xyz"}
 _FAUST = {"dataset": "FAUST_r", "root": str(DATA / "FAUST_r")}
 _SMAL = {"dataset": "SMAL_r", "root": str(DATA / "SMAL_r")}
+# the hippos of SMAL_r's training split (the test split has two more: hippo_alpha, hippos)
+SMAL_TRAIN_HIPPOS = ("Hippo_for_Nat", "hippo5", "hippo_alpha_mouthopen2", "hippo_walking")
 _VANILLA = {"properness": "none", "smooth": False}
 _FEAT = {"properness": "feature", "smooth": False}
 _ADJ = {"properness": "adjoint", "smooth": False}
@@ -145,6 +147,15 @@ ROWS = {
     "smal_unsup_dfn_wks_feature_pw1": ("DiffusionNet (WKS) - Ours, + properness term",
                                        {**_SMAL, **_DFN, "input": "wks", **_FEAT, "loss": "unsupervised",
                                         "proper_weight": 1.0}, 3000, (6.4, 10.1)),
+    # the same trained without the four training hippos (a protocol of our own: no paper numbers):
+    # the hippos are a spectral class apart, and the row maps hippo to hippo well but hippo to the
+    # other animals not at all (experiments/descriptor_probe.py, results.md "What sets the hippos
+    # apart"); does training without them still set the two test hippos apart?
+    "smal_unsup_dfn_wks_feature_pw1_nohippo": ("DiffusionNet (WKS) - Ours, + properness term, trained without "
+                                               "the 4 training hippos",
+                                               {**_SMAL, **_DFN, "input": "wks", **_FEAT, "loss": "unsupervised",
+                                                "proper_weight": 1.0, "exclude_shapes": ",".join(SMAL_TRAIN_HIPPOS)},
+                                               3000, (None, None)),
     "smal_sup_dgcnn_vanilla": ("DGCNN", {**_SMAL, **_DGCNN, **_VANILLA, "loss": "supervised"}, 3000, (8.3, 18.4)),
     "smal_sup_dgcnn_ours": ("DGCNN - Ours", {**_SMAL, **_DGCNN, **_OURS_DGCNN, "loss": "supervised"}, 3000, (5.0, 4.8)),
     "smal_unsup_dgcnn_vanilla": ("DGCNN", {**_SMAL, **_DGCNN, **_VANILLA, "loss": "unsupervised"}, 3000, (10.9, 19.1)),

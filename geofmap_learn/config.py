@@ -96,8 +96,13 @@ class TrainConfig:
     snapshot_every : int
         Also keep ``<out_dir>/snapshots/step_NNNNNN.pt`` (weights and config only) every this
         many steps, to evaluate a run at several lengths (0: never).
+    exclude_shapes : str
+        Shapes of the split left out of training (and of the validation shapes), as a
+        comma-separated list of names (``"hippo5,hippo_walking"``); each must be in the
+        split. Empty (default): none.
     max_shapes : int
-        Use only the first ``max_shapes`` shapes of the split (0: all).
+        Use only the first ``max_shapes`` shapes of the split, once ``exclude_shapes`` are
+        left out (0: all).
     threads : int
         torch threads (0: torch's default).
     warm_start : str
@@ -167,6 +172,7 @@ class TrainConfig:
     checkpoint_every: int = 100
     log_every: int = 10
     snapshot_every: int = 0
+    exclude_shapes: str = ""
     max_shapes: int = 0
     threads: int = 0
     warm_start: str = ""
@@ -232,6 +238,12 @@ class TrainConfig:
                              f"got {self.scale_min}, {self.scale_max}")
         if self.k > self.n_eig:
             raise ValueError(f"config `k` ({self.k}) must be <= `n_eig` ({self.n_eig})")
+        names = self.excluded_shapes
+        if any(not n for n in names):
+            raise ValueError(f"config `exclude_shapes` must be comma-separated shape names, got an empty name "
+                             f"in {self.exclude_shapes!r}")
+        if len(set(names)) < len(names):
+            raise ValueError(f"config `exclude_shapes` names a shape twice: {self.exclude_shapes!r}")
         if self.val_shapes == 1:
             raise ValueError("config `val_shapes` must be 0 or >= 2 (a validation pair needs two shapes), got 1")
         if self.val_every and not self.val_shapes:
@@ -246,6 +258,13 @@ class TrainConfig:
         if not self.lr_decay_every:
             return self.lr
         return self.lr * self.lr_decay ** (int(step) // self.lr_decay_every)
+
+    @property
+    def excluded_shapes(self) -> tuple:
+        """``exclude_shapes`` as a tuple of names (stripped; empty: none)."""
+        if not self.exclude_shapes.strip():
+            return ()
+        return tuple(n.strip() for n in self.exclude_shapes.split(","))
 
     @property
     def effective_proper_weight(self) -> float:

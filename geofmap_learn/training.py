@@ -181,6 +181,22 @@ def pair_losses(out: dict, cfg: TrainConfig, gt=None, evals=None) -> dict:
     return {"loss": fmap_loss + w_p * proper, "fmap_loss": fmap_loss, "proper_loss": proper}
 
 
+def without_excluded(names, cfg: TrainConfig, where: str = "the split") -> tuple:
+    """``names`` less the shapes of ``cfg.exclude_shapes``, in their order.
+
+    Raises
+    ------
+    ValueError
+        Naming ``exclude_shapes`` and ``where`` when it names a shape not in ``names``.
+    """
+    names = tuple(names)
+    drop = cfg.excluded_shapes
+    missing = [n for n in drop if n not in names]
+    if missing:
+        raise ValueError(f"config `exclude_shapes` names shapes not in {where}: {missing}")
+    return tuple(n for n in names if n not in drop)
+
+
 def split_validation(names, cfg: TrainConfig) -> tuple[tuple, tuple]:
     """``(training shapes, validation shapes)``: the last ``cfg.val_shapes`` of ``names``
     are held out.
@@ -428,7 +444,9 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True, stor
     progress : bool, default=True
         A tqdm bar with the running loss.
     store : ShapeStore, optional
-        Precomputed shapes (default: the config's training split).
+        Precomputed shapes (default: the config's training split, less ``exclude_shapes``,
+        then its first ``max_shapes``); ``exclude_shapes`` also leaves shapes of a given
+        store out (``max_shapes`` does not cut a given store).
     callback : callable, optional
         ``callback(step, losses)`` after every step (tests).
     """
@@ -472,15 +490,19 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True, stor
     generator = torch.Generator().manual_seed(cfg.seed)
     if store is None:
         dataset = open_dataset(cfg)
-        names = dataset.split(cfg.split)
+        names = without_excluded(dataset.split(cfg.split), cfg, f"the {cfg.split!r} split of {dataset.name}")
         if len(names) >= 2 and cfg.max_shapes == 1:
             raise ValueError("config `max_shapes` is 1: training needs at least 2 shapes (0: all)")
         if cfg.max_shapes:
             names = names[:cfg.max_shapes]
         store = ShapeStore(dataset, names, cfg, progress=progress, cache_dir=cfg.cache_dir or out_dir / "cache")
-    if len(store.names) < 2:
-        raise ValueError(f"training needs at least 2 shapes, the split {cfg.split!r} has {len(store.names)}")
-    names, val_names = split_validation(store.names, cfg)
+        names = store.names
+    else:  # a given store: its shapes, less the excluded ones
+        names = without_excluded(store.names, cfg, "the given store")
+    if len(names) < 2:
+        left = " once `exclude_shapes` are left out" if cfg.excluded_shapes else ""
+        raise ValueError(f"training needs at least 2 shapes, the split {cfg.split!r} has {len(names)}{left}")
+    names, val_names = split_validation(names, cfg)
     val_pairs = validation_pairs(val_names, cfg.val_pairs, cfg.seed) if cfg.val_every else []
     for a, b in val_pairs:  # fail now, not at the first validation
         try:

@@ -1517,3 +1517,18 @@ def test_results_md_seed_paragraph_is_the_seed_rows_results():
     assert all(f < 3.3 for f in fm) and all(n > 2.6 for n in nn) and nn[0] == min(nn)  # as the text says
     assert f"({100 * (1 - statistics.mean(fm) / 3.3):.1f} % on average)" in flat
     assert f"({100 * (statistics.mean(nn) / 2.6 - 1):.1f} % on average)" in flat
+
+
+def test_smal_train_hippos_are_the_hippos_of_the_training_split():
+    from conftest import data_path
+
+    from geofmap.datasets import load_dataset
+
+    ds = load_dataset("SMAL_r", data_path("SMAL_r"))
+    train_names = ds.split("train")
+    assert runpy_mod.SMAL_TRAIN_HIPPOS == tuple(n for n in train_names if "hippo" in n.lower())
+    cfg = runpy_mod.config_for("smal_unsup_dfn_wks_feature_pw1_nohippo")
+    assert cfg.excluded_shapes == runpy_mod.SMAL_TRAIN_HIPPOS
+    base = runpy_mod.config_for("smal_unsup_dfn_wks_feature_pw1")
+    assert cfg.replace(exclude_shapes="", out_dir=base.out_dir) == base  # the row differs in nothing else
+    assert {n for n in ds.split("test") if "hippo" in n.lower()} == {"hippo_alpha", "hippos"}  # run.py's comment

@@ -161,6 +161,10 @@ def test_config_unknown_keys_raise_naming_them():
     ("checkpoint_every", 0, ValueError, r"`checkpoint_every` must be >= 1"),
     ("log_every", 0, ValueError, r"`log_every` must be >= 1"),
     ("max_shapes", -1, ValueError, r"`max_shapes` must be >= 0"),
+    ("exclude_shapes", ["a"], TypeError, r"`exclude_shapes` must be a string"),
+    ("exclude_shapes", "a,,b", ValueError, r"`exclude_shapes` must be comma-separated shape names, got an empty"),
+    ("exclude_shapes", "a, ", ValueError, r"`exclude_shapes` must be comma-separated shape names, got an empty"),
+    ("exclude_shapes", "a,b, a", ValueError, r"`exclude_shapes` names a shape twice"),
     ("threads", -1, ValueError, r"`threads` must be >= 0"),
     ("seed", -1, ValueError, r"`seed` must be in \[0, 2\*\*63\)"),
     ("seed", 2**64, ValueError, r"`seed` must be in \[0, 2\*\*63\)"),
@@ -512,6 +516,58 @@ def test_resume_without_a_checkpoint_raises(tiny_ds, tmp_path):
     with pytest.raises(FileNotFoundError, match=r"--resume: no checkpoint at .*checkpoint\.pt"):
         train(tiny_cfg(tiny_ds, tmp_path / "empty"), resume=True, progress=False)
     assert not (tmp_path / "empty").exists()
+
+
+def _sampled_names(store, monkeypatch) -> list:
+    """The shape names ``store.network_input`` is called with, as training samples them."""
+    seen = []
+    orig = store.network_input
+
+    def spy(name, vertices=None):
+        seen.append(name)
+        return orig(name, vertices)
+
+    monkeypatch.setattr(store, "network_input", spy)
+    return seen
+
+
+def test_exclude_shapes_leaves_them_out_of_training(tiny_ds, stores, tmp_path, monkeypatch):
+    assert TrainConfig().excluded_shapes == () and TrainConfig(exclude_shapes=" b , c").excluded_shapes == ("b", "c")
+    store = stores["diffusionnet"]
+    assert store.names == ("a", "b", "c")
+    seen = _sampled_names(store, monkeypatch)
+    train(tiny_cfg(tiny_ds, tmp_path / "all", iterations=8), progress=False, store=store)
+    assert set(seen) == {"a", "b", "c"}  # the control: every shape is drawn in 8 steps
+    seen.clear()
+    res = train(tiny_cfg(tiny_ds, tmp_path / "ex", iterations=8, exclude_shapes="b"), progress=False, store=store)
+    assert set(seen) == {"a", "c"} and len(seen) == 16
+    assert load_checkpoint(res["checkpoint"])["config"]["exclude_shapes"] == "b"
+    # the store train() builds holds only the kept shapes (no operators for the others)
+    built = []
+    real = training_mod.ShapeStore
+
+    def spy_store(dataset, names, cfg, **kw):
+        built.append(tuple(names))
+        return real(dataset, names, cfg, **kw)
+
+    monkeypatch.setattr(training_mod, "ShapeStore", spy_store)
+    train(tiny_cfg(tiny_ds, tmp_path / "built", iterations=2, exclude_shapes="a"), progress=False)
+    assert built == [("b", "c")]
+    # exclusion comes before max_shapes
+    train(tiny_cfg(tiny_ds, tmp_path / "max", iterations=2, exclude_shapes="a", max_shapes=2), progress=False)
+    assert built[-1] == ("b", "c")
+
+
+def test_exclude_shapes_errors(tiny_ds, stores, tmp_path):
+    with pytest.raises(ValueError, match=r"config `exclude_shapes` names shapes not in the 'all' split of .*: \['z'\]"):
+        train(tiny_cfg(tiny_ds, tmp_path / "z", exclude_shapes="a,z"), progress=False)
+    with pytest.raises(ValueError, match=r"config `exclude_shapes` names shapes not in the given store: \['z'\]"):
+        train(tiny_cfg(tiny_ds, tmp_path / "zs", exclude_shapes="z"), progress=False, store=stores["diffusionnet"])
+    with pytest.raises(ValueError, match=r"training needs at least 2 shapes, the split 'all' has 1 once "
+                                         r"`exclude_shapes` are left out"):
+        train(tiny_cfg(tiny_ds, tmp_path / "one", exclude_shapes="a,b"), progress=False, store=stores["diffusionnet"])
+    for sub in ("z", "zs", "one"):
+        assert not (tmp_path / sub / "checkpoint.pt").exists()
 
 
 def test_training_input_errors(tiny_ds, tmp_path):
