@@ -1,5 +1,6 @@
 """experiments/run.py: parking a run in git and resuming it in a fresh checkout."""
 
+import csv
 import json
 import sys
 from pathlib import Path
@@ -1463,6 +1464,10 @@ def test_report_loss_windows_against_a_loop_and_the_means_quoted_in_results_md(t
         ("faust_unsup_dfn_wks_feature_pw1_seed1", 3000, "ended at 12.14 and", "12.14"),
         ("faust_unsup_dfn_wks_feature_pw1_seed2", 3000, "12.14 and 12.64 over the last 250", "12.64"),
         ("faust_unsup_dfn_wks_feature_pw1", 3000, "(seed 0: 12.0)", "12.0"),
+        ("faust_unsup_dfn_wks_feature_pw1_6k_decay_seed1", 3250, "means 10.82 and", "10.82"),
+        ("faust_unsup_dfn_wks_feature_pw1_6k_decay_seed2", 3250, "10.82 and 11.70 over steps 3000-3250", "11.70"),
+        ("faust_unsup_dfn_wks_feature_pw1_6k_decay_seed1", 6000, "10.68 and", "10.68"),
+        ("faust_unsup_dfn_wks_feature_pw1_6k_decay_seed2", 6000, "10.68 and 8.86 over the last 250", "8.86"),
     ]
     flat = " ".join((REPO / "docs" / "results.md").read_text().split())
     assert "python experiments/report.py --losses ROW" in flat
@@ -1517,6 +1522,42 @@ def test_results_md_seed_paragraph_is_the_seed_rows_results():
     assert all(f < 3.3 for f in fm) and all(n > 2.6 for n in nn) and nn[0] == min(nn)  # as the text says
     assert f"({100 * (1 - statistics.mean(fm) / 3.3):.1f} % on average)" in flat
     assert f"({100 * (statistics.mean(nn) / 2.6 - 1):.1f} % on average)" in flat
+    # the decay row's seeds: each seed's 6000-iteration result, and against its 3000-iteration model
+    dec = [json.loads((runpy_mod.RESULTS / f"{base}_6k_decay{s}.json").read_text())
+           for s in ("", "_seed1", "_seed2")]
+    dfm, dnn = [r["mean"]["fm_error"] for r in dec], [r["mean"]["nn_error"] for r in dec]
+    assert (f"They read **FM {dfm[1]:.2f} / NN {dnn[1]:.2f}** and **{dfm[2]:.2f} / {dnn[2]:.2f}**, against "
+            f"seed 0's {dfm[0]:.2f} / {dnn[0]:.2f}: over the three seeds FM {statistics.mean(dfm):.2f} / NN "
+            f"{statistics.mean(dnn):.2f} on average, sample standard deviation {statistics.stdev(dfm):.2f} / "
+            f"{statistics.stdev(dnn):.2f}") in flat
+    assert all(f < 3.3 for f in dfm) and all(n > 2.6 for n in dnn) and dnn[0] == min(dnn)
+    assert ("(5.0 % on average)" in flat and f"{100 * (1 - statistics.mean(dfm) / 3.3):.1f}" == "5.0"
+            and f"({100 * (statistics.mean(dnn) / 2.6 - 1):.1f} % on average; by {dnn[1] - 2.6:.2f} and "
+                f"{dnn[2] - 2.6:.2f} on seeds 1 and 2)" in flat)
+    assert (f"NN stays {100 * (min(dnn) / 2.6 - 1):.1f} % to {100 * (max(dnn) / 2.6 - 1):.1f} % above it" in flat
+            and "by 0.07 on average" in flat and f"{statistics.mean(dnn) - 2.6:.2f}" == "0.07")
+    assert (f"lowers NN by {nn[1] - dnn[1]:.2f}, {nn[2] - dnn[2]:.2f} and {nn[0] - dnn[0]:.2f} (seeds 1, 2, 0) "
+            f"and FM by at most 0.03") in flat
+    assert all(0 <= f - d <= 0.03 for f, d in zip(fm, dfm))
+    largest = [max(p["nn_error"] for p in r["pairs"]) for r in dec]
+    assert f"(largest NN {largest[1]:.2f} and {largest[2]:.2f})" in flat and max(largest) < 5
+    assert all(max(p["fm_error"] for p in r["pairs"]) < 5 for r in dec)
+    share = [round(100 * sum(p["nn_error"] <= p["fm_error"] for p in r["pairs"]) / len(r["pairs"])) for r in dec]
+    assert f"NN is at or below FM on {share[1]} % and {share[2]} % of the pairs" in flat
+    import report
+
+    top = [max(w["max_loss"] for w in report.loss_windows(f"{base}_6k_decay{s}") if w["end"] > 3000)
+           for s in ("", "_seed1", "_seed2")]
+    assert f"the largest logged values {top[1]:.2f} and {top[2]:.2f}, seed 0's {top[0]:.2f}" in flat
+
+    def seconds_at(row, step=None):  # the training seconds of a committed log, at a step or its last row
+        with open(runpy_mod.RESULTS / f"{row}.metrics.csv", newline="") as fh:
+            rows = list(csv.DictReader(fh))
+        return float(next(r for r in rows if int(r["step"]) == step)["seconds"] if step else rows[-1]["seconds"])
+
+    hours = {round((seconds_at(f"{base}_6k_decay{s}") - seconds_at(f"{base}{s}", 3000)) / 3600, 1) for s in
+             ("_seed1", "_seed2")}
+    assert hours == {1.4} and "the 3000 new steps took 1.4 h each" in flat
 
 
 def test_smal_train_hippos_are_the_hippos_of_the_training_split():
