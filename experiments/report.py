@@ -80,6 +80,16 @@ def entries(names):
     return [(n, "") if isinstance(n, str) else tuple(n) for n in names]
 
 
+def all_entries():
+    """``(row, results tag)`` of every table's entries, in table order, each once (a row may
+    sit in two tables, e.g. as the baseline of a table of its own)."""
+    seen = {}
+    for _, names in TABLES:
+        for entry in entries(names):
+            seen.setdefault(entry, None)
+    return list(seen)
+
+
 def _fmt(x, digits=1):
     return "" if x is None else f"{x:.{digits}f}"
 
@@ -256,16 +266,15 @@ def symmetric_table() -> str:
     with a left-right swap forgiven point by point, and the share of the plain error that
     the swap explains."""
     rows = []
-    for _, names in TABLES:
-        for name, tag in entries(names):
-            res = load(name, tag)
-            if res is None or "fm_error_sym" not in res["mean"]:
-                continue
-            m = res["mean"]
-            rows.append([f"`{name}{tag}`", ROWS[name][0], _fmt(m["fm_error"], 2), _fmt(m["nn_error"], 2),
-                         _fmt(m["fm_error_sym"], 2), _fmt(m["nn_error_sym"], 2),
-                         f"{100 * (1 - m['fm_error_sym'] / m['fm_error']):.0f}% / "
-                         f"{100 * (1 - m['nn_error_sym'] / m['nn_error']):.0f}%", _pairs(res["meta"])])
+    for name, tag in all_entries():
+        res = load(name, tag)
+        if res is None or "fm_error_sym" not in res["mean"]:
+            continue
+        m = res["mean"]
+        rows.append([f"`{name}{tag}`", ROWS[name][0], _fmt(m["fm_error"], 2), _fmt(m["nn_error"], 2),
+                     _fmt(m["fm_error_sym"], 2), _fmt(m["nn_error_sym"], 2),
+                     f"{100 * (1 - m['fm_error_sym'] / m['fm_error']):.0f}% / "
+                     f"{100 * (1 - m['nn_error_sym'] / m['nn_error']):.0f}%", _pairs(res["meta"])])
     if not rows:
         return "No results with symmetry-aware errors yet (`run.py eval` records them on FAUST_r)."
     return markdown(["result", "paper row", "FM", "NN", "FM, swap forgiven", "NN, swap forgiven",
@@ -276,11 +285,10 @@ def results_on(dataset: str):
     """``(name, tag, result)`` of every result of the tables evaluated on ``dataset``, in
     table order, then the generalisation results ``ROW_on_{dataset}*.json`` (``eval ROW --on
     DATASET``) in the order of the rows."""
-    for _, names in TABLES:
-        for name, tag in entries(names):
-            res = load(name, tag)
-            if res is not None and res["meta"].get("dataset") == dataset:
-                yield name, tag, res
+    for name, tag in all_entries():
+        res = load(name, tag)
+        if res is not None and res["meta"].get("dataset") == dataset:
+            yield name, tag, res
     for name in ROWS:
         for path in sorted(RESULTS.glob(f"{name}_on_{dataset}*.json")):
             tag = path.stem[len(name):]

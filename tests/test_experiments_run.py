@@ -1573,3 +1573,24 @@ def test_smal_train_hippos_are_the_hippos_of_the_training_split():
     base = runpy_mod.config_for("smal_unsup_dfn_wks_feature_pw1")
     assert cfg.replace(exclude_shapes="", out_dir=base.out_dir) == base  # the row differs in nothing else
     assert {n for n in ds.split("test") if "hippo" in n.lower()} == {"hippo_alpha", "hippos"}  # run.py's comment
+
+
+def test_report_lists_a_row_once_per_table_though_two_tables_hold_it():
+    """A row may sit in two tables (the baseline of a table of its own); every table listing
+    results of all tables (symmetric errors, the splits) names it once, and no table of the
+    committed page has the same line twice."""
+    import re
+
+    import report
+
+    listed = [e for _, names in report.TABLES for e in report.entries(names)]
+    assert len(listed) > len(set(listed))  # the case: smal_unsup_dfn_wks_feature_pw1 is in two tables
+    assert report.all_entries() == list(dict.fromkeys(listed))
+    for dataset in ("FAUST_r", "SMAL_r"):
+        got = [(n, t) for n, t, _ in report.results_on(dataset)]
+        assert len(got) == len(set(got)), dataset
+    text = (REPO / "docs" / "results.md").read_text()
+    block = text.split(report.BEGIN, 1)[1].split(report.END, 1)[0]
+    for table in re.split(r"\n\s*\n", block):  # a row twice in one table reads as the same line twice
+        lines = [line for line in table.splitlines() if line.startswith("| ")]
+        assert len(lines) == len(set(lines)), table.splitlines()[0]
