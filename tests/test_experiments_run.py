@@ -1568,6 +1568,8 @@ def test_smal_train_hippos_are_the_hippos_of_the_training_split():
     ds = load_dataset("SMAL_r", data_path("SMAL_r"))
     train_names = ds.split("train")
     assert runpy_mod.SMAL_TRAIN_HIPPOS == tuple(n for n in train_names if "hippo" in n.lower())
+    left = len(train_names) - len(runpy_mod.SMAL_TRAIN_HIPPOS)
+    assert f"(`exclude_shapes`; {left} training shapes)" in " ".join((REPO / "docs" / "results.md").read_text().split())
     cfg = runpy_mod.config_for("smal_unsup_dfn_wks_feature_pw1_nohippo")
     assert cfg.excluded_shapes == runpy_mod.SMAL_TRAIN_HIPPOS
     base = runpy_mod.config_for("smal_unsup_dfn_wks_feature_pw1")
@@ -1594,3 +1596,62 @@ def test_report_lists_a_row_once_per_table_though_two_tables_hold_it():
     for table in re.split(r"\n\s*\n", block):  # a row twice in one table reads as the same line twice
         lines = [line for line in table.splitlines() if line.startswith("| ")]
         assert len(lines) == len(set(lines)), table.splitlines()[0]
+
+
+def test_results_md_nohippo_paragraph_is_the_rows_results():
+    """The paragraph on the row trained without the training hippos quotes, for it and for
+    the row trained with them, the means of the pair groups as the committed results give them."""
+    import statistics
+
+    hippos = {"hippo_alpha", "hippos"}
+
+    def groups(row):
+        res = json.loads((runpy_mod.RESULTS / f"{row}.json").read_text())
+        pairs = res["pairs"]
+        n_hip = [sum(p[s] in hippos for s in ("shape1", "shape2")) for p in pairs]
+        one = [p for p, n in zip(pairs, n_hip) if n == 1]
+        (both,) = [p for p, n in zip(pairs, n_hip) if n == 2]
+        rest = [p for p, n in zip(pairs, n_hip) if n == 0]
+
+        def mean(ps, key):
+            return statistics.mean(p[key] for p in ps)
+
+        return res, one, both, rest, mean
+
+    flat = " ".join((REPO / "docs" / "results.md").read_text().split())
+    res, one, both, rest, mean = groups("smal_unsup_dfn_wks_feature_pw1_nohippo")
+    ref, one0, both0, rest0, _ = groups("smal_unsup_dfn_wks_feature_pw1")
+    assert len(one) == 30 and len(rest) == 105 and res["meta"]["config"]["exclude_shapes"]
+    assert (f"it reads **FM {mean(one, 'fm_error'):.2f} / NN {mean(one, 'nn_error'):.2f}** (the row trained with "
+            f"the hippos: {mean(one0, 'fm_error'):.2f} / {mean(one0, 'nn_error'):.2f}), none of them under 20 "
+            f"(the best FM {min(p['fm_error'] for p in one):.2f})") in flat
+    assert min(p["fm_error"] for p in one) >= 20 and min(p["nn_error"] for p in one) >= 20
+    assert (f"two test hippos still maps well ({both['fm_error']:.2f} / {both['nn_error']:.2f}, against "
+            f"{both0['fm_error']:.2f} / {both0['nn_error']:.2f})") in flat
+    assert (f"({mean(rest, 'fm_error'):.2f} / {mean(rest, 'nn_error'):.2f}, against {mean(rest0, 'fm_error'):.2f} / "
+            f"{mean(rest0, 'nn_error'):.2f}; the largest FM {max(p['fm_error'] for p in rest):.2f})") in flat
+    assert (f"All 136 pairs: {res['mean']['fm_error']:.2f} / {res['mean']['nn_error']:.2f}, against "
+            f"{ref['mean']['fm_error']:.2f} / {ref['mean']['nn_error']:.2f}") in flat
+    hip, hip0 = one + [both], one0 + [both0]
+    assert (f"(properness {mean(hip, 'properness'):.2f} against {mean(hip0, 'properness'):.2f} over those 31 "
+            f"pairs; {mean(rest, 'properness'):.2f} against {mean(rest0, 'properness'):.2f} over the others)") in flat
+    assert "with the four training hippos left out of training" in flat and len(runpy_mod.SMAL_TRAIN_HIPPOS) == 4
+    assert runpy_mod.config_for("smal_unsup_dfn_wks_feature_pw1_nohippo").iterations == res["meta"]["step"] == 3000
+
+
+def test_results_md_nohippo_shape_probe_bullet_is_its_probe_file():
+    """The shape-probe bullet on the row trained without the training hippos quotes its probe
+    file's means (the table's row), and compares its eq. 8 scores with the other row's as said."""
+    def summary(row):
+        res = json.loads((runpy_mod.RESULTS / f"shape_probe_{row}_test_hippo_alpha+hippos.json").read_text())
+        return {s["pairs"]: s for s in res["summary"]}
+
+    new, old = summary("smal_unsup_dfn_wks_feature_pw1_nohippo"), summary("smal_unsup_dfn_wks_feature_pw1")
+    one, two = new["with one"], new["between"]
+    flat = " ".join((REPO / "docs" / "results.md").read_text().split())
+    assert (f"the two rows above those: {one['fm_error']:.2f} / {one['nn_error']:.2f}, `same q` {one['fm_q_same']:.2f}, "
+            f"`r up` {one['fm_r_up']:.2f}; the hippo pair {two['fm_error']:.2f} / {two['nn_error']:.2f})") in flat
+    assert (f"is far above the range of right pairs ({one['loss']:.2f}), and eq. 8 still scores its wrong maps below "
+            f"the ground truth ({one['eq8_nn']:.2f} against {one['eq8_truth']:.2f})") in flat
+    assert one["eq8_nn"] < one["eq8_truth"]
+    assert one["eq8_truth"] - one["eq8_nn"] < old["with one"]["eq8_truth"] - old["with one"]["eq8_nn"]  # "by less"
