@@ -1655,3 +1655,29 @@ def test_results_md_nohippo_shape_probe_bullet_is_its_probe_file():
             f"the ground truth ({one['eq8_nn']:.2f} against {one['eq8_truth']:.2f})") in flat
     assert one["eq8_nn"] < one["eq8_truth"]
     assert one["eq8_truth"] - one["eq8_nn"] < old["with one"]["eq8_truth"] - old["with one"]["eq8_nn"]  # "by less"
+
+
+def test_results_md_hippo_split_over_the_rows_is_the_results():
+    """The hippo split quoted for the xyz rows, and the claim about every unsupervised WKS row,
+    come from the committed SMAL_r results."""
+    import statistics
+
+    hippos = {"hippo_alpha", "hippos"}
+
+    def split(row):
+        pairs = json.loads((runpy_mod.RESULTS / f"{row}.json").read_text())["pairs"]
+        hit = [p for p in pairs if {p["shape1"], p["shape2"]} & hippos]
+        rest = [p for p in pairs if not {p["shape1"], p["shape2"]} & hippos]
+        return [statistics.mean(p[k] for p in g) for g in (hit, rest) for k in ("fm_error", "nn_error")], len(hit)
+
+    flat = " ".join((REPO / "docs" / "results.md").read_text().split())
+    quotes = {"smal_heading_unsup_dgcnn_ours": "reads {:.2f} / {:.2f} on the 31 pairs with a hippo against {:.2f} / {:.2f}",
+              "smal_unsup_dfn_feature": "unsupervised {:.2f} / {:.2f} against {:.2f} / {:.2f}",
+              "smal_sup_dfn_vanilla": "xyz DiffusionNet {:.2f} / {:.2f} against {:.2f} / {:.2f}"}
+    for row, text in quotes.items():
+        means, n = split(row)
+        assert n == 31 and text.format(*means) in flat, row
+    wks = [r for r in runpy_mod.ROWS if r.startswith("smal_unsup_dfn_wks_")]
+    mapped = [r for r in wks if (runpy_mod.RESULTS / f"{r}.json").is_file() and split(r)[0][2] < 8]
+    assert len(mapped) >= 3 and all(split(r)[0][0] > 58 for r in mapped)
+    assert "Every unsupervised WKS row that maps the other animals (under 8 with FM) fails the hippo pairs (above 58)" in flat
