@@ -1598,29 +1598,30 @@ def test_report_lists_a_row_once_per_table_though_two_tables_hold_it():
         assert len(lines) == len(set(lines)), table.splitlines()[0]
 
 
+def _hippo_groups(row):
+    """A SMAL_r row's committed result and its pairs with one test hippo, the pair of the two,
+    and the pairs without one."""
+    res = json.loads((runpy_mod.RESULTS / f"{row}.json").read_text())
+    n_hip = [sum(p[s] in ("hippo_alpha", "hippos") for s in ("shape1", "shape2")) for p in res["pairs"]]
+    one = [p for p, n in zip(res["pairs"], n_hip) if n == 1]
+    (both,) = [p for p, n in zip(res["pairs"], n_hip) if n == 2]
+    rest = [p for p, n in zip(res["pairs"], n_hip) if n == 0]
+    return res, one, both, rest
+
+
+def _mean(pairs, key):
+    import statistics
+
+    return statistics.mean(p[key] for p in pairs)
+
+
 def test_results_md_nohippo_paragraph_is_the_rows_results():
     """The paragraph on the row trained without the training hippos quotes, for it and for
     the row trained with them, the means of the pair groups as the committed results give them."""
-    import statistics
-
-    hippos = {"hippo_alpha", "hippos"}
-
-    def groups(row):
-        res = json.loads((runpy_mod.RESULTS / f"{row}.json").read_text())
-        pairs = res["pairs"]
-        n_hip = [sum(p[s] in hippos for s in ("shape1", "shape2")) for p in pairs]
-        one = [p for p, n in zip(pairs, n_hip) if n == 1]
-        (both,) = [p for p, n in zip(pairs, n_hip) if n == 2]
-        rest = [p for p, n in zip(pairs, n_hip) if n == 0]
-
-        def mean(ps, key):
-            return statistics.mean(p[key] for p in ps)
-
-        return res, one, both, rest, mean
-
+    mean = _mean
     flat = " ".join((REPO / "docs" / "results.md").read_text().split())
-    res, one, both, rest, mean = groups("smal_unsup_dfn_wks_feature_pw1_nohippo")
-    ref, one0, both0, rest0, _ = groups("smal_unsup_dfn_wks_feature_pw1")
+    res, one, both, rest = _hippo_groups("smal_unsup_dfn_wks_feature_pw1_nohippo")
+    ref, one0, both0, rest0 = _hippo_groups("smal_unsup_dfn_wks_feature_pw1")
     assert len(one) == 30 and len(rest) == 105 and res["meta"]["config"]["exclude_shapes"]
     assert (f"it reads **FM {mean(one, 'fm_error'):.2f} / NN {mean(one, 'nn_error'):.2f}** (the row trained with "
             f"the hippos: {mean(one0, 'fm_error'):.2f} / {mean(one0, 'nn_error'):.2f}), none of them under 20 "
@@ -1660,15 +1661,10 @@ def test_results_md_nohippo_shape_probe_bullet_is_its_probe_file():
 def test_results_md_hippo_split_over_the_rows_is_the_results():
     """The hippo split quoted for the xyz rows, and the claim about every unsupervised WKS row,
     come from the committed SMAL_r results."""
-    import statistics
-
-    hippos = {"hippo_alpha", "hippos"}
-
     def split(row):
-        pairs = json.loads((runpy_mod.RESULTS / f"{row}.json").read_text())["pairs"]
-        hit = [p for p in pairs if {p["shape1"], p["shape2"]} & hippos]
-        rest = [p for p in pairs if not {p["shape1"], p["shape2"]} & hippos]
-        return [statistics.mean(p[k] for p in g) for g in (hit, rest) for k in ("fm_error", "nn_error")], len(hit)
+        _, one, both, rest = _hippo_groups(row)
+        hit = one + [both]
+        return [_mean(g, k) for g in (hit, rest) for k in ("fm_error", "nn_error")], len(hit)
 
     flat = " ".join((REPO / "docs" / "results.md").read_text().split())
     quotes = {"smal_heading_unsup_dgcnn_ours": "reads {:.2f} / {:.2f} on the 31 pairs with a hippo against {:.2f} / {:.2f}",
