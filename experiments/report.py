@@ -60,9 +60,10 @@ TABLES = [
      "included, turned about the vertical onto cow2's heading by the yaw measured from the ground truth, "
      "an oracle; no yaw augmentation)",
      ["smal_heading_unsup_dgcnn_vanilla", "smal_heading_unsup_dgcnn_ours"]),
-    ("SMAL_r trained without the four training hippos (a protocol of our own, not the paper's; the "
-     "same test pairs, the two test hippos included)",
-     ["smal_unsup_dfn_wks_feature_pw1", "smal_unsup_dfn_wks_feature_pw1_nohippo"]),
+    ("SMAL_r with the four training hippos left out of training, or with their pairs supervised "
+     "(protocols of our own, not the paper's; the same test pairs, the two test hippos included)",
+     ["smal_unsup_dfn_wks_feature_pw1", "smal_unsup_dfn_wks_feature_pw1_nohippo",
+      "smal_unsup_dfn_wks_feature_pw1_suphippo"]),
     ("Ablation: DGCNN, FAUST_r unsupervised, 1000 iterations each (none and feature + smooth: the "
      "step-1000 snapshots of Table 1's runs)",
      [("faust_unsup_dgcnn_vanilla", "_step1000"), "abl_dgcnn_adjoint", "abl_dgcnn_adjoint_pw1",

@@ -156,6 +156,15 @@ ROWS = {
                                                {**_SMAL, **_DFN, "input": "wks", **_FEAT, "loss": "unsupervised",
                                                 "proper_weight": 1.0, "exclude_shapes": ",".join(SMAL_TRAIN_HIPPOS)},
                                                3000, (None, None)),
+    # and with the training hippos kept, every pair with one trained on its ground truth (eq. 7)
+    # and the others unsupervised, as before: can supervision tie the hippos to the other
+    # animals, and do the unseen test hippos follow?
+    "smal_unsup_dfn_wks_feature_pw1_suphippo": ("DiffusionNet (WKS) - Ours, + properness term, the pairs with a "
+                                                "training hippo supervised",
+                                                {**_SMAL, **_DFN, "input": "wks", **_FEAT, "loss": "unsupervised",
+                                                 "proper_weight": 1.0,
+                                                 "supervised_shapes": ",".join(SMAL_TRAIN_HIPPOS)},
+                                                3000, (None, None)),
     "smal_sup_dgcnn_vanilla": ("DGCNN", {**_SMAL, **_DGCNN, **_VANILLA, "loss": "supervised"}, 3000, (8.3, 18.4)),
     "smal_sup_dgcnn_ours": ("DGCNN - Ours", {**_SMAL, **_DGCNN, **_OURS_DGCNN, "loss": "supervised"}, 3000, (5.0, 4.8)),
     "smal_unsup_dgcnn_vanilla": ("DGCNN", {**_SMAL, **_DGCNN, **_VANILLA, "loss": "unsupervised"}, 3000, (10.9, 19.1)),

@@ -100,6 +100,12 @@ class TrainConfig:
         Shapes of the split left out of training (and of the validation shapes), as a
         comma-separated list of names (``"hippo5,hippo_walking"``); each must be in the
         split. Empty (default): none.
+    supervised_shapes : str
+        Unsupervised runs only: a training pair with one of these shapes (comma-separated
+        names, each a training shape) is trained with the supervised loss (eq. 7, on its
+        ground truth) in place of eq. 8, with the same properness weight; the other pairs
+        stay unsupervised, and ``metrics.csv``'s ``fmap_loss`` is whichever loss the step's
+        pair had. Empty (default): none.
     max_shapes : int
         Use only the first ``max_shapes`` shapes of the split, once ``exclude_shapes`` are
         left out (0: all).
@@ -173,6 +179,7 @@ class TrainConfig:
     log_every: int = 10
     snapshot_every: int = 0
     exclude_shapes: str = ""
+    supervised_shapes: str = ""
     max_shapes: int = 0
     threads: int = 0
     warm_start: str = ""
@@ -238,12 +245,19 @@ class TrainConfig:
                              f"got {self.scale_min}, {self.scale_max}")
         if self.k > self.n_eig:
             raise ValueError(f"config `k` ({self.k}) must be <= `n_eig` ({self.n_eig})")
-        names = self.excluded_shapes
-        if any(not n for n in names):
-            raise ValueError(f"config `exclude_shapes` must be comma-separated shape names, got an empty name "
-                             f"in {self.exclude_shapes!r}")
-        if len(set(names)) < len(names):
-            raise ValueError(f"config `exclude_shapes` names a shape twice: {self.exclude_shapes!r}")
+        for key in ("exclude_shapes", "supervised_shapes"):
+            names = _shape_names(getattr(self, key))
+            if any(not n for n in names):
+                raise ValueError(f"config `{key}` must be comma-separated shape names, got an empty name "
+                                 f"in {getattr(self, key)!r}")
+            if len(set(names)) < len(names):
+                raise ValueError(f"config `{key}` names a shape twice: {getattr(self, key)!r}")
+        if self.supervised_shapes_set and self.loss == "supervised":
+            raise ValueError("config `supervised_shapes` is for unsupervised runs; with `loss` 'supervised' every "
+                             "pair is supervised")
+        both = sorted(set(self.excluded_shapes) & self.supervised_shapes_set)
+        if both:
+            raise ValueError(f"config `supervised_shapes` names shapes that `exclude_shapes` leaves out: {both}")
         if self.val_shapes == 1:
             raise ValueError("config `val_shapes` must be 0 or >= 2 (a validation pair needs two shapes), got 1")
         if self.val_every and not self.val_shapes:
@@ -262,9 +276,12 @@ class TrainConfig:
     @property
     def excluded_shapes(self) -> tuple:
         """``exclude_shapes`` as a tuple of names (stripped; empty: none)."""
-        if not self.exclude_shapes.strip():
-            return ()
-        return tuple(n.strip() for n in self.exclude_shapes.split(","))
+        return _shape_names(self.exclude_shapes)
+
+    @property
+    def supervised_shapes_set(self) -> frozenset:
+        """``supervised_shapes`` as a set of names (stripped; empty: none)."""
+        return frozenset(_shape_names(self.supervised_shapes))
 
     @property
     def effective_proper_weight(self) -> float:
@@ -313,6 +330,13 @@ class TrainConfig:
             else:  # a JSON string is a valid TOML basic string (same escapes)
                 lines.append(f"{key} = {json.dumps(val)}")
         return "\n".join(lines) + "\n"
+
+
+def _shape_names(value: str) -> tuple:
+    """A comma-separated list of shape names as a tuple (stripped; an empty string: none)."""
+    if not value.strip():
+        return ()
+    return tuple(n.strip() for n in value.split(","))
 
 
 def load_config(path) -> TrainConfig:

@@ -503,6 +503,13 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True, stor
         left = " once `exclude_shapes` are left out" if cfg.excluded_shapes else ""
         raise ValueError(f"training needs at least 2 shapes, the split {cfg.split!r} has {len(names)}{left}")
     names, val_names = split_validation(names, cfg)
+    supervised = cfg.supervised_shapes_set
+    if supervised - set(names):
+        raise ValueError(f"config `supervised_shapes` names shapes that are not training shapes: "
+                         f"{sorted(supervised - set(names))}")
+    # the pairs with a supervised shape: eq. 7 with the run's own properness weight
+    sup_cfg = cfg.replace(loss="supervised", supervised_shapes="",
+                          proper_weight=cfg.effective_proper_weight) if supervised else cfg
     val_pairs = validation_pairs(val_names, cfg.val_pairs, cfg.seed) if cfg.val_every else []
     for a, b in val_pairs:  # fail now, not at the first validation
         try:
@@ -570,11 +577,12 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True, stor
         ops1, ops2 = store.ops[n1], store.ops[n2]
         x1 = store.network_input(n1, augment(ops1.vertices, cfg, generator))
         x2 = store.network_input(n2, augment(ops2.vertices, cfg, generator))
+        pair_cfg = sup_cfg if n1 in supervised or n2 in supervised else cfg
         gt = None
-        if cfg.loss == "supervised":
+        if pair_cfg.loss == "supervised":
             gt = (store.gt_fmap(n1, n2, cfg.k), store.gt_fmap(n2, n1, cfg.k))
         out = model(x1, x2, ops1, ops2)
-        losses = pair_losses(out, cfg, gt, (ops1.evals, ops2.evals))
+        losses = pair_losses(out, pair_cfg, gt, (ops1.evals, ops2.evals))
         optimizer.zero_grad(set_to_none=True)
         losses["loss"].backward()
         lr_now = cfg.lr_at(step)

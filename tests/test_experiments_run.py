@@ -1574,6 +1574,9 @@ def test_smal_train_hippos_are_the_hippos_of_the_training_split():
     assert cfg.excluded_shapes == runpy_mod.SMAL_TRAIN_HIPPOS
     base = runpy_mod.config_for("smal_unsup_dfn_wks_feature_pw1")
     assert cfg.replace(exclude_shapes="", out_dir=base.out_dir) == base  # the row differs in nothing else
+    sup = runpy_mod.config_for("smal_unsup_dfn_wks_feature_pw1_suphippo")
+    assert sup.supervised_shapes_set == set(runpy_mod.SMAL_TRAIN_HIPPOS)
+    assert sup.replace(supervised_shapes="", out_dir=base.out_dir) == base
     assert {n for n in ds.split("test") if "hippo" in n.lower()} == {"hippo_alpha", "hippos"}  # run.py's comment
 
 

@@ -165,6 +165,9 @@ def test_config_unknown_keys_raise_naming_them():
     ("exclude_shapes", "a,,b", ValueError, r"`exclude_shapes` must be comma-separated shape names, got an empty"),
     ("exclude_shapes", "a, ", ValueError, r"`exclude_shapes` must be comma-separated shape names, got an empty"),
     ("exclude_shapes", "a,b, a", ValueError, r"`exclude_shapes` names a shape twice"),
+    ("supervised_shapes", 1, TypeError, r"`supervised_shapes` must be a string"),
+    ("supervised_shapes", ",a", ValueError, r"`supervised_shapes` must be comma-separated shape names, got an empty"),
+    ("supervised_shapes", "a,a", ValueError, r"`supervised_shapes` names a shape twice"),
     ("threads", -1, ValueError, r"`threads` must be >= 0"),
     ("seed", -1, ValueError, r"`seed` must be in \[0, 2\*\*63\)"),
     ("seed", 2**64, ValueError, r"`seed` must be in \[0, 2\*\*63\)"),
@@ -568,6 +571,44 @@ def test_exclude_shapes_errors(tiny_ds, stores, tmp_path):
         train(tiny_cfg(tiny_ds, tmp_path / "one", exclude_shapes="a,b"), progress=False, store=stores["diffusionnet"])
     for sub in ("z", "zs", "one"):
         assert not (tmp_path / sub / "checkpoint.pt").exists()
+
+
+def test_supervised_shapes_supervise_the_pairs_with_them(tiny_ds, stores, tmp_path, monkeypatch):
+    store = stores["diffusionnet"]
+    seen = _sampled_names(store, monkeypatch)
+    calls = []
+    real = training_mod.pair_losses
+
+    def spy(out, cfg, gt=None, evals=None):
+        calls.append((cfg.loss, cfg.effective_proper_weight, gt))
+        return real(out, cfg, gt, evals)
+
+    monkeypatch.setattr(training_mod, "pair_losses", spy)
+    cfg = tiny_cfg(tiny_ds, tmp_path / "s", iterations=12, loss="unsupervised", properness="feature",
+                   proper_weight=0.5, supervised_shapes="a")
+    train(cfg, progress=False, store=store)
+    pairs = list(zip(seen[::2], seen[1::2]))
+    assert len(pairs) == len(calls) == 12
+    kinds = {("a" in pair): (loss, w, gt is not None) for pair, (loss, w, gt) in zip(pairs, calls)}
+    assert kinds == {True: ("supervised", 0.5, True), False: ("unsupervised", 0.5, False)}  # both kinds drawn
+    for (n1, n2), (loss, _, gt) in zip(pairs, calls):  # eq. 7 on the pair's own ground truth, both ways
+        if loss == "supervised":
+            assert torch.equal(gt[0], store.gt_fmap(n1, n2, cfg.k)) and torch.equal(gt[1], store.gt_fmap(n2, n1, cfg.k))
+    # the control: without supervised_shapes every pair is unsupervised
+    calls.clear()
+    seen.clear()
+    train(tiny_cfg(tiny_ds, tmp_path / "u", iterations=4, loss="unsupervised"), progress=False, store=store)
+    assert {c[0] for c in calls} == {"unsupervised"}
+
+
+def test_supervised_shapes_errors(tiny_ds, stores, tmp_path):
+    with pytest.raises(ValueError, match=r"`supervised_shapes` is for unsupervised runs"):
+        TrainConfig(loss="supervised", supervised_shapes="a")
+    with pytest.raises(ValueError, match=r"`supervised_shapes` names shapes that `exclude_shapes` leaves out: \['a'\]"):
+        TrainConfig(supervised_shapes="a,b", exclude_shapes="a")
+    with pytest.raises(ValueError, match=r"`supervised_shapes` names shapes that are not training shapes: \['z'\]"):
+        train(tiny_cfg(tiny_ds, tmp_path / "z", supervised_shapes="a,z"), progress=False, store=stores["diffusionnet"])
+    assert not (tmp_path / "z" / "checkpoint.pt").exists()
 
 
 def test_training_input_errors(tiny_ds, tmp_path):
