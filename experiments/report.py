@@ -110,7 +110,7 @@ def _pairs(meta):
 def row_cells(name, tag=""):
     label, over, iters, paper = ROWS[name]
     res = load(name, tag)
-    sup = over["loss"]
+    sup = over["loss"] + (", the pairs with `supervised_shapes` supervised" if over.get("supervised_shapes") else "")
     head = [f"`{name}`" + (f" (`{tag[1:]}`)" if tag.startswith("_step") else ""), label, sup]
     if res is None:
         return head + [_fmt(paper[0]), _fmt(paper[1]), "not run", "not run", "", "", "", "", "", ""]

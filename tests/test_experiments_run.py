@@ -1680,3 +1680,11 @@ def test_results_md_hippo_split_over_the_rows_is_the_results():
     mapped = [r for r in wks if (runpy_mod.RESULTS / f"{r}.json").is_file() and split(r)[0][2] < 8]
     assert len(mapped) >= 3 and all(split(r)[0][0] > 58 for r in mapped)
     assert "Every unsupervised WKS row that maps the other animals (under 8 with FM) fails the hippo pairs (above 58)" in flat
+
+
+def test_report_says_a_row_with_supervised_shapes_is_mixed():
+    import report
+
+    cells = report.row_cells("smal_unsup_dfn_wks_feature_pw1_suphippo")
+    assert cells[2] == "unsupervised, the pairs with `supervised_shapes` supervised"
+    assert report.row_cells("smal_unsup_dfn_wks_feature_pw1_nohippo")[2] == "unsupervised"
