@@ -66,6 +66,9 @@ _ALIGNED = {"align_to": "cow2", "rotate": "none"}
 _VAL = {"val_shapes": 10, "val_pairs": 20, "val_every": 250}
 
 #: name -> (paper row, config overrides, default iterations, paper FM / NN numbers)
+# the SMAL_r WKS row with the properness term, and the hippo rows built on it
+_SMAL_WKS_PW1 = {**_SMAL, **_DFN, "input": "wks", **_FEAT, "loss": "unsupervised", "proper_weight": 1.0}
+
 ROWS = {
     # table 1 (FAUST_r unsupervised, "FA on FA")
     "faust_unsup_dfn_vanilla": ("DiffusionNet", {**_FAUST, **_DFN, **_VANILLA, "loss": "unsupervised"}, 3000, (3.9, 6.5)),
@@ -144,26 +147,22 @@ ROWS = {
     "smal_unsup_dfn_wks_feature": ("DiffusionNet (WKS) - Ours", {**_SMAL, **_DFN, "input": "wks", **_FEAT,
                                                                  "loss": "unsupervised"}, 3000, (6.4, 10.1)),
     # with the properness term of faust_unsup_dfn_wks_feature_pw1 (not the paper's loss)
-    "smal_unsup_dfn_wks_feature_pw1": ("DiffusionNet (WKS) - Ours, + properness term",
-                                       {**_SMAL, **_DFN, "input": "wks", **_FEAT, "loss": "unsupervised",
-                                        "proper_weight": 1.0}, 3000, (6.4, 10.1)),
+    "smal_unsup_dfn_wks_feature_pw1": ("DiffusionNet (WKS) - Ours, + properness term", _SMAL_WKS_PW1, 3000,
+                                       (6.4, 10.1)),
     # the same trained without the four training hippos (a protocol of our own: no paper numbers):
     # the hippos are a spectral class apart, and the row maps hippo to hippo well but hippo to the
     # other animals not at all (experiments/descriptor_probe.py, results.md "What sets the hippos
     # apart"); does training without them still set the two test hippos apart?
     "smal_unsup_dfn_wks_feature_pw1_nohippo": ("DiffusionNet (WKS) - Ours, + properness term, trained without "
                                                "the 4 training hippos",
-                                               {**_SMAL, **_DFN, "input": "wks", **_FEAT, "loss": "unsupervised",
-                                                "proper_weight": 1.0, "exclude_shapes": ",".join(SMAL_TRAIN_HIPPOS)},
+                                               {**_SMAL_WKS_PW1, "exclude_shapes": ",".join(SMAL_TRAIN_HIPPOS)},
                                                3000, (None, None)),
     # and with the training hippos kept, every pair with one trained on its ground truth (eq. 7)
     # and the others unsupervised, as before: can supervision tie the hippos to the other
     # animals, and do the unseen test hippos follow?
     "smal_unsup_dfn_wks_feature_pw1_suphippo": ("DiffusionNet (WKS) - Ours, + properness term, the pairs with a "
                                                 "training hippo supervised",
-                                                {**_SMAL, **_DFN, "input": "wks", **_FEAT, "loss": "unsupervised",
-                                                 "proper_weight": 1.0,
-                                                 "supervised_shapes": ",".join(SMAL_TRAIN_HIPPOS)},
+                                                {**_SMAL_WKS_PW1, "supervised_shapes": ",".join(SMAL_TRAIN_HIPPOS)},
                                                 3000, (None, None)),
     "smal_sup_dgcnn_vanilla": ("DGCNN", {**_SMAL, **_DGCNN, **_VANILLA, "loss": "supervised"}, 3000, (8.3, 18.4)),
     "smal_sup_dgcnn_ours": ("DGCNN - Ours", {**_SMAL, **_DGCNN, **_OURS_DGCNN, "loss": "supervised"}, 3000, (5.0, 4.8)),

@@ -1522,6 +1522,10 @@ def test_results_md_seed_paragraph_is_the_seed_rows_results():
     assert all(f < 3.3 for f in fm) and all(n > 2.6 for n in nn) and nn[0] == min(nn)  # as the text says
     assert f"({100 * (1 - statistics.mean(fm) / 3.3):.1f} % on average)" in flat
     assert f"({100 * (statistics.mean(nn) / 2.6 - 1):.1f} % on average)" in flat
+    decay0 = json.loads((runpy_mod.RESULTS / f"{base}_6k_decay.json").read_text())["mean"]["nn_error"]
+    ratio = statistics.stdev(nn) / (decay0 - 2.6)
+    assert f"{ratio:.1f}" == "5.5" and f"An NN sd of {statistics.stdev(nn):.2f} is about 5.5 times the " \
+        f"{decay0 - 2.6:.3f} by which the decay row" in flat
     # the decay row's seeds: each seed's 6000-iteration result, and against its 3000-iteration model
     dec = [json.loads((runpy_mod.RESULTS / f"{base}_6k_decay{s}.json").read_text())
            for s in ("", "_seed1", "_seed2")]
