@@ -1682,8 +1682,79 @@ def test_results_md_hippo_split_over_the_rows_is_the_results():
         assert n == 31 and text.format(*means) in flat, row
     wks = [r for r in runpy_mod.ROWS if r.startswith("smal_unsup_dfn_wks_")]
     mapped = [r for r in wks if (runpy_mod.RESULTS / f"{r}.json").is_file() and split(r)[0][2] < 8]
-    assert len(mapped) >= 3 and all(split(r)[0][0] > 58 for r in mapped)
-    assert "Every unsupervised WKS row that maps the other animals (under 8 with FM) fails the hippo pairs (above 58)" in flat
+    mixed = [r for r in mapped if runpy_mod.config_for(r).supervised_shapes_set]
+    assert mixed == ["smal_unsup_dfn_wks_feature_pw1_suphippo"] and split(mixed[0])[0][0] < 20  # "does map them"
+    unsup = [r for r in mapped if r not in mixed]
+    assert len(unsup) >= 3 and all(split(r)[0][0] > 58 for r in unsup)
+    assert ("Every unsupervised WKS row that maps the other animals (under 8 with FM), none of its pairs supervised, "
+            "fails the hippo pairs (above 58)") in flat
+    assert "(One more WKS row, with the training hippo pairs supervised, does map them: the next paragraph.)" in flat
+
+
+def test_results_md_suphippo_paragraph_is_the_rows_results():
+    """The paragraph on the row whose training hippo pairs are supervised quotes its pair groups,
+    per test hippo, its NN shares and properness, against the row trained on eq. 8 alone."""
+    import statistics
+
+    mean = _mean
+    flat = " ".join((REPO / "docs" / "results.md").read_text().split())
+    row = "smal_unsup_dfn_wks_feature_pw1_suphippo"
+    res, one, both, rest = _hippo_groups(row)
+    ref, one0, both0, rest0 = _hippo_groups("smal_unsup_dfn_wks_feature_pw1")
+    cfg = runpy_mod.config_for(row)
+    assert res["meta"]["config"]["supervised_shapes"] == ",".join(runpy_mod.SMAL_TRAIN_HIPPOS)
+    assert cfg.iterations == res["meta"]["step"] == 3000 and round(res["meta"]["train_seconds"] / 3600, 1) == 1.4
+    from conftest import data_path
+
+    from geofmap.datasets import load_dataset
+
+    n_train = len(load_dataset("SMAL_r", data_path("SMAL_r")).split("train"))
+    assert f"four of the {n_train} training shapes" in flat and len(runpy_mod.SMAL_TRAIN_HIPPOS) == 4
+    assert (f"it reads **FM {mean(one, 'fm_error'):.2f} / NN {mean(one, 'nn_error'):.2f}** (trained on eq. 8 alone: "
+            f"{mean(one0, 'fm_error'):.2f} / {mean(one0, 'nn_error'):.2f}), the largest FM "
+            f"{max(p['fm_error'] for p in one):.2f}") in flat
+    for shape in ("hippo_alpha", "hippos"):
+        own = [p for p in one if shape in (p["shape1"], p["shape2"])]
+        assert (f"`{shape}` {mean(own, 'fm_error'):.2f} / {mean(own, 'nn_error'):.2f} over its {len(own)}") in flat
+    assert (f"The pair of the two test hippos reads {both['fm_error']:.2f} / {both['nn_error']:.2f} "
+            f"({both0['fm_error']:.2f} / {both0['nn_error']:.2f}), the 105 pairs without a hippo "
+            f"{mean(rest, 'fm_error'):.2f} / {mean(rest, 'nn_error'):.2f} ({mean(rest0, 'fm_error'):.2f} / "
+            f"{mean(rest0, 'nn_error'):.2f}), and all 136 pairs **{res['mean']['fm_error']:.2f} / "
+            f"{res['mean']['nn_error']:.2f}** ({ref['mean']['fm_error']:.2f} / {ref['mean']['nn_error']:.2f})") in flat
+
+    def within(pairs):
+        return sum(p["nn_error"] <= 1.1 * p["fm_error"] for p in pairs)
+
+    assert within(one0) == len(one0) == 30
+    med = [statistics.median(p[k] for p in one) for k in ("fm_error", "nn_error")]
+    assert (f"NN within 10 % of FM on {within(one)} of the 30, against all 30 trained on eq. 8 alone; the medians "
+            f"{med[0]:.2f} and {med[1]:.2f})") in flat
+    assert (f"its largest error is {max(p['nn_error'] for p in rest):.2f} ({max(p['nn_error'] for p in rest0):.2f}), with "
+            f"NN more than 10 % above FM on {len(rest) - within(rest)} of them (against {len(rest0) - within(rest0)})") in flat
+    hip, hip0 = one + [both], one0 + [both0]
+    assert (f"(properness {mean(hip, 'properness'):.2f} against {mean(hip0, 'properness'):.2f} over the 31 pairs with a "
+            f"hippo, {mean(rest, 'properness'):.2f} against {mean(rest0, 'properness'):.2f} over the others)") in flat
+
+
+def test_results_md_suphippo_shape_probe_bullet_is_its_probe_file():
+    """The shape-probe bullet on the row with supervised hippo pairs quotes its probe file's means,
+    and the eq. 8 score of the row trained on eq. 8 alone, from their files."""
+    def summary(row):
+        res = json.loads((runpy_mod.RESULTS / f"shape_probe_{row}_test_hippo_alpha+hippos.json").read_text())
+        return {s["pairs"]: s for s in res["summary"]}
+
+    one = summary("smal_unsup_dfn_wks_feature_pw1_suphippo")["with one"]
+    old = summary("smal_unsup_dfn_wks_feature_pw1")["with one"]
+    flat = " ".join((REPO / "docs" / "results.md").read_text().split())
+    assert (f"the last two rows) maps the test hippos onto the other animals the right way round (`r long` "
+            f"{one['fm_r_long']:.2f}, `same q` {one['fm_q_same']:.2f}; {one['fm_error']:.2f} / {one['nn_error']:.2f})") in flat
+    assert (f"Its loss on them is the highest of the table ({one['loss']:.2f}), and eq. 8 scores its right maps no lower "
+            f"than the ground truth ({one['eq8_nn']:.2f} against {one['eq8_truth']:.2f}), where the row trained on eq. 8 "
+            f"alone found maps it scores at {old['eq8_nn']:.2f}") in flat
+    assert one["eq8_nn"] >= one["eq8_truth"] > old["eq8_nn"]
+    files = sorted(runpy_mod.RESULTS.glob("shape_probe_*.json"))
+    losses = [s["loss"] for f in files for s in json.loads(f.read_text())["summary"] if s["pairs"] in ("with one", "between")]
+    assert max(losses) == one["loss"]  # "the highest of the table" (the table holds every probe file's rows)
 
 
 def test_report_says_a_row_with_supervised_shapes_is_mixed():
