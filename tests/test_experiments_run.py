@@ -1763,3 +1763,40 @@ def test_report_says_a_row_with_supervised_shapes_is_mixed():
     cells = report.row_cells("smal_unsup_dfn_wks_feature_pw1_suphippo")
     assert cells[2] == "unsupervised, the pairs with `supervised_shapes` supervised"
     assert report.row_cells("smal_unsup_dfn_wks_feature_pw1_nohippo")[2] == "unsupervised"
+
+
+def test_results_md_deltaconv_vanilla_paragraph_is_the_rows_results():
+    """The paragraph on the vanilla DeltaConv row quotes its result, its pose-8 split, its
+    completeness against the vanilla DGCNN's and its loss windows, as the committed files give
+    them; learn.md quotes the same result."""
+    import statistics
+
+    import report
+
+    mean = _mean
+    flat = " ".join((REPO / "docs" / "results.md").read_text().split())
+    res = json.loads((runpy_mod.RESULTS / "faust_unsup_deltaconv_vanilla.json").read_text())
+    dg = json.loads((runpy_mod.RESULTS / "faust_unsup_dgcnn_vanilla.json").read_text())
+    m, pairs = res["mean"], res["pairs"]
+    assert res["meta"]["step"] == 3000 and len(pairs) == 190 and res["meta"]["config"]["extractor"] == "deltaconv"
+    assert round(res["meta"]["train_seconds"] / 3600, 1) == 1.4 and "1.4 h on one thread" in flat
+    paper_fm, paper_nn = res["meta"]["paper_fm_nn"]
+    med = [statistics.median(p[k] for p in pairs) for k in ("fm_error", "nn_error")]
+    assert (f"**FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f}** (median {med[0]:.2f} / {med[1]:.2f}) against "
+            f"the paper's {paper_fm} / {paper_nn}") in flat
+    assert (f"(NN {m['nn_error'] / m['fm_error']:.2f}x FM, the paper's {paper_nn / paper_fm:.2f}x; no pair under 5 "
+            f"with NN)") in flat and min(p["nn_error"] for p in pairs) >= 5
+    pose8 = [p for p in pairs if {p["shape1"], p["shape2"]} & {"tr_reg_088", "tr_reg_098"}]
+    rest = [p for p in pairs if p not in pose8]
+    assert (f"(the {len(pose8)} pairs with one read {mean(pose8, 'fm_error'):.2f} / {mean(pose8, 'nn_error'):.2f}); "
+            f"the {len(rest)} others read {mean(rest, 'fm_error'):.2f} / {mean(rest, 'nn_error'):.2f}") in flat
+    assert f"the same protocol ({dg['mean']['fm_error']:.2f} / {dg['mean']['nn_error']:.2f})" in flat
+    assert (f"completeness {m['completeness1']:.3f}, the share of the features' energy in the basis (Definition 3.1), "
+            f"against {dg['mean']['completeness1']:.3f} for the vanilla DGCNN") in flat
+    last = [w["mean_loss"] for w in report.loss_windows("faust_unsup_deltaconv_vanilla") if w["end"] > 2000]
+    assert len(last) == 4 and last == sorted(last, reverse=True)  # "still falling"
+    assert "the 250-step windows' means " + ", ".join(f"{v:.2f}" for v in last[:3]) + f", {last[3]:.2f}" in flat
+    dgw = {w["end"]: w["mean_loss"] for w in report.loss_windows("faust_unsup_dgcnn_vanilla")}
+    assert f"vanilla DGCNN's moved from {dgw[2250]:.2f} to {dgw[3000]:.2f}" in flat
+    learn = " ".join((REPO / "docs" / "learn.md").read_text().split())
+    assert f"(`faust_unsup_deltaconv_vanilla`, FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f};" in learn
