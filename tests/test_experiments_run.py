@@ -1799,4 +1799,35 @@ def test_results_md_deltaconv_vanilla_paragraph_is_the_rows_results():
     dgw = {w["end"]: w["mean_loss"] for w in report.loss_windows("faust_unsup_dgcnn_vanilla")}
     assert f"vanilla DGCNN's moved from {dgw[2250]:.2f} to {dgw[3000]:.2f}" in flat
     learn = " ".join((REPO / "docs" / "learn.md").read_text().split())
-    assert f"(`faust_unsup_deltaconv_vanilla`, FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f};" in learn
+    assert f"(`faust_unsup_deltaconv_vanilla`, FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f}, and" in learn
+
+
+def test_results_md_deltaconv_ours_paragraph_is_the_rows_results():
+    """The paragraph on the modified DeltaConv row quotes its result against the paper's and the
+    vanilla row's, its NN share and its pose-8 split, from the committed results."""
+    import statistics
+
+    mean = _mean
+    flat = " ".join((REPO / "docs" / "results.md").read_text().split())
+    res = json.loads((runpy_mod.RESULTS / "faust_unsup_deltaconv_ours.json").read_text())
+    van = json.loads((runpy_mod.RESULTS / "faust_unsup_deltaconv_vanilla.json").read_text())
+    m, pairs, cfg = res["mean"], res["pairs"], res["meta"]["config"]
+    assert res["meta"]["step"] == 3000 and len(pairs) == 190 and cfg["smooth"] and cfg["properness"] == "feature"
+    assert round(res["meta"]["train_seconds"] / 3600, 1) == 1.3 and cfg["threads"] == 2
+    med = [statistics.median(p[k] for p in pairs) for k in ("fm_error", "nn_error")]
+    paper = res["meta"]["paper_fm_nn"]
+    assert (f"**FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f}** (median {med[0]:.2f} / {med[1]:.2f}) against the "
+            f"paper's {paper[0]} / {paper[1]}") in flat
+    below = sum(p["nn_error"] <= p["fm_error"] for p in pairs)
+    assert (f"NN drops from {van['mean']['nn_error']:.2f} to {m['nn_error']:.2f} and is now below FM "
+            f"({m['nn_error'] / m['fm_error']:.2f}x FM; NN <= FM on {below} of the 190 pairs)") in flat
+    assert f"(completeness {m['completeness1']:.3f} against {van['mean']['completeness1']:.3f})" in flat
+    assert f"The means are {round(m['fm_error'] / paper[0])}x the paper's" in flat
+    assert round(m["nn_error"] / paper[1]) == round(m["fm_error"] / paper[0])  # both columns
+    learn = " ".join((REPO / "docs" / "learn.md").read_text().split())
+    assert f"`faust_unsup_deltaconv_ours`, FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f};" in learn
+    pose8 = [p for p in pairs if {p["shape1"], p["shape2"]} & {"tr_reg_088", "tr_reg_098"}]
+    rest = [p for p in pairs if p not in pose8]
+    assert (f"the {len(pose8)} pairs with a pose-8 shape read {mean(pose8, 'fm_error'):.2f} / "
+            f"{mean(pose8, 'nn_error'):.2f}, the {len(rest)} others {mean(rest, 'fm_error'):.2f} / "
+            f"{mean(rest, 'nn_error'):.2f}") in flat
