@@ -208,7 +208,7 @@ def probe(name: str, shapes, split: str = "test") -> dict:
     from geofmap.evaluation import geodesic_errors
     from geofmap_learn import functional as Fm
     from geofmap_learn.evaluate import core_basis, descriptors, evaluating
-    from geofmap_learn.training import open_dataset, pair_losses
+    from geofmap_learn.training import open_dataset, pair_losses, supervised_pair_config
 
     shapes = list(dict.fromkeys(shapes))
     if not shapes:
@@ -223,6 +223,7 @@ def probe(name: str, shapes, split: str = "test") -> dict:
     pairs = [p for p in all_pairs if p[0] in shapes or p[1] in shapes]
     store = store_for(ds, pairs, saved)
     feats, bases, descr, rows = {}, {}, {}, []
+    sup_cfg, supervised = supervised_pair_config(saved), saved.supervised_shapes_set
     with evaluating(model):
         for n1, n2 in pairs:
             t0 = time.perf_counter()
@@ -234,8 +235,9 @@ def probe(name: str, shapes, split: str = "test") -> dict:
             t12, t21 = model.fmaps(feats[n1], feats[n2], o1, o2)  # the fmap layer's fmap_12, fmap_21
             p12, p21 = model.proper_fmaps(feats[n1], feats[n2], t12, t21, o1, o2)
             gt = (store.gt_fmap(n1, n2, model.k), store.gt_fmap(n2, n1, model.k))  # fmap_12, fmap_21
+            pair_cfg = sup_cfg if n1 in supervised or n2 in supervised else saved  # as train() chose it
             loss = pair_losses({"fmap_12": t12, "fmap_21": t21, "fmap_12_proper": p12, "fmap_21_proper": p21},
-                               saved, gt=gt, evals=(o1.evals, o2.evals))["loss"]
+                               pair_cfg, gt=gt, evals=(o1.evals, o2.evals))["loss"]
             c12 = t12.double().cpu().numpy()
             p2p_21 = {"fm": conversion.fmap_to_p2p(c12, bases[n1], bases[n2]),
                       "nn": conversion.features_to_p2p(descr[n1], descr[n2])}

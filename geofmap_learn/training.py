@@ -428,6 +428,14 @@ def _resume_conflicts(saved: dict, cfg: dict) -> list:
     return out
 
 
+def supervised_pair_config(cfg: TrainConfig) -> TrainConfig:
+    """The config a pair with one of ``cfg.supervised_shapes`` is trained with: the supervised
+    loss (eq. 7) with the run's own properness weight; ``cfg`` itself without such shapes."""
+    if not cfg.supervised_shapes_set:
+        return cfg
+    return cfg.replace(loss="supervised", supervised_shapes="", proper_weight=cfg.effective_proper_weight)
+
+
 def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True, store: ShapeStore | None = None,
           callback=None) -> dict:
     """Train a network; returns ``{"model", "config", "step", "metrics_path", "checkpoint"}``,
@@ -507,9 +515,7 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True, stor
     if supervised - set(names):
         raise ValueError(f"config `supervised_shapes` names shapes that are not training shapes: "
                          f"{sorted(supervised - set(names))}")
-    # the pairs with a supervised shape: eq. 7 with the run's own properness weight
-    sup_cfg = cfg.replace(loss="supervised", supervised_shapes="",
-                          proper_weight=cfg.effective_proper_weight) if supervised else cfg
+    sup_cfg = supervised_pair_config(cfg)
     val_pairs = validation_pairs(val_names, cfg.val_pairs, cfg.seed) if cfg.val_every else []
     for a, b in val_pairs:  # fail now, not at the first validation
         try:

@@ -1172,6 +1172,19 @@ def test_shape_probe_reads_the_evaluations_errors(tiny_dataset_root, tmp_path, m
     as2 = {g["pairs"]: g for g in last["summary"]}["with one, it as shape 2"]
     assert as2["n_pairs"] == 2
     assert as2["nn_error"] == pytest.approx(np.mean([p["nn_error"] for p in last["pairs"]]))
+    # a row with supervised_shapes: its pairs with one read the loss they trained on (eq. 7)
+    import geofmap_learn.training as tr
+
+    cfg_h = cfg.replace(supervised_shapes="a", out_dir=str(runs / "row_h"))
+    save_checkpoint(runs / "row_h" / "checkpoint.pt", build_model(cfg_h), None, cfg_h, 1, None)
+    _as_row(monkeypatch, "row_h", cfg_h, runs, tmp_path / "results", tmp_path / "checkpoints")
+    seen, real = [], tr.pair_losses
+    monkeypatch.setattr(tr, "pair_losses", lambda out, c, **kw: seen.append(c) or real(out, c, **kw))
+    probed = sp.probe("row_h", ["b"])
+    assert [(p["shape1"], p["shape2"]) for p in probed["pairs"]] == [("a", "b"), ("b", "c")]
+    assert [c.loss for c in seen] == ["supervised", "unsupervised"]
+    assert seen[0] == tr.supervised_pair_config(cfg_h) and seen[1].supervised_shapes == "a"
+    monkeypatch.setattr(tr, "pair_losses", real)
     with pytest.raises(SystemExit, match=r"\['zzz'\] not among the test shapes"):
         sp.probe("row_s", ["a", "zzz"])
     with pytest.raises(SystemExit, match="--shapes"):

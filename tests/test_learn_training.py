@@ -1493,3 +1493,15 @@ def test_training_logs_the_scheduled_lr_and_the_gradient_norm_and_clips(tiny_ds,
     res_resumed, _ = run(part.replace(iterations=5), resume=True)
     assert same_weights(weights(res), weights(res_resumed))
     assert without_seconds(read_metrics(part.out_dir)) == without_seconds(rows)
+
+
+def test_supervised_pair_config_is_eq7_with_the_runs_own_properness_weight():
+    from geofmap_learn.training import supervised_pair_config
+
+    plain = TrainConfig(loss="unsupervised", properness="feature")
+    assert supervised_pair_config(plain) is plain
+    cfg = plain.replace(supervised_shapes="a, b")
+    sup = supervised_pair_config(cfg)
+    assert sup.loss == "supervised" and sup.supervised_shapes == "" and not sup.supervised_shapes_set
+    assert sup.effective_proper_weight == cfg.effective_proper_weight
+    assert sup.replace(loss="unsupervised", supervised_shapes="a, b", proper_weight=None) == cfg  # nothing else
