@@ -1759,7 +1759,7 @@ def test_results_md_suphippo_shape_probe_bullet_is_its_probe_file():
     one = summary("smal_unsup_dfn_wks_feature_pw1_suphippo")["with one"]
     old = summary("smal_unsup_dfn_wks_feature_pw1")["with one"]
     flat = " ".join((REPO / "docs" / "results.md").read_text().split())
-    assert (f"the last two rows) maps the test hippos onto the other animals the right way round (`r long` "
+    assert (f"the two rows above the last two) maps the test hippos onto the other animals the right way round (`r long` "
             f"{one['fm_r_long']:.2f}, `same q` {one['fm_q_same']:.2f}; {one['fm_error']:.2f} / {one['nn_error']:.2f})") in flat
     assert (f"Its loss on them is the highest of the table ({one['loss']:.2f}), and eq. 8 scores its right maps no lower "
             f"than the ground truth ({one['eq8_nn']:.2f} against {one['eq8_truth']:.2f}), where the row trained on eq. 8 "
@@ -1768,6 +1768,39 @@ def test_results_md_suphippo_shape_probe_bullet_is_its_probe_file():
     files = sorted(runpy_mod.RESULTS.glob("shape_probe_*.json"))
     losses = [s["loss"] for f in files for s in json.loads(f.read_text())["summary"] if s["pairs"] in ("with one", "between")]
     assert max(losses) == one["loss"]  # "the highest of the table" (the table holds every probe file's rows)
+
+
+def test_results_md_suphippo_training_pairs_probe_is_its_probe_file():
+    """The bullet and the sentences on the supervised training pairs of the row with supervised
+    hippo pairs quote its training-split probe file: the means, the NN share within 10 % of FM,
+    and the means over the other pairs of the error and of the wrong-half shares of both maps."""
+    import statistics
+
+    name = "shape_probe_smal_unsup_dfn_wks_feature_pw1_suphippo_train_Hippo_for_Nat+hippo5+hippo_alpha_mouthopen2+hippo_walking.json"
+    res = json.loads((runpy_mod.RESULTS / name).read_text())
+    assert res["split"] == "train" and set(res["shapes"]) == set(runpy_mod.SMAL_TRAIN_HIPPOS)
+    one = {s["pairs"]: s for s in res["summary"]}["with one"]
+    pairs = [p for p in res["pairs"] if p["probed"] == 1]
+    assert len(pairs) == one["n_pairs"] == 112
+    flat = " ".join((REPO / "docs" / "results.md").read_text().split())
+    assert (f"(the last two rows): {one['fm_error']:.2f} / {one['nn_error']:.2f} over the {len(pairs)} pairs of a "
+            f"training hippo with another animal") in flat
+    assert f"Its `loss` there is eq. 7's ({one['loss']:.2f})." in flat
+    cfg = runpy_mod.config_for(res["row"])
+    for p in pairs:  # every probed pair was trained on eq. 7: one of its shapes is supervised
+        assert {p["shape1"], p["shape2"]} & cfg.supervised_shapes_set
+    med = [statistics.median(p[k] for p in pairs) for k in ("fm_error", "nn_error")]
+    good = [p for p in pairs if p["nn_error"] <= 1.1 * p["fm_error"]]
+    bad = [p for p in pairs if p not in good]
+    assert (f"the row reads FM {one['fm_error']:.2f} / NN {one['nn_error']:.2f} (median {med[0]:.2f} / "
+            f"{med[1]:.2f}), NN within 10 % of FM on {len(good)} of them") in flat
+    m = {k: _mean(bad, k) for k in ("fm_error", "nn_error", "fm_wrong_long", "nn_wrong_long", "fm_wrong_across",
+                                    "nn_wrong_across")}
+    assert (f"On the {len(bad)} other pairs NN's excess is coarse ({m['nn_error']:.2f} against FM's "
+            f"{m['fm_error']:.2f}): it sends twice FM's share of the points to the wrong half along the body (`off long` "
+            f"{m['nn_wrong_long']:.3f} against {m['fm_wrong_long']:.3f}) and more to the wrong side (`off acr` "
+            f"{m['nn_wrong_across']:.3f} against {m['fm_wrong_across']:.3f})") in flat
+    assert 1.9 < m["nn_wrong_long"] / m["fm_wrong_long"] < 2.2 and m["nn_wrong_across"] > m["fm_wrong_across"]
 
 
 def test_report_says_a_row_with_supervised_shapes_is_mixed():
