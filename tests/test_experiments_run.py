@@ -1776,7 +1776,7 @@ def test_results_md_suphippo_training_pairs_probe_is_its_probe_file():
     and the means over the other pairs of the error and of the wrong-half shares of both maps."""
     import statistics
 
-    name = "shape_probe_smal_unsup_dfn_wks_feature_pw1_suphippo_train_Hippo_for_Nat+hippo5+hippo_alpha_mouthopen2+hippo_walking.json"
+    name = f"shape_probe_smal_unsup_dfn_wks_feature_pw1_suphippo_train_{'+'.join(runpy_mod.SMAL_TRAIN_HIPPOS)}.json"
     res = json.loads((runpy_mod.RESULTS / name).read_text())
     assert res["split"] == "train" and set(res["shapes"]) == set(runpy_mod.SMAL_TRAIN_HIPPOS)
     one = {s["pairs"]: s for s in res["summary"]}["with one"]
