@@ -1877,3 +1877,79 @@ def test_results_md_deltaconv_ours_paragraph_is_the_rows_results():
     assert (f"the {len(pose8)} pairs with a pose-8 shape read {mean(pose8, 'fm_error'):.2f} / "
             f"{mean(pose8, 'nn_error'):.2f}, the {len(rest)} others {mean(rest, 'fm_error'):.2f} / "
             f"{mean(rest, 'nn_error'):.2f}") in flat
+
+
+def test_results_md_sup_deltaconv_vanilla_paragraph_is_the_rows_results():
+    """The paragraph on the supervised vanilla DeltaConv row quotes its result against the paper's
+    and the supervised vanilla DGCNN's, its NN shares, its pose-8 split, its completeness and its
+    last loss windows, as the committed files give them."""
+    import statistics
+
+    import report
+
+    mean = _mean
+    flat = " ".join((REPO / "docs" / "results.md").read_text().split())
+    row = "faust_sup_deltaconv_vanilla"
+    res = json.loads((runpy_mod.RESULTS / f"{row}.json").read_text())
+    dg = json.loads((runpy_mod.RESULTS / "faust_sup_dgcnn_vanilla.json").read_text())
+    un = json.loads((runpy_mod.RESULTS / "faust_unsup_deltaconv_vanilla.json").read_text())
+    m, pairs, cfg = res["mean"], res["pairs"], res["meta"]["config"]
+    assert res["meta"]["step"] == 3000 and len(pairs) == 190 and cfg["extractor"] == "deltaconv"
+    assert cfg["loss"] == "supervised" and cfg["properness"] == "none" and not cfg["smooth"]
+    assert round(res["meta"]["train_seconds"] / 3600, 1) == 1.4 and cfg["threads"] == 1
+    paper_fm, paper_nn = res["meta"]["paper_fm_nn"]
+    med = [statistics.median(p[k] for p in pairs) for k in ("fm_error", "nn_error")]
+    assert (f"**FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f}** (median {med[0]:.2f} / {med[1]:.2f}) against "
+            f"the paper's {paper_fm} / {paper_nn}") in flat
+    below = sum(p["nn_error"] <= p["fm_error"] for p in pairs)
+    assert (f"(NN {m['nn_error'] / m['fm_error']:.2f}x FM, the paper's {paper_nn / paper_fm:.2f}x; no pair under 5 "
+            f"with NN, NN at or below FM on {below} of the 190)") in flat and min(p["nn_error"] for p in pairs) >= 5
+    assert f"the same protocol ({dg['mean']['fm_error']:.2f} / {dg['mean']['nn_error']:.2f})" in flat
+    assert f"{sum(p['fm_error'] > 20 for p in pairs)} pairs are above 20 with FM" in flat
+    learn = " ".join((REPO / "docs" / "learn.md").read_text().split())
+    ours = json.loads((runpy_mod.RESULTS / "faust_sup_deltaconv_ours.json").read_text())["mean"]
+    assert (f"(`faust_sup_deltaconv_vanilla`, FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f}, and "
+            f"`faust_sup_deltaconv_ours`, FM {ours['fm_error']:.2f} / NN {ours['nn_error']:.2f})") in learn
+    pose8 = [p for p in pairs if {p["shape1"], p["shape2"]} & {"tr_reg_088", "tr_reg_098"}]
+    rest = [p for p in pairs if p not in pose8]
+    assert (f"the {len(rest)} pairs without a pose-8 shape read {mean(rest, 'fm_error'):.2f} / "
+            f"{mean(rest, 'nn_error'):.2f} (the {len(pose8)} with one {mean(pose8, 'fm_error'):.2f} / "
+            f"{mean(pose8, 'nn_error'):.2f})") in flat
+    assert (f"(completeness {m['completeness1']:.3f}, against {dg['mean']['completeness1']:.3f} for the vanilla "
+            f"DGCNN), as those of the unsupervised vanilla DeltaConv ({un['mean']['completeness1']:.3f})") in flat
+    windows = [w["mean_loss"] for w in report.loss_windows(row)]
+    last = windows[-3:]
+    assert last == sorted(last, reverse=True) and last[1] - last[2] == max(a - b for a, b in zip(windows[1:], windows[2:]))
+    assert f"the 250-step windows' means {last[0]:.2f}, {last[1]:.2f}, {last[2]:.2f} over the last 750" in flat
+
+
+def test_results_md_sup_deltaconv_ours_paragraph_is_the_rows_results():
+    """The paragraph on the supervised modified DeltaConv row quotes its result against the
+    paper's and the vanilla row's, its NN share, its symmetry-aware errors and its last loss
+    windows, from the committed files."""
+    import statistics
+
+    import report
+
+    flat = " ".join((REPO / "docs" / "results.md").read_text().split())
+    row = "faust_sup_deltaconv_ours"
+    res = json.loads((runpy_mod.RESULTS / f"{row}.json").read_text())
+    van = json.loads((runpy_mod.RESULTS / "faust_sup_deltaconv_vanilla.json").read_text())
+    m, v, pairs, cfg = res["mean"], van["mean"], res["pairs"], res["meta"]["config"]
+    assert res["meta"]["step"] == 3000 and len(pairs) == 190 and cfg["extractor"] == "deltaconv"
+    assert cfg["loss"] == "supervised" and cfg["properness"] == "feature" and cfg["smooth"]
+    assert round(res["meta"]["train_seconds"] / 3600, 1) == 2.0 and cfg["threads"] == 2
+    paper = res["meta"]["paper_fm_nn"]
+    med = [statistics.median(p[k] for p in pairs) for k in ("fm_error", "nn_error")]
+    assert (f"**FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f}** (median {med[0]:.2f} / {med[1]:.2f}) against the "
+            f"paper's {paper[0]} / {paper[1]}") in flat
+    within = sum(p["nn_error"] <= 1.1 * p["fm_error"] for p in pairs)
+    assert (f"NN drops from {v['nn_error']:.2f} to {m['nn_error']:.2f} and completeness rises from "
+            f"{v['completeness1']:.3f} to {m['completeness1']:.3f}, the paper's direction, but FM rises from "
+            f"{v['fm_error']:.2f} to {m['fm_error']:.2f}, and NN is within 10 % of FM on only {within} of the 190") in flat
+    assert (f"takes it to {m['fm_error_sym']:.2f} / {m['nn_error_sym']:.2f}, where the vanilla row reads "
+            f"{v['fm_error_sym']:.2f} / {v['nn_error_sym']:.2f}") in flat
+    assert m["fm_error_sym"] < m["fm_error"] / 2 and round(v["nn_error_sym"] / m["nn_error_sym"]) == 3  # "to a third"
+    last = [w["mean_loss"] for w in report.loss_windows(row) if w["end"] > 2000]
+    assert len(last) == 4 and max(last) - min(last) < 0.06 * min(last)  # "barely moved"
+    assert "the 250-step windows' means " + ", ".join(f"{x:.2f}" for x in last) + ";" in flat
