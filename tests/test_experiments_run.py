@@ -1629,6 +1629,13 @@ def _hippo_groups(row):
     return res, one, both, rest
 
 
+def _pose8_split(pairs):
+    """The FAUST_r pairs with a pose-8 test shape (``run.FAUST_POSE8_TEST``, the report's pose-8
+    table) and the others."""
+    pose8 = [p for p in pairs if {p["shape1"], p["shape2"]} & set(runpy_mod.FAUST_POSE8_TEST)]
+    return pose8, [p for p in pairs if p not in pose8]
+
+
 def _mean(pairs, key):
     import statistics
 
@@ -1832,8 +1839,7 @@ def test_results_md_deltaconv_vanilla_paragraph_is_the_rows_results():
             f"the paper's {paper_fm} / {paper_nn}") in flat
     assert (f"(NN {m['nn_error'] / m['fm_error']:.2f}x FM, the paper's {paper_nn / paper_fm:.2f}x; no pair under 5 "
             f"with NN)") in flat and min(p["nn_error"] for p in pairs) >= 5
-    pose8 = [p for p in pairs if {p["shape1"], p["shape2"]} & {"tr_reg_088", "tr_reg_098"}]
-    rest = [p for p in pairs if p not in pose8]
+    pose8, rest = _pose8_split(pairs)
     assert (f"(the {len(pose8)} pairs with one read {mean(pose8, 'fm_error'):.2f} / {mean(pose8, 'nn_error'):.2f}); "
             f"the {len(rest)} others read {mean(rest, 'fm_error'):.2f} / {mean(rest, 'nn_error'):.2f}") in flat
     assert f"the same protocol ({dg['mean']['fm_error']:.2f} / {dg['mean']['nn_error']:.2f})" in flat
@@ -1872,8 +1878,7 @@ def test_results_md_deltaconv_ours_paragraph_is_the_rows_results():
     assert round(m["nn_error"] / paper[1]) == round(m["fm_error"] / paper[0])  # both columns
     learn = " ".join((REPO / "docs" / "learn.md").read_text().split())
     assert f"`faust_unsup_deltaconv_ours`, FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f};" in learn
-    pose8 = [p for p in pairs if {p["shape1"], p["shape2"]} & {"tr_reg_088", "tr_reg_098"}]
-    rest = [p for p in pairs if p not in pose8]
+    pose8, rest = _pose8_split(pairs)
     assert (f"the {len(pose8)} pairs with a pose-8 shape read {mean(pose8, 'fm_error'):.2f} / "
             f"{mean(pose8, 'nn_error'):.2f}, the {len(rest)} others {mean(rest, 'fm_error'):.2f} / "
             f"{mean(rest, 'nn_error'):.2f}") in flat
@@ -1910,8 +1915,7 @@ def test_results_md_sup_deltaconv_vanilla_paragraph_is_the_rows_results():
     ours = json.loads((runpy_mod.RESULTS / "faust_sup_deltaconv_ours.json").read_text())["mean"]
     assert (f"(`faust_sup_deltaconv_vanilla`, FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f}, and "
             f"`faust_sup_deltaconv_ours`, FM {ours['fm_error']:.2f} / NN {ours['nn_error']:.2f})") in learn
-    pose8 = [p for p in pairs if {p["shape1"], p["shape2"]} & {"tr_reg_088", "tr_reg_098"}]
-    rest = [p for p in pairs if p not in pose8]
+    pose8, rest = _pose8_split(pairs)
     assert (f"the {len(rest)} pairs without a pose-8 shape read {mean(rest, 'fm_error'):.2f} / "
             f"{mean(rest, 'nn_error'):.2f} (the {len(pose8)} with one {mean(pose8, 'fm_error'):.2f} / "
             f"{mean(pose8, 'nn_error'):.2f})") in flat
