@@ -1927,6 +1927,49 @@ def test_results_md_sup_deltaconv_vanilla_paragraph_is_the_rows_results():
     assert f"the 250-step windows' means {last[0]:.2f}, {last[1]:.2f}, {last[2]:.2f} over the last 750" in flat
 
 
+def test_results_md_smal_sup_deltaconv_vanilla_paragraph_is_the_rows_results():
+    """The paragraph on the supervised vanilla DeltaConv row of SMAL_r quotes its result against
+    the paper's and the supervised vanilla DGCNN's, its NN shares, its hippo groups, its heading
+    split, its completeness and its last loss windows, as the committed files give them."""
+    import statistics
+
+    import report
+
+    mean = _mean
+    flat = " ".join((REPO / "docs" / "results.md").read_text().split())
+    row = "smal_sup_deltaconv_vanilla"
+    res, one, both, rest = _hippo_groups(row)
+    dg = json.loads((runpy_mod.RESULTS / "smal_sup_dgcnn_vanilla.json").read_text())["mean"]
+    m, pairs, cfg = res["mean"], res["pairs"], res["meta"]["config"]
+    assert res["meta"]["step"] == 3000 and len(pairs) == 136 and cfg["extractor"] == "deltaconv"
+    assert cfg["loss"] == "supervised" and cfg["properness"] == "none" and not cfg["smooth"]
+    assert round(res["meta"]["train_seconds"] / 3600, 1) == 1.4 and cfg["threads"] == 1
+    paper_fm, paper_nn = res["meta"]["paper_fm_nn"]
+    med = [statistics.median(p[k] for p in pairs) for k in ("fm_error", "nn_error")]
+    assert (f"**FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f}** (median {med[0]:.2f} / {med[1]:.2f}) against "
+            f"the paper's {paper_fm} / {paper_nn}") in flat
+    assert not any(p["nn_error"] <= p["fm_error"] for p in pairs)
+    assert (f"(NN {m['nn_error'] / m['fm_error']:.2f}x FM, the paper's {paper_nn / paper_fm:.2f}x; NN at or below "
+            f"FM on no pair, the best NN pair {min(p['nn_error'] for p in pairs):.2f})") in flat
+    assert m["fm_error"] > 2 * paper_fm and f"{m['fm_error'] / dg['fm_error']:.1f}x that of the" in flat
+    assert f"of the same protocol ({dg['fm_error']:.2f} / {dg['nn_error']:.2f})" in flat
+    assert f"{sum(p['fm_error'] > 20 for p in pairs)} pairs are above 20 with FM" in flat
+    assert (f"The {len(one)} pairs with one test hippo are the worst ({mean(one, 'fm_error'):.2f} / "
+            f"{mean(one, 'nn_error'):.2f}; the {len(rest)} without one {mean(rest, 'fm_error'):.2f} / "
+            f"{mean(rest, 'nn_error'):.2f})") in flat
+    text = (REPO / "docs" / "results.md").read_text()
+    (line,) = [ln for ln in text.splitlines() if ln.startswith(f"| `{row}` | DeltaConv | 63 / 73 |")]
+    apart, alike = line.split(" | ")[3:5]
+    assert f"({apart} facing apart, {alike} alike)" in flat
+    assert (f"(completeness {m['completeness1']:.3f} against {dg['completeness1']:.3f})") in flat
+    windows = [w["mean_loss"] for w in report.loss_windows(row)]
+    assert windows[-3:] == sorted(windows[-3:], reverse=True) and windows[-1] == min(windows)
+    assert (f"the 250-step windows' means {windows[-3]:.2f}, {windows[-2]:.2f}, {windows[-1]:.2f} over the last "
+            f"750") in flat
+    learn = " ".join((REPO / "docs" / "learn.md").read_text().split())
+    assert f"(`{row}`, FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f})" in learn
+
+
 def test_results_md_sup_deltaconv_ours_paragraph_is_the_rows_results():
     """The paragraph on the supervised modified DeltaConv row quotes its result against the
     paper's and the vanilla row's, its NN share, its symmetry-aware errors and its last loss
