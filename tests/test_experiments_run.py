@@ -1967,7 +1967,55 @@ def test_results_md_smal_sup_deltaconv_vanilla_paragraph_is_the_rows_results():
     assert (f"the 250-step windows' means {windows[-3]:.2f}, {windows[-2]:.2f}, {windows[-1]:.2f} over the last "
             f"750") in flat
     learn = " ".join((REPO / "docs" / "learn.md").read_text().split())
-    assert f"(`{row}`, FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f})" in learn
+    ours = json.loads((runpy_mod.RESULTS / "smal_sup_deltaconv_ours.json").read_text())["mean"]
+    assert (f"(`{row}`, FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f}, and `smal_sup_deltaconv_ours`, FM "
+            f"{ours['fm_error']:.2f} / NN {ours['nn_error']:.2f})") in learn
+
+
+def test_results_md_smal_sup_deltaconv_ours_paragraph_is_the_rows_results():
+    """The paragraph on the supervised modified DeltaConv row of SMAL_r quotes its result against
+    the paper's, the vanilla row's and the modified DGCNN's, its NN share, its hippo groups, its
+    heading split and its last loss windows, from the committed files."""
+    import statistics
+
+    import report
+
+    mean = _mean
+    flat = " ".join((REPO / "docs" / "results.md").read_text().split())
+    row = "smal_sup_deltaconv_ours"
+    res, one, both, rest = _hippo_groups(row)
+    van = json.loads((runpy_mod.RESULTS / "smal_sup_deltaconv_vanilla.json").read_text())["mean"]
+    dg = json.loads((runpy_mod.RESULTS / "smal_sup_dgcnn_ours.json").read_text())["mean"]
+    m, pairs, cfg = res["mean"], res["pairs"], res["meta"]["config"]
+    assert res["meta"]["step"] == 3000 and len(pairs) == 136 and cfg["extractor"] == "deltaconv"
+    assert cfg["loss"] == "supervised" and cfg["properness"] == "feature" and cfg["smooth"]
+    assert round(res["meta"]["train_seconds"] / 3600, 1) == 1.8 and cfg["threads"] == 2
+    paper = res["meta"]["paper_fm_nn"]
+    med = [statistics.median(p[k] for p in pairs) for k in ("fm_error", "nn_error")]
+    assert (f"**FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f}** (median {med[0]:.2f} / {med[1]:.2f}) against the "
+            f"paper's {paper[0]} / {paper[1]}") in flat
+    assert (f"FM from {van['fm_error']:.2f} to {m['fm_error']:.2f} and NN from {van['nn_error']:.2f} to "
+            f"{m['nn_error']:.2f} ({van['nn_error'] / m['nn_error']:.1f}x lower), with completeness rising from "
+            f"{van['completeness1']:.3f} to {m['completeness1']:.3f}") in flat
+    assert not any(p["fm_error"] > 20 for p in pairs)
+    assert f"no pair above 20 with FM ({sum(p['nn_error'] > 20 for p in pairs)} with NN)" in flat
+    within = sum(p["nn_error"] <= 1.1 * p["fm_error"] for p in pairs)
+    assert (f"NN is {round(100 * (m['nn_error'] / m['fm_error'] - 1))} % above FM and within 10 % of it on only "
+            f"{within} of the 136 pairs") in flat
+    assert (f"FM by {round(100 * (m['fm_error'] / paper[0] - 1))} % and NN by "
+            f"{round(100 * (m['nn_error'] / paper[1] - 1))} %") in flat
+    assert (f"The {len(one)} pairs with one test hippo are again the worst ({mean(one, 'fm_error'):.2f} / "
+            f"{mean(one, 'nn_error'):.2f}; the {len(rest)} without one {mean(rest, 'fm_error'):.2f} / "
+            f"{mean(rest, 'nn_error'):.2f})") in flat
+    text = (REPO / "docs" / "results.md").read_text()
+    (line,) = [ln for ln in text.splitlines() if ln.startswith(f"| `{row}` | DeltaConv - Ours | 63 / 73 |")]
+    apart, alike = line.split(" | ")[3:5]
+    assert f"({apart} facing apart, {alike} alike)" in flat
+    assert f"(`smal_sup_dgcnn_ours`, {dg['fm_error']:.2f} / {dg['nn_error']:.2f})" in flat
+    windows = [w["mean_loss"] for w in report.loss_windows(row)]
+    assert windows[-3:] == sorted(windows[-3:], reverse=True) and windows[-1] == min(windows)
+    assert (f"the 250-step windows' means {windows[-3]:.2f}, {windows[-2]:.2f}, {windows[-1]:.2f} over the last "
+            f"750") in flat
 
 
 def test_results_md_sup_deltaconv_ours_paragraph_is_the_rows_results():
