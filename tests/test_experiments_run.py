@@ -1884,28 +1884,58 @@ def test_results_md_deltaconv_ours_paragraph_is_the_rows_results():
             f"{mean(rest, 'nn_error'):.2f}") in flat
 
 
+def _heading_split_quote(row):
+    """How a paragraph quotes a SMAL_r row's line of the heading split table: its pairs facing
+    more than 90 degrees apart, then those facing alike."""
+    text = (REPO / "docs" / "results.md").read_text()
+    (line,) = [ln for ln in text.splitlines() if ln.startswith(f"| `{row}` |") and " | 63 / 73 | " in ln]
+    apart, alike = line.split(" | ")[3:5]
+    return f"({apart} facing apart, {alike} alike)"
+
+
+def _falling_loss_quote(row):
+    """How a paragraph quotes a row's loss still falling at its end: the means of its last three
+    250-step windows, which fall, the last the lowest of the run."""
+    import report
+
+    windows = [w["mean_loss"] for w in report.loss_windows(row)]
+    assert windows[-3:] == sorted(windows[-3:], reverse=True) and windows[-1] == min(windows)
+    return f"the 250-step windows' means {windows[-3]:.2f}, {windows[-2]:.2f}, {windows[-1]:.2f} over the last 750"
+
+
+def _deltaconv_row(row, flat, *, n_pairs, loss, properness, hours, threads):
+    """A DeltaConv row's committed result, checked against the training its paragraph states
+    (3000 iterations, the loss, properness and smoothing of its kind, the hours and threads) and
+    against its paragraph's bold line (the means, the medians, the paper's numbers)."""
+    import statistics
+
+    res = json.loads((runpy_mod.RESULTS / f"{row}.json").read_text())
+    m, pairs, cfg = res["mean"], res["pairs"], res["meta"]["config"]
+    assert res["meta"]["step"] == 3000 and len(pairs) == n_pairs and cfg["extractor"] == "deltaconv"
+    assert cfg["loss"] == loss and cfg["properness"] == properness and cfg["smooth"] == (properness != "none")
+    assert round(res["meta"]["train_seconds"] / 3600, 1) == hours and cfg["threads"] == threads
+    paper = res["meta"]["paper_fm_nn"]
+    med = [statistics.median(p[k] for p in pairs) for k in ("fm_error", "nn_error")]
+    assert (f"**FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f}** (median {med[0]:.2f} / {med[1]:.2f}) against the "
+            f"paper's {paper[0]} / {paper[1]}") in flat
+    return res
+
+
 def test_results_md_sup_deltaconv_vanilla_paragraph_is_the_rows_results():
     """The paragraph on the supervised vanilla DeltaConv row quotes its result against the paper's
     and the supervised vanilla DGCNN's, its NN shares, its pose-8 split, its completeness and its
     last loss windows, as the committed files give them."""
-    import statistics
 
     import report
 
     mean = _mean
     flat = " ".join((REPO / "docs" / "results.md").read_text().split())
     row = "faust_sup_deltaconv_vanilla"
-    res = json.loads((runpy_mod.RESULTS / f"{row}.json").read_text())
+    res = _deltaconv_row(row, flat, n_pairs=190, loss="supervised", properness="none", hours=1.4, threads=1)
     dg = json.loads((runpy_mod.RESULTS / "faust_sup_dgcnn_vanilla.json").read_text())
     un = json.loads((runpy_mod.RESULTS / "faust_unsup_deltaconv_vanilla.json").read_text())
-    m, pairs, cfg = res["mean"], res["pairs"], res["meta"]["config"]
-    assert res["meta"]["step"] == 3000 and len(pairs) == 190 and cfg["extractor"] == "deltaconv"
-    assert cfg["loss"] == "supervised" and cfg["properness"] == "none" and not cfg["smooth"]
-    assert round(res["meta"]["train_seconds"] / 3600, 1) == 1.4 and cfg["threads"] == 1
+    m, pairs = res["mean"], res["pairs"]
     paper_fm, paper_nn = res["meta"]["paper_fm_nn"]
-    med = [statistics.median(p[k] for p in pairs) for k in ("fm_error", "nn_error")]
-    assert (f"**FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f}** (median {med[0]:.2f} / {med[1]:.2f}) against "
-            f"the paper's {paper_fm} / {paper_nn}") in flat
     below = sum(p["nn_error"] <= p["fm_error"] for p in pairs)
     assert (f"(NN {m['nn_error'] / m['fm_error']:.2f}x FM, the paper's {paper_nn / paper_fm:.2f}x; no pair under 5 "
             f"with NN, NN at or below FM on {below} of the 190)") in flat and min(p["nn_error"] for p in pairs) >= 5
@@ -1931,23 +1961,14 @@ def test_results_md_smal_sup_deltaconv_vanilla_paragraph_is_the_rows_results():
     """The paragraph on the supervised vanilla DeltaConv row of SMAL_r quotes its result against
     the paper's and the supervised vanilla DGCNN's, its NN shares, its hippo groups, its heading
     split, its completeness and its last loss windows, as the committed files give them."""
-    import statistics
-
-    import report
-
     mean = _mean
     flat = " ".join((REPO / "docs" / "results.md").read_text().split())
     row = "smal_sup_deltaconv_vanilla"
-    res, one, both, rest = _hippo_groups(row)
+    res = _deltaconv_row(row, flat, n_pairs=136, loss="supervised", properness="none", hours=1.4, threads=1)
+    _, one, both, rest = _hippo_groups(row)
     dg = json.loads((runpy_mod.RESULTS / "smal_sup_dgcnn_vanilla.json").read_text())["mean"]
-    m, pairs, cfg = res["mean"], res["pairs"], res["meta"]["config"]
-    assert res["meta"]["step"] == 3000 and len(pairs) == 136 and cfg["extractor"] == "deltaconv"
-    assert cfg["loss"] == "supervised" and cfg["properness"] == "none" and not cfg["smooth"]
-    assert round(res["meta"]["train_seconds"] / 3600, 1) == 1.4 and cfg["threads"] == 1
+    m, pairs = res["mean"], res["pairs"]
     paper_fm, paper_nn = res["meta"]["paper_fm_nn"]
-    med = [statistics.median(p[k] for p in pairs) for k in ("fm_error", "nn_error")]
-    assert (f"**FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f}** (median {med[0]:.2f} / {med[1]:.2f}) against "
-            f"the paper's {paper_fm} / {paper_nn}") in flat
     assert not any(p["nn_error"] <= p["fm_error"] for p in pairs)
     assert (f"(NN {m['nn_error'] / m['fm_error']:.2f}x FM, the paper's {paper_nn / paper_fm:.2f}x; NN at or below "
             f"FM on no pair, the best NN pair {min(p['nn_error'] for p in pairs):.2f})") in flat
@@ -1957,15 +1978,9 @@ def test_results_md_smal_sup_deltaconv_vanilla_paragraph_is_the_rows_results():
     assert (f"The {len(one)} pairs with one test hippo are the worst ({mean(one, 'fm_error'):.2f} / "
             f"{mean(one, 'nn_error'):.2f}; the {len(rest)} without one {mean(rest, 'fm_error'):.2f} / "
             f"{mean(rest, 'nn_error'):.2f})") in flat
-    text = (REPO / "docs" / "results.md").read_text()
-    (line,) = [ln for ln in text.splitlines() if ln.startswith(f"| `{row}` | DeltaConv | 63 / 73 |")]
-    apart, alike = line.split(" | ")[3:5]
-    assert f"({apart} facing apart, {alike} alike)" in flat
+    assert _heading_split_quote(row) in flat
     assert (f"(completeness {m['completeness1']:.3f} against {dg['completeness1']:.3f})") in flat
-    windows = [w["mean_loss"] for w in report.loss_windows(row)]
-    assert windows[-3:] == sorted(windows[-3:], reverse=True) and windows[-1] == min(windows)
-    assert (f"the 250-step windows' means {windows[-3]:.2f}, {windows[-2]:.2f}, {windows[-1]:.2f} over the last "
-            f"750") in flat
+    assert _falling_loss_quote(row) in flat
     learn = " ".join((REPO / "docs" / "learn.md").read_text().split())
     ours = json.loads((runpy_mod.RESULTS / "smal_sup_deltaconv_ours.json").read_text())["mean"]
     assert (f"(`{row}`, FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f}, and `smal_sup_deltaconv_ours`, FM "
@@ -1976,24 +1991,15 @@ def test_results_md_smal_sup_deltaconv_ours_paragraph_is_the_rows_results():
     """The paragraph on the supervised modified DeltaConv row of SMAL_r quotes its result against
     the paper's, the vanilla row's and the modified DGCNN's, its NN share, its hippo groups, its
     heading split and its last loss windows, from the committed files."""
-    import statistics
-
-    import report
-
     mean = _mean
     flat = " ".join((REPO / "docs" / "results.md").read_text().split())
     row = "smal_sup_deltaconv_ours"
-    res, one, both, rest = _hippo_groups(row)
+    res = _deltaconv_row(row, flat, n_pairs=136, loss="supervised", properness="feature", hours=1.8, threads=2)
+    _, one, both, rest = _hippo_groups(row)
     van = json.loads((runpy_mod.RESULTS / "smal_sup_deltaconv_vanilla.json").read_text())["mean"]
     dg = json.loads((runpy_mod.RESULTS / "smal_sup_dgcnn_ours.json").read_text())["mean"]
-    m, pairs, cfg = res["mean"], res["pairs"], res["meta"]["config"]
-    assert res["meta"]["step"] == 3000 and len(pairs) == 136 and cfg["extractor"] == "deltaconv"
-    assert cfg["loss"] == "supervised" and cfg["properness"] == "feature" and cfg["smooth"]
-    assert round(res["meta"]["train_seconds"] / 3600, 1) == 1.8 and cfg["threads"] == 2
+    m, pairs = res["mean"], res["pairs"]
     paper = res["meta"]["paper_fm_nn"]
-    med = [statistics.median(p[k] for p in pairs) for k in ("fm_error", "nn_error")]
-    assert (f"**FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f}** (median {med[0]:.2f} / {med[1]:.2f}) against the "
-            f"paper's {paper[0]} / {paper[1]}") in flat
     assert (f"FM from {van['fm_error']:.2f} to {m['fm_error']:.2f} and NN from {van['nn_error']:.2f} to "
             f"{m['nn_error']:.2f} ({van['nn_error'] / m['nn_error']:.1f}x lower), with completeness rising from "
             f"{van['completeness1']:.3f} to {m['completeness1']:.3f}") in flat
@@ -2007,37 +2013,23 @@ def test_results_md_smal_sup_deltaconv_ours_paragraph_is_the_rows_results():
     assert (f"The {len(one)} pairs with one test hippo are again the worst ({mean(one, 'fm_error'):.2f} / "
             f"{mean(one, 'nn_error'):.2f}; the {len(rest)} without one {mean(rest, 'fm_error'):.2f} / "
             f"{mean(rest, 'nn_error'):.2f})") in flat
-    text = (REPO / "docs" / "results.md").read_text()
-    (line,) = [ln for ln in text.splitlines() if ln.startswith(f"| `{row}` | DeltaConv - Ours | 63 / 73 |")]
-    apart, alike = line.split(" | ")[3:5]
-    assert f"({apart} facing apart, {alike} alike)" in flat
+    assert _heading_split_quote(row) in flat
     assert f"(`smal_sup_dgcnn_ours`, {dg['fm_error']:.2f} / {dg['nn_error']:.2f})" in flat
-    windows = [w["mean_loss"] for w in report.loss_windows(row)]
-    assert windows[-3:] == sorted(windows[-3:], reverse=True) and windows[-1] == min(windows)
-    assert (f"the 250-step windows' means {windows[-3]:.2f}, {windows[-2]:.2f}, {windows[-1]:.2f} over the last "
-            f"750") in flat
+    assert _falling_loss_quote(row) in flat
 
 
 def test_results_md_sup_deltaconv_ours_paragraph_is_the_rows_results():
     """The paragraph on the supervised modified DeltaConv row quotes its result against the
     paper's and the vanilla row's, its NN share, its symmetry-aware errors and its last loss
     windows, from the committed files."""
-    import statistics
 
     import report
 
     flat = " ".join((REPO / "docs" / "results.md").read_text().split())
     row = "faust_sup_deltaconv_ours"
-    res = json.loads((runpy_mod.RESULTS / f"{row}.json").read_text())
+    res = _deltaconv_row(row, flat, n_pairs=190, loss="supervised", properness="feature", hours=2.0, threads=2)
     van = json.loads((runpy_mod.RESULTS / "faust_sup_deltaconv_vanilla.json").read_text())
-    m, v, pairs, cfg = res["mean"], van["mean"], res["pairs"], res["meta"]["config"]
-    assert res["meta"]["step"] == 3000 and len(pairs) == 190 and cfg["extractor"] == "deltaconv"
-    assert cfg["loss"] == "supervised" and cfg["properness"] == "feature" and cfg["smooth"]
-    assert round(res["meta"]["train_seconds"] / 3600, 1) == 2.0 and cfg["threads"] == 2
-    paper = res["meta"]["paper_fm_nn"]
-    med = [statistics.median(p[k] for p in pairs) for k in ("fm_error", "nn_error")]
-    assert (f"**FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f}** (median {med[0]:.2f} / {med[1]:.2f}) against the "
-            f"paper's {paper[0]} / {paper[1]}") in flat
+    m, v, pairs = res["mean"], van["mean"], res["pairs"]
     within = sum(p["nn_error"] <= 1.1 * p["fm_error"] for p in pairs)
     assert (f"NN drops from {v['nn_error']:.2f} to {m['nn_error']:.2f} and completeness rises from "
             f"{v['completeness1']:.3f} to {m['completeness1']:.3f}, the paper's direction, but FM rises from "
