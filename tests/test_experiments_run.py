@@ -1893,6 +1893,15 @@ def _heading_split_quote(row):
     return f"({apart} facing apart, {alike} alike)"
 
 
+def _hippo_split_quote(row):
+    """How a paragraph quotes a SMAL_r row's pair groups, the worst first: the pairs with one
+    test hippo, then (after ``; the N without one``) those without; the FM / NN means of each."""
+    _, one, _, rest = _hippo_groups(row)
+    assert all(_mean(one, k) > _mean(rest, k) for k in ("fm_error", "nn_error"))  # "the worst"
+    return (f"({_mean(one, 'fm_error'):.2f} / {_mean(one, 'nn_error'):.2f}; the {len(rest)} without one "
+            f"{_mean(rest, 'fm_error'):.2f} / {_mean(rest, 'nn_error'):.2f})"), len(one)
+
+
 def _falling_loss_quote(row):
     """How a paragraph quotes a row's loss still falling at its end: the means of its last three
     250-step windows, which fall, the last the lowest of the run."""
@@ -1961,11 +1970,9 @@ def test_results_md_smal_sup_deltaconv_vanilla_paragraph_is_the_rows_results():
     """The paragraph on the supervised vanilla DeltaConv row of SMAL_r quotes its result against
     the paper's and the supervised vanilla DGCNN's, its NN shares, its hippo groups, its heading
     split, its completeness and its last loss windows, as the committed files give them."""
-    mean = _mean
     flat = " ".join((REPO / "docs" / "results.md").read_text().split())
     row = "smal_sup_deltaconv_vanilla"
     res = _deltaconv_row(row, flat, n_pairs=136, loss="supervised", properness="none", hours=1.4, threads=1)
-    _, one, both, rest = _hippo_groups(row)
     dg = json.loads((runpy_mod.RESULTS / "smal_sup_dgcnn_vanilla.json").read_text())["mean"]
     m, pairs = res["mean"], res["pairs"]
     paper_fm, paper_nn = res["meta"]["paper_fm_nn"]
@@ -1975,11 +1982,10 @@ def test_results_md_smal_sup_deltaconv_vanilla_paragraph_is_the_rows_results():
     assert m["fm_error"] > 2 * paper_fm and f"{m['fm_error'] / dg['fm_error']:.1f}x that of the" in flat
     assert f"of the same protocol ({dg['fm_error']:.2f} / {dg['nn_error']:.2f})" in flat
     assert f"{sum(p['fm_error'] > 20 for p in pairs)} pairs are above 20 with FM" in flat
-    assert (f"The {len(one)} pairs with one test hippo are the worst ({mean(one, 'fm_error'):.2f} / "
-            f"{mean(one, 'nn_error'):.2f}; the {len(rest)} without one {mean(rest, 'fm_error'):.2f} / "
-            f"{mean(rest, 'nn_error'):.2f})") in flat
+    groups, n_one = _hippo_split_quote(row)
+    assert f"The {n_one} pairs with one test hippo are the worst {groups}" in flat
     assert _heading_split_quote(row) in flat
-    assert (f"(completeness {m['completeness1']:.3f} against {dg['completeness1']:.3f})") in flat
+    assert f"(completeness {m['completeness1']:.3f} against {dg['completeness1']:.3f})" in flat
     assert _falling_loss_quote(row) in flat
     learn = " ".join((REPO / "docs" / "learn.md").read_text().split())
     ours = json.loads((runpy_mod.RESULTS / "smal_sup_deltaconv_ours.json").read_text())["mean"]
@@ -1991,13 +1997,12 @@ def test_results_md_smal_sup_deltaconv_ours_paragraph_is_the_rows_results():
     """The paragraph on the supervised modified DeltaConv row of SMAL_r quotes its result against
     the paper's, the vanilla row's and the modified DGCNN's, its NN share, its hippo groups, its
     heading split and its last loss windows, from the committed files."""
-    mean = _mean
     flat = " ".join((REPO / "docs" / "results.md").read_text().split())
     row = "smal_sup_deltaconv_ours"
     res = _deltaconv_row(row, flat, n_pairs=136, loss="supervised", properness="feature", hours=1.8, threads=2)
-    _, one, both, rest = _hippo_groups(row)
     van = json.loads((runpy_mod.RESULTS / "smal_sup_deltaconv_vanilla.json").read_text())["mean"]
-    dg = json.loads((runpy_mod.RESULTS / "smal_sup_dgcnn_ours.json").read_text())["mean"]
+    dg_res = json.loads((runpy_mod.RESULTS / "smal_sup_dgcnn_ours.json").read_text())
+    dg, dg_paper = dg_res["mean"], dg_res["meta"]["paper_fm_nn"]
     m, pairs = res["mean"], res["pairs"]
     paper = res["meta"]["paper_fm_nn"]
     assert (f"FM from {van['fm_error']:.2f} to {m['fm_error']:.2f} and NN from {van['nn_error']:.2f} to "
@@ -2010,11 +2015,11 @@ def test_results_md_smal_sup_deltaconv_ours_paragraph_is_the_rows_results():
             f"{within} of the 136 pairs") in flat
     assert (f"FM by {round(100 * (m['fm_error'] / paper[0] - 1))} % and NN by "
             f"{round(100 * (m['nn_error'] / paper[1] - 1))} %") in flat
-    assert (f"The {len(one)} pairs with one test hippo are again the worst ({mean(one, 'fm_error'):.2f} / "
-            f"{mean(one, 'nn_error'):.2f}; the {len(rest)} without one {mean(rest, 'fm_error'):.2f} / "
-            f"{mean(rest, 'nn_error'):.2f})") in flat
+    groups, n_one = _hippo_split_quote(row)
+    assert f"The {n_one} pairs with one test hippo are again the worst {groups}" in flat
     assert _heading_split_quote(row) in flat
-    assert f"(`smal_sup_dgcnn_ours`, {dg['fm_error']:.2f} / {dg['nn_error']:.2f})" in flat
+    assert (f"(`smal_sup_dgcnn_ours`, {dg['fm_error']:.2f} / {dg['nn_error']:.2f}), as in the paper "
+            f"({dg_paper[0]} / {dg_paper[1]} there)") in flat
     assert _falling_loss_quote(row) in flat
 
 
