@@ -193,6 +193,12 @@ ROWS = {
                                      (9.5, 24.1)),
     "smal_unsup_deltaconv_ours": ("DeltaConv - Ours", {**_SMAL, **_DELTA, **_OURS_DGCNN, "loss": "unsupervised"},
                                   3000, (5.1, 5.6)),
+    # the supervised modified DeltaConv continued from its parked 3000-iteration model to 6000 (its
+    # loss was still falling at 3000, and NN was 26 % above FM): weights only, a fresh Adam, as the
+    # FAUST_r 6000-iteration rows
+    "smal_sup_deltaconv_ours_6k": ("DeltaConv - Ours, 6000 iterations",
+                                   {**_SMAL, **_DELTA, **_OURS_DGCNN, "loss": "supervised",
+                                    "warm_start": str(PARKED / "smal_sup_deltaconv_ours.pt")}, 6000, (4.7, 4.2)),
     # ablation (supplementary's table, "FA on FA"), DGCNN FAUST_r unsupervised, at a 1000-iteration
     # budget: the modified DGCNN was at its best there (13.4 / 13.2 at 1000, 16.6 / 16.1 at 3000), and
     # one core trains a row in 1.2-1.5 h. "none" and "feature + smooth" are the step-1000 snapshots

@@ -2023,6 +2023,52 @@ def test_results_md_smal_sup_deltaconv_ours_paragraph_is_the_rows_results():
     assert _falling_loss_quote(row) in flat
 
 
+
+def _worst_shapes(pairs, n=2):
+    """The ``n`` test shapes of the highest mean FM error over their pairs (as the report's
+    distribution table names them)."""
+    per_shape = {}
+    for p in pairs:
+        for s in (p["shape1"], p["shape2"]):
+            per_shape.setdefault(s, []).append(p["fm_error"])
+    return sorted(per_shape, key=lambda s: -_mean([{"e": e} for e in per_shape[s]], "e"))[:n]
+
+
+def test_results_md_smal_unsup_deltaconv_vanilla_paragraph_is_the_rows_results():
+    """The paragraph on the unsupervised vanilla DeltaConv row of SMAL_r quotes its result against
+    the paper's and the unsupervised vanilla DGCNN's, its NN gap, its heading split, its hippo
+    groups (not the worst here), its worst shapes, its completeness and its last loss windows."""
+    import report
+
+    flat = " ".join((REPO / "docs" / "results.md").read_text().split())
+    row = "smal_unsup_deltaconv_vanilla"
+    res = _deltaconv_row(row, flat, n_pairs=136, loss="unsupervised", properness="none", hours=0.9, threads=2)
+    dg = json.loads((runpy_mod.RESULTS / "smal_unsup_dgcnn_vanilla.json").read_text())["mean"]
+    m, pairs = res["mean"], res["pairs"]
+    paper_fm, paper_nn = res["meta"]["paper_fm_nn"]
+    below = sum(p["nn_error"] <= p["fm_error"] for p in pairs)
+    assert (f"(NN {m['nn_error'] / m['fm_error']:.2f}x FM, the paper's {paper_nn / paper_fm:.2f}x; NN at or below "
+            f"FM on {below} of the 136 pairs), but both columns are about {round(m['fm_error'] / paper_fm)}x and "
+            f"{round(m['nn_error'] / paper_nn)}x the paper's, and {sum(p['fm_error'] > 20 for p in pairs)} pairs "
+            f"are above 20 with FM") in flat
+    assert dg["nn_error"] <= 1.1 * dg["fm_error"]  # "which shows no gap"
+    assert f"of the same protocol ({dg['fm_error']:.2f} / {dg['nn_error']:.2f}), which shows no gap" in flat
+    heading = _heading_split_quote(row)
+    assert heading in flat
+    alike_fm = float(heading.split(", ")[1].split(" / ")[0])
+    assert f"the pairs facing alike read {alike_fm / paper_fm:.1f}x the paper's FM" in flat
+    _, one, _, rest = _hippo_groups(row)
+    assert all(_mean(one, k) < _mean(rest, k) for k in ("fm_error", "nn_error"))  # "not the worst"
+    assert (f"the {len(one)} pairs with one test hippo read {_mean(one, 'fm_error'):.2f} / "
+            f"{_mean(one, 'nn_error'):.2f}, the {len(rest)} without one {_mean(rest, 'fm_error'):.2f} / "
+            f"{_mean(rest, 'nn_error'):.2f}") in flat
+    assert sorted(_worst_shapes(pairs)) == ["muybridge_104_04", "wolf_alph3"]
+    assert f"(completeness {m['completeness1']:.3f} against {dg['completeness1']:.3f})" in flat
+    windows = {w["end"]: w["mean_loss"] for w in report.loss_windows(row)}
+    assert _falling_loss_quote(row) + f" iterations, from {windows[1000]:.2f} at 750-1000" in flat
+    learn = " ".join((REPO / "docs" / "learn.md").read_text().split())
+    assert f"(`{row}`, FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f})" in learn
+
 def test_results_md_sup_deltaconv_ours_paragraph_is_the_rows_results():
     """The paragraph on the supervised modified DeltaConv row quotes its result against the
     paper's and the vanilla row's, its NN share, its symmetry-aware errors and its last loss
