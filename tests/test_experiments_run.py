@@ -1989,8 +1989,8 @@ def test_results_md_smal_sup_deltaconv_vanilla_paragraph_is_the_rows_results():
     assert _falling_loss_quote(row) in flat
     learn = " ".join((REPO / "docs" / "learn.md").read_text().split())
     ours = json.loads((runpy_mod.RESULTS / "smal_sup_deltaconv_ours.json").read_text())["mean"]
-    assert (f"(`{row}`, FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f}, and `smal_sup_deltaconv_ours`, FM "
-            f"{ours['fm_error']:.2f} / NN {ours['nn_error']:.2f})") in learn
+    assert (f"(supervised: `{row}`, FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f}, and `smal_sup_deltaconv_ours`, "
+            f"FM {ours['fm_error']:.2f} / NN {ours['nn_error']:.2f};") in learn
 
 
 def test_results_md_smal_sup_deltaconv_ours_paragraph_is_the_rows_results():
@@ -2066,8 +2066,46 @@ def test_results_md_smal_unsup_deltaconv_vanilla_paragraph_is_the_rows_results()
     assert f"(completeness {m['completeness1']:.3f} against {dg['completeness1']:.3f})" in flat
     windows = {w["end"]: w["mean_loss"] for w in report.loss_windows(row)}
     assert _falling_loss_quote(row) + f" iterations, from {windows[1000]:.2f} at 750-1000" in flat
+
+
+def test_results_md_smal_unsup_deltaconv_ours_paragraph_is_the_rows_results():
+    """The paragraph on the unsupervised modified DeltaConv row of SMAL_r quotes its result against
+    the paper's and the vanilla row's, its NN share, its completeness, its heading split beside the
+    modified DGCNN's, its hippo groups, its worst shapes and its last loss windows."""
+    import report
+
+    flat = " ".join((REPO / "docs" / "results.md").read_text().split())
+    row = "smal_unsup_deltaconv_ours"
+    res = _deltaconv_row(row, flat, n_pairs=136, loss="unsupervised", properness="feature", hours=1.1, threads=2)
+    van = json.loads((runpy_mod.RESULTS / "smal_unsup_deltaconv_vanilla.json").read_text())["mean"]
+    m, pairs = res["mean"], res["pairs"]
+    paper_fm, paper_nn = res["meta"]["paper_fm_nn"]
+    within = sum(p["nn_error"] <= 1.1 * p["fm_error"] for p in pairs)
+    below = sum(p["nn_error"] <= p["fm_error"] for p in pairs)
+    assert (f"({m['nn_error'] / m['fm_error']:.2f}x FM; within 10 % of it on {within} of the 136 pairs, at or "
+            f"below it on {below})") in flat
+    assert f"(completeness {m['completeness1']:.3f} against the vanilla row's {van['completeness1']:.3f})" in flat
+    assert m["fm_error"] > van["fm_error"]  # "FM does not fall"
+    assert f"({m['fm_error']:.2f} against the vanilla row's {van['fm_error']:.2f})" in flat
+    assert (f"are {m['fm_error'] / paper_fm:.1f}x and {m['nn_error'] / paper_nn:.1f}x the paper's, and "
+            f"{sum(p['fm_error'] > 20 for p in pairs)} pairs are above 20 with FM") in flat
+    assert _heading_split_quote(row) in flat
+    assert "facing alike (10.95 / 10.58), this model" in flat and "10.95 / 10.58" in _heading_split_quote(
+        "smal_unsup_dgcnn_ours")
+    _, one, _, rest = _hippo_groups(row)
+    assert _mean(one, "nn_error") < _mean(rest, "nn_error") and _mean(one, "fm_error") < _mean(rest, "fm_error")
+    assert (f"(the {len(one)} pairs with one test hippo read {_mean(one, 'fm_error'):.2f} / "
+            f"{_mean(one, 'nn_error'):.2f}, the {len(rest)} without one {_mean(rest, 'fm_error'):.2f} / "
+            f"{_mean(rest, 'nn_error'):.2f})") in flat
+    assert sorted(_worst_shapes(pairs)) == ["stalking_wolf_cub_by_nieme", "wolf_alph3"]
+    windows = {w["end"]: w["mean_loss"] for w in report.loss_windows(row)}
+    last = [windows[e] for e in (2500, 2750, 3000)]
+    assert max(last) - min(last) < 0.15 * windows[1000]  # "moved little"
+    assert (f"the 250-step windows' means {last[0]:.2f}, {last[1]:.2f}, {last[2]:.2f}, from "
+            f"{windows[1000]:.2f} at 750-1000") in flat
     learn = " ".join((REPO / "docs" / "learn.md").read_text().split())
-    assert f"(`{row}`, FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f})" in learn
+    assert (f"unsupervised: `smal_unsup_deltaconv_vanilla`, FM {van['fm_error']:.2f} / NN {van['nn_error']:.2f}, "
+            f"and `{row}`, FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f})") in learn
 
 def test_results_md_sup_deltaconv_ours_paragraph_is_the_rows_results():
     """The paragraph on the supervised modified DeltaConv row quotes its result against the
