@@ -2107,6 +2107,39 @@ def test_results_md_smal_unsup_deltaconv_ours_paragraph_is_the_rows_results():
     assert (f"unsupervised: `smal_unsup_deltaconv_vanilla`, FM {van['fm_error']:.2f} / NN {van['nn_error']:.2f}, "
             f"and `{row}`, FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f})") in learn
 
+
+def test_results_md_smal_unsup_heading_probe_table_is_the_probe_files():
+    """The heading probe table of the unsupervised SMAL_r DGCNN and DeltaConv rows is the probe's
+    files (each of the row's final model), and its paragraph quotes them."""
+    flat = " ".join((REPO / "docs" / "results.md").read_text().split())
+    probe = {}
+    for row in ("smal_unsup_dgcnn_vanilla", "smal_unsup_dgcnn_ours", "smal_unsup_deltaconv_vanilla",
+                "smal_unsup_deltaconv_ours"):
+        d = json.loads((runpy_mod.RESULTS / f"{row}_aligned.json").read_text())
+        res = json.loads((runpy_mod.RESULTS / f"{row}.json").read_text())
+        assert d["step"] == res["meta"]["step"] == 3000 and d["reference"] == "cow2"
+        cells = {(r["case"].split(" ")[0], r["pairs"]): (r["fm_error"], r["nn_error"]) for r in d["rows"]}
+        assert cells["as", "all"] == pytest.approx((res["mean"]["fm_error"], res["mean"]["nn_error"]), abs=0.01)
+        c = {k: f"{v[0]:.2f} / {v[1]:.2f}" for k, v in cells.items()}
+        assert (f"| `{row}` | {c['as', 'facing apart']} and {c['as', 'facing alike']} | {c['turned', 'facing apart']} "
+                f"and {c['turned', 'facing alike']} | {c['turned', 'all']} |") in flat
+        probe[row] = cells
+    van, ours = probe["smal_unsup_deltaconv_vanilla"]["turned", "all"], probe["smal_unsup_deltaconv_ours"]["turned", "all"]
+    paper = json.loads((runpy_mod.RESULTS / "smal_unsup_deltaconv_ours.json").read_text())["meta"]["paper_fm_nn"]
+    paper_van = json.loads((runpy_mod.RESULTS / "smal_unsup_deltaconv_vanilla.json").read_text())["meta"]["paper_fm_nn"]
+    assert round(van[0]) == round(ours[0]) == 16
+    assert f"({van[0]:.2f} vanilla, {ours[0]:.2f} modified)" in flat
+    assert (f"it falls from {van[1]:.2f} ({van[1] / van[0]:.2f}x FM; the paper's vanilla row has "
+            f"{paper_van[1] / paper_van[0]:.2f}x) to {ours[1]:.2f}, below FM ({ours[1] / ours[0]:.2f}x)") in flat
+    assert f"lowers from {paper_van[0]} to {paper[0]} and ours leaves" in flat
+    alike = probe["smal_unsup_deltaconv_ours"]["as", "facing alike"][0], probe["smal_unsup_deltaconv_ours"][
+        "turned", "facing alike"][0]
+    dg = probe["smal_unsup_dgcnn_ours"]
+    assert (f"({alike[0]:.2f} -> {alike[1]:.2f} with FM), which the modified DGCNN matched as given "
+            f"({dg['as', 'facing alike'][0]:.2f}, {dg['turned', 'facing alike'][0]:.2f} turned back)") in flat
+    assert (f"still {ours[0] / dg['turned', 'all'][0]:.1f}x the modified DGCNN ({ours[0]:.2f} against "
+            f"{dg['turned', 'all'][0]:.2f} with FM) and {ours[0] / paper[0]:.1f}x the paper's {paper[0]}") in flat
+
 def test_results_md_sup_deltaconv_ours_paragraph_is_the_rows_results():
     """The paragraph on the supervised modified DeltaConv row quotes its result against the
     paper's and the vanilla row's, its NN share, its symmetry-aware errors and its last loss
