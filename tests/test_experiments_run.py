@@ -1902,6 +1902,16 @@ def _hippo_split_quote(row):
             f"{_mean(rest, 'fm_error'):.2f} / {_mean(rest, 'nn_error'):.2f})"), len(one)
 
 
+
+def _hippo_not_worst_quote(row):
+    """How a paragraph quotes a SMAL_r row's pair groups where the pairs with one test hippo are
+    below the others on both columns: those pairs, then the pairs without one (FM / NN means)."""
+    _, one, _, rest = _hippo_groups(row)
+    assert all(_mean(one, k) < _mean(rest, k) for k in ("fm_error", "nn_error"))  # "not the worst"
+    return (f"the {len(one)} pairs with one test hippo read {_mean(one, 'fm_error'):.2f} / "
+            f"{_mean(one, 'nn_error'):.2f}, the {len(rest)} without one {_mean(rest, 'fm_error'):.2f} / "
+            f"{_mean(rest, 'nn_error'):.2f}")
+
 def _falling_loss_quote(row):
     """How a paragraph quotes a row's loss still falling at its end: the means of its last three
     250-step windows, which fall, the last the lowest of the run."""
@@ -2057,11 +2067,7 @@ def test_results_md_smal_unsup_deltaconv_vanilla_paragraph_is_the_rows_results()
     assert heading in flat
     alike_fm = float(heading.split(", ")[1].split(" / ")[0])
     assert f"the pairs facing alike read {alike_fm / paper_fm:.1f}x the paper's FM" in flat
-    _, one, _, rest = _hippo_groups(row)
-    assert all(_mean(one, k) < _mean(rest, k) for k in ("fm_error", "nn_error"))  # "not the worst"
-    assert (f"the {len(one)} pairs with one test hippo read {_mean(one, 'fm_error'):.2f} / "
-            f"{_mean(one, 'nn_error'):.2f}, the {len(rest)} without one {_mean(rest, 'fm_error'):.2f} / "
-            f"{_mean(rest, 'nn_error'):.2f}") in flat
+    assert "Here the hippos are not the worst: " + _hippo_not_worst_quote(row) in flat
     assert sorted(_worst_shapes(pairs)) == ["muybridge_104_04", "wolf_alph3"]
     assert f"(completeness {m['completeness1']:.3f} against {dg['completeness1']:.3f})" in flat
     windows = {w["end"]: w["mean_loss"] for w in report.loss_windows(row)}
@@ -2092,11 +2098,7 @@ def test_results_md_smal_unsup_deltaconv_ours_paragraph_is_the_rows_results():
     assert _heading_split_quote(row) in flat
     assert "facing alike (10.95 / 10.58), this model" in flat and "10.95 / 10.58" in _heading_split_quote(
         "smal_unsup_dgcnn_ours")
-    _, one, _, rest = _hippo_groups(row)
-    assert _mean(one, "nn_error") < _mean(rest, "nn_error") and _mean(one, "fm_error") < _mean(rest, "fm_error")
-    assert (f"(the {len(one)} pairs with one test hippo read {_mean(one, 'fm_error'):.2f} / "
-            f"{_mean(one, 'nn_error'):.2f}, the {len(rest)} without one {_mean(rest, 'fm_error'):.2f} / "
-            f"{_mean(rest, 'nn_error'):.2f})") in flat
+    assert f"The hippos are not the worst here either ({_hippo_not_worst_quote(row)})" in flat
     assert sorted(_worst_shapes(pairs)) == ["stalking_wolf_cub_by_nieme", "wolf_alph3"]
     windows = {w["end"]: w["mean_loss"] for w in report.loss_windows(row)}
     last = [windows[e] for e in (2500, 2750, 3000)]
