@@ -2041,7 +2041,7 @@ def _worst_shapes(pairs, n=2):
     for p in pairs:
         for s in (p["shape1"], p["shape2"]):
             per_shape.setdefault(s, []).append(p["fm_error"])
-    return sorted(per_shape, key=lambda s: -_mean([{"e": e} for e in per_shape[s]], "e"))[:n]
+    return sorted(per_shape, key=lambda s: -sum(per_shape[s]) / len(per_shape[s]))[:n]
 
 
 def test_results_md_smal_unsup_deltaconv_vanilla_paragraph_is_the_rows_results():
