@@ -91,6 +91,22 @@ def all_entries():
     return list(seen)
 
 
+
+def shape_fm_errors(pairs):
+    """``{shape: [FM error of each pair it is in]}`` over a result's per-pair rows."""
+    per_shape = {}
+    for p in pairs:
+        for s in (p["shape1"], p["shape2"]):
+            per_shape.setdefault(s, []).append(p["fm_error"])
+    return per_shape
+
+
+def worst_shapes(pairs, n=2):
+    """The ``n`` shapes of the highest mean FM error over their pairs, the worst first (the
+    distribution table's "worst shapes")."""
+    per_shape = shape_fm_errors(pairs)
+    return sorted(per_shape, key=lambda s: -statistics.mean(per_shape[s]))[:n]
+
 def _fmt(x, digits=1):
     return "" if x is None else f"{x:.{digits}f}"
 
@@ -178,11 +194,8 @@ def distribution(tags=("",)) -> str:
         def share(key, test):
             return f"{100 * sum(test(p[key]) for p in pairs) / len(pairs):.0f}%"
 
-        per_shape = {}
-        for p in pairs:
-            for s in (p["shape1"], p["shape2"]):
-                per_shape.setdefault(s, []).append(p["fm_error"])
-        worst = sorted(per_shape, key=lambda s: -statistics.mean(per_shape[s]))[:2]
+        per_shape = shape_fm_errors(pairs)
+        worst = worst_shapes(pairs)
         rest = [p for p in pairs if p["shape1"] not in worst and p["shape2"] not in worst]
         without = (f"{statistics.mean(p['fm_error'] for p in rest):.2f} / "
                    f"{statistics.mean(p['nn_error'] for p in rest):.2f} ({len(rest)})" if rest else "-")

@@ -970,6 +970,8 @@ def test_report_distribution_counts_shares_worst_shapes_and_the_rest(tmp_path, m
     # (s3, s4) 2 / 3 and (s2, s4) 10 / 4: worst s2 (10.0), then s4 (6.0); no pair without them
     assert "| `faust_unsup_dgcnn_ours_on_SCAPE` | 2 | 50% | 100% | 0% | 0% | 50% | s2 (10.0), s4 (6.0) | - |" in text
     assert text.count("\n") == 2  # the header, its rule and that one row
+    # the same brute force for the helper the table and the paragraph tests share
+    assert report.worst_shapes(pairs) == ["s1", "s2"] and report.worst_shapes(pairs, 3) == ["s1", "s2", "s3"]  # s3 16, s4 6
 
 
 def test_a_rows_own_warm_start_is_its_default_and_an_explicit_one_wins():
@@ -1902,7 +1904,6 @@ def _hippo_split_quote(row):
             f"{_mean(rest, 'fm_error'):.2f} / {_mean(rest, 'nn_error'):.2f})"), len(one)
 
 
-
 def _hippo_not_worst_quote(row):
     """How a paragraph quotes a SMAL_r row's pair groups where the pairs with one test hippo are
     below the others on both columns: those pairs, then the pairs without one (FM / NN means)."""
@@ -1911,6 +1912,7 @@ def _hippo_not_worst_quote(row):
     return (f"the {len(one)} pairs with one test hippo read {_mean(one, 'fm_error'):.2f} / "
             f"{_mean(one, 'nn_error'):.2f}, the {len(rest)} without one {_mean(rest, 'fm_error'):.2f} / "
             f"{_mean(rest, 'nn_error'):.2f}")
+
 
 def _falling_loss_quote(row):
     """How a paragraph quotes a row's loss still falling at its end: the means of its last three
@@ -2033,17 +2035,6 @@ def test_results_md_smal_sup_deltaconv_ours_paragraph_is_the_rows_results():
     assert _falling_loss_quote(row) in flat
 
 
-
-def _worst_shapes(pairs, n=2):
-    """The ``n`` test shapes of the highest mean FM error over their pairs (as the report's
-    distribution table names them)."""
-    per_shape = {}
-    for p in pairs:
-        for s in (p["shape1"], p["shape2"]):
-            per_shape.setdefault(s, []).append(p["fm_error"])
-    return sorted(per_shape, key=lambda s: -sum(per_shape[s]) / len(per_shape[s]))[:n]
-
-
 def test_results_md_smal_unsup_deltaconv_vanilla_paragraph_is_the_rows_results():
     """The paragraph on the unsupervised vanilla DeltaConv row of SMAL_r quotes its result against
     the paper's and the unsupervised vanilla DGCNN's, its NN gap, its heading split, its hippo
@@ -2068,7 +2059,7 @@ def test_results_md_smal_unsup_deltaconv_vanilla_paragraph_is_the_rows_results()
     alike_fm = float(heading.split(", ")[1].split(" / ")[0])
     assert f"the pairs facing alike read {alike_fm / paper_fm:.1f}x the paper's FM" in flat
     assert "Here the hippos are not the worst: " + _hippo_not_worst_quote(row) in flat
-    assert sorted(_worst_shapes(pairs)) == ["muybridge_104_04", "wolf_alph3"]
+    assert sorted(report.worst_shapes(pairs)) == ["muybridge_104_04", "wolf_alph3"]
     assert f"(completeness {m['completeness1']:.3f} against {dg['completeness1']:.3f})" in flat
     windows = {w["end"]: w["mean_loss"] for w in report.loss_windows(row)}
     assert _falling_loss_quote(row) + f" iterations, from {windows[1000]:.2f} at 750-1000" in flat
@@ -2099,7 +2090,7 @@ def test_results_md_smal_unsup_deltaconv_ours_paragraph_is_the_rows_results():
     assert "facing alike (10.95 / 10.58), this model" in flat and "10.95 / 10.58" in _heading_split_quote(
         "smal_unsup_dgcnn_ours")
     assert f"The hippos are not the worst here either ({_hippo_not_worst_quote(row)})" in flat
-    assert sorted(_worst_shapes(pairs)) == ["stalking_wolf_cub_by_nieme", "wolf_alph3"]
+    assert sorted(report.worst_shapes(pairs)) == ["stalking_wolf_cub_by_nieme", "wolf_alph3"]
     windows = {w["end"]: w["mean_loss"] for w in report.loss_windows(row)}
     last = [windows[e] for e in (2500, 2750, 3000)]
     assert max(last) - min(last) < 0.15 * windows[1000]  # "moved little"
