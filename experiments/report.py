@@ -48,14 +48,15 @@ TABLES = [
       "faust_unsup_deltaconv_ours"]),
     ("Table 2: FAUST_r supervised",
      ["faust_sup_dfn_vanilla", "faust_sup_dfn_feature", "faust_sup_dgcnn_vanilla", "faust_sup_dgcnn_ours",
-      "faust_sup_deltaconv_vanilla", "faust_sup_deltaconv_ours"]),
+      "faust_sup_deltaconv_vanilla", "faust_sup_deltaconv_ours", "faust_sup_deltaconv_vanilla_6k"]),
     ("Table 3: SMAL_r (train shapes_train, test shapes_test, unordered pairs)",
      ["smal_sup_dfn_vanilla", "smal_sup_dfn_feature", "smal_unsup_dfn_vanilla", "smal_unsup_dfn_feature",
       "smal_unsup_dfn_wks_vanilla", "smal_unsup_dfn_wks_feature", "smal_unsup_dfn_wks_feature_pw1",
       "smal_sup_dgcnn_vanilla", "smal_sup_dgcnn_ours", "smal_unsup_dgcnn_vanilla", "smal_unsup_dgcnn_ours",
       "smal_unsup_dgcnn_ours_commute",
       "smal_sup_deltaconv_vanilla", "smal_sup_deltaconv_ours", "smal_unsup_deltaconv_vanilla",
-      "smal_unsup_deltaconv_ours", "smal_sup_deltaconv_ours_6k"]),
+      "smal_unsup_deltaconv_ours", "smal_sup_deltaconv_vanilla_6k",
+      "smal_sup_deltaconv_ours_6k"]),
     ("SMAL_r turned onto one heading (a protocol of our own, not the paper's: every shape, test shapes "
      "included, turned about the vertical onto cow2's heading by the yaw measured from the ground truth, "
      "an oracle; no yaw augmentation)",

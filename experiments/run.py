@@ -136,6 +136,12 @@ ROWS = {
                                     (2.7, 13.8)),
     "faust_sup_deltaconv_ours": ("DeltaConv - Ours", {**_FAUST, **_DELTA, **_OURS_DGCNN, "loss": "supervised"}, 3000,
                                  (2.6, 2.5)),
+    # the supervised vanilla DeltaConv continued from its parked 3000-iteration model to 6000 (its loss
+    # was still falling at 3000; FM 17.43 against the paper's 2.7): weights only, a fresh Adam
+    "faust_sup_deltaconv_vanilla_6k": ("DeltaConv, 6000 iterations",
+                                       {**_FAUST, **_DELTA, **_VANILLA, "loss": "supervised",
+                                        "warm_start": str(PARKED / "faust_sup_deltaconv_vanilla.pt")}, 6000,
+                                       (2.7, 13.8)),
     # table 3 (SMAL_r)
     "smal_sup_dfn_vanilla": ("DiffusionNet", {**_SMAL, **_DFN, **_VANILLA, "loss": "supervised"}, 3000, (6.1, 8.7)),
     "smal_sup_dfn_feature": ("DiffusionNet - Ours", {**_SMAL, **_DFN, **_FEAT, "loss": "supervised"}, 3000, (5.7, 7.8)),
@@ -199,6 +205,12 @@ ROWS = {
     "smal_sup_deltaconv_ours_6k": ("DeltaConv - Ours, 6000 iterations",
                                    {**_SMAL, **_DELTA, **_OURS_DGCNN, "loss": "supervised",
                                     "warm_start": str(PARKED / "smal_sup_deltaconv_ours.pt")}, 6000, (4.7, 4.2)),
+    # its control: the supervised vanilla DeltaConv continued the same way (its loss was still falling
+    # at 3000 too), so that the 6000-iteration modified row is compared at an equal budget
+    "smal_sup_deltaconv_vanilla_6k": ("DeltaConv, 6000 iterations",
+                                      {**_SMAL, **_DELTA, **_VANILLA, "loss": "supervised",
+                                       "warm_start": str(PARKED / "smal_sup_deltaconv_vanilla.pt")}, 6000,
+                                      (5.4, 20.7)),
     # ablation (supplementary's table, "FA on FA"), DGCNN FAUST_r unsupervised, at a 1000-iteration
     # budget: the modified DGCNN was at its best there (13.4 / 13.2 at 1000, 16.6 / 16.1 at 3000), and
     # one core trains a row in 1.2-1.5 h. "none" and "feature + smooth" are the step-1000 snapshots

@@ -1216,6 +1216,18 @@ def test_shape_probe_reads_the_evaluations_errors(tiny_dataset_root, tmp_path, m
             sp.main(argv)
 
 
+def test_results_md_tables_block_is_the_reports_output():
+    """The generated block of docs/results.md (between the report's markers) is what
+    ``python experiments/report.py --update docs/results.md`` writes from the committed results
+    now: a result evaluated, a row defined or a table changed without rerunning it fails here."""
+    import report
+
+    page = (REPO / "docs" / "results.md").read_text()
+    assert page.count(report.BEGIN) == 1 and page.count(report.END) == 1
+    block = page.split(report.BEGIN, 1)[1].split(report.END, 1)[0]
+    assert block == "\n\n" + report.report() + "\n", "rerun: python experiments/report.py --update docs/results.md"
+
+
 def test_results_md_curve_fraction_tables_are_the_commands_output():
     """Every ``figures.py curves ... --at ...`` command quoted in docs/results.md is followed by
     the table that :func:`figures.curve_table` prints for its rows and thresholds, verbatim
@@ -1924,15 +1936,15 @@ def _falling_loss_quote(row):
     return f"the 250-step windows' means {windows[-3]:.2f}, {windows[-2]:.2f}, {windows[-1]:.2f} over the last 750"
 
 
-def _deltaconv_row(row, flat, *, n_pairs, loss, properness, hours, threads):
+def _deltaconv_row(row, flat, *, n_pairs, loss, properness, hours, threads, steps=3000):
     """A DeltaConv row's committed result, checked against the training its paragraph states
-    (3000 iterations, the loss, properness and smoothing of its kind, the hours and threads) and
-    against its paragraph's bold line (the means, the medians, the paper's numbers)."""
+    (``steps`` iterations, the loss, properness and smoothing of its kind, the hours and threads)
+    and against its paragraph's bold line (the means, the medians, the paper's numbers)."""
     import statistics
 
     res = json.loads((runpy_mod.RESULTS / f"{row}.json").read_text())
     m, pairs, cfg = res["mean"], res["pairs"], res["meta"]["config"]
-    assert res["meta"]["step"] == 3000 and len(pairs) == n_pairs and cfg["extractor"] == "deltaconv"
+    assert res["meta"]["step"] == steps and len(pairs) == n_pairs and cfg["extractor"] == "deltaconv"
     assert cfg["loss"] == loss and cfg["properness"] == properness and cfg["smooth"] == (properness != "none")
     assert round(res["meta"]["train_seconds"] / 3600, 1) == hours and cfg["threads"] == threads
     paper = res["meta"]["paper_fm_nn"]
