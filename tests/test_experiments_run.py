@@ -2047,6 +2047,50 @@ def test_results_md_smal_sup_deltaconv_ours_paragraph_is_the_rows_results():
     assert _falling_loss_quote(row) in flat
 
 
+def test_results_md_smal_sup_deltaconv_ours_6k_paragraph_is_the_rows_results():
+    """The paragraph on the supervised modified SMAL_r DeltaConv continued to 6000 iterations
+    quotes its result against its own 3000-iteration model's, the paper's and the modified
+    DGCNN's, its NN share (within 10 % of FM), its hippo groups, its heading split and its last
+    loss windows, from the committed files; the row is the 3000 model's weights trained on."""
+    import report
+
+    flat = " ".join((REPO / "docs" / "results.md").read_text().split())
+    row, base = "smal_sup_deltaconv_ours_6k", "smal_sup_deltaconv_ours"
+    res = _deltaconv_row(row, flat, n_pairs=136, loss="supervised", properness="feature", hours=2.9, threads=2,
+                         steps=6000)
+    first = json.loads((runpy_mod.RESULTS / f"{base}.json").read_text())
+    dg = json.loads((runpy_mod.RESULTS / "smal_sup_dgcnn_ours.json").read_text())
+    assert res["meta"]["warm_start_step"] == 3000 and res["meta"]["config"]["warm_start"] == f"{base}.pt"
+    assert dg["meta"]["step"] == 3000
+    new_hours = (res["meta"]["train_seconds"] - first["meta"]["train_seconds"]) / 3600
+    assert f"the 3000 new iterations took {new_hours:.1f} h on two threads" in flat
+    m, pairs, paper = res["mean"], res["pairs"], res["meta"]["paper_fm_nn"]
+    f0, d = first["mean"], dg["mean"]
+    assert f"Against its 3000-iteration model ({f0['fm_error']:.2f} / {f0['nn_error']:.2f}) both columns fall" in flat
+    assert m["fm_error"] < f0["fm_error"] and f0["nn_error"] - m["nn_error"] > f0["fm_error"] - m["fm_error"]
+    within = sum(p["nn_error"] <= 1.1 * p["fm_error"] for p in pairs)
+    below = sum(p["nn_error"] <= p["fm_error"] for p in pairs)
+    assert m["nn_error"] <= 1.1 * m["fm_error"]  # "that target is met"
+    assert (f"NN is now {round(100 * (m['nn_error'] / m['fm_error'] - 1))} % above FM and within 10 % of it on "
+            f"{within} of the 136 pairs (at or below it on {below})") in flat
+    big = [max(p[k] for p in pairs) for k in ("fm_error", "nn_error")]
+    assert max(big) <= 20 and f"(the largest FM {big[0]:.2f}, the largest NN {big[1]:.2f})" in flat
+    assert (f"FM by {round(100 * (m['fm_error'] / paper[0] - 1))} % and NN by "
+            f"{round(100 * (m['nn_error'] / paper[1] - 1))} %") in flat
+    assert m["fm_error"] < d["fm_error"] and m["nn_error"] < d["nn_error"]
+    assert f"(`smal_sup_dgcnn_ours`, {d['fm_error']:.2f} / {d['nn_error']:.2f} at 3000)" in flat
+    groups, n_one = _hippo_split_quote(row)
+    assert f"The {n_one} pairs with one test hippo are again the worst {groups}" in flat
+    assert _heading_split_quote(row) in flat
+    assert f"(completeness {m['completeness1']:.3f})" in flat
+    assert _falling_loss_quote(row) in flat
+    assert f"from {report.loss_windows(row)[0]['mean_loss']:.2f} over steps 3000-3250" in flat
+    assert report.loss_windows(row)[0]["end"] == 3250
+    learn = " ".join((REPO / "docs" / "learn.md").read_text().split())
+    assert (f"the supervised modified SMAL_r row reads FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f} (`{row}`), "
+            "with NN within 10 % of FM") in learn
+
+
 def test_results_md_smal_unsup_deltaconv_vanilla_paragraph_is_the_rows_results():
     """The paragraph on the unsupervised vanilla DeltaConv row of SMAL_r quotes its result against
     the paper's and the unsupervised vanilla DGCNN's, its NN gap, its heading split, its hippo
