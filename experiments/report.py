@@ -108,6 +108,7 @@ def worst_shapes(pairs, n=2):
     per_shape = shape_fm_errors(pairs)
     return sorted(per_shape, key=lambda s: -statistics.mean(per_shape[s]))[:n]
 
+
 def _fmt(x, digits=1):
     return "" if x is None else f"{x:.{digits}f}"
 

@@ -1907,6 +1907,18 @@ def _heading_split_quote(row):
     return f"({apart} facing apart, {alike} alike)"
 
 
+def _heading_groups(row):
+    """A SMAL_r row's test pairs facing more than 90 degrees apart and those facing alike, split
+    by the heading split file's flags (as ``report.heading_table`` splits them)."""
+    import report
+
+    split = json.loads((runpy_mod.RESULTS / report.SMAL_HEADING_SPLIT).read_text())["pairs"]
+    apart = {frozenset((p["shape1"], p["shape2"])): bool(p["facing_apart"]) for p in split}
+    pairs = json.loads((runpy_mod.RESULTS / f"{row}.json").read_text())["pairs"]
+    far = [p for p in pairs if apart[frozenset((p["shape1"], p["shape2"]))]]
+    return far, [p for p in pairs if not apart[frozenset((p["shape1"], p["shape2"]))]]
+
+
 def _hippo_split_quote(row):
     """How a paragraph quotes a SMAL_r row's pair groups, the worst first: the pairs with one
     test hippo, then (after ``; the N without one``) those without; the FM / NN means of each."""
@@ -2112,8 +2124,8 @@ def test_results_md_smal_unsup_deltaconv_vanilla_paragraph_is_the_rows_results()
     assert f"of the same protocol ({dg['fm_error']:.2f} / {dg['nn_error']:.2f}), which shows no gap" in flat
     heading = _heading_split_quote(row)
     assert heading in flat
-    alike_fm = float(heading.split(", ")[1].split(" / ")[0])
-    assert f"the pairs facing alike read {alike_fm / paper_fm:.1f}x the paper's FM" in flat
+    alike = _heading_groups(row)[1]
+    assert f"the pairs facing alike read {_mean(alike, 'fm_error') / paper_fm:.1f}x the paper's FM" in flat
     assert "Here the hippos are not the worst: " + _hippo_not_worst_quote(row) in flat
     assert sorted(report.worst_shapes(pairs)) == ["muybridge_104_04", "wolf_alph3"]
     assert f"(completeness {m['completeness1']:.3f} against {dg['completeness1']:.3f})" in flat
