@@ -2103,6 +2103,18 @@ def test_results_md_smal_sup_deltaconv_ours_6k_paragraph_is_the_rows_results():
             "with NN within 10 % of FM") in learn
 
 
+def test_results_md_targets_paragraph_quotes_the_next_closest_smal_rows():
+    """The targets paragraph's next closest SMAL_r rows: each one's FM and NN above the paper's
+    (in %) and its NN / FM ratio, from the committed results."""
+    flat = " ".join((REPO / "docs" / "results.md").read_text().split())
+    for row, extra in (("smal_sup_deltaconv_ours_6k", ", after 6000 iterations"), ("smal_sup_dgcnn_ours", "")):
+        res = json.loads((runpy_mod.RESULTS / f"{row}.json").read_text())
+        m, (pfm, pnn) = res["mean"], res["meta"]["paper_fm_nn"]
+        assert res["meta"]["step"] == (6000 if extra else 3000)
+        assert (f"`{row}` (FM +{round(100 * (m['fm_error'] / pfm - 1))} %, NN +{round(100 * (m['nn_error'] / pnn - 1))} "
+                f"%, NN {m['nn_error'] / m['fm_error']:.2f}x FM{extra})") in flat
+
+
 def test_results_md_smal_unsup_deltaconv_vanilla_paragraph_is_the_rows_results():
     """The paragraph on the unsupervised vanilla DeltaConv row of SMAL_r quotes its result against
     the paper's and the unsupervised vanilla DGCNN's, its NN gap, its heading split, its hippo
