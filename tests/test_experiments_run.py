@@ -2059,6 +2059,20 @@ def test_results_md_smal_sup_deltaconv_ours_paragraph_is_the_rows_results():
     assert _falling_loss_quote(row) in flat
 
 
+def _continued_row(row, base, flat, **kw):
+    """A DeltaConv row continued from ``base``'s parked 3000-iteration model to 6000 (weights
+    only): its result (:func:`_deltaconv_row`), the base's, and the paragraph's time for the 3000
+    new iterations (``... took X h on ...``)."""
+    res = _deltaconv_row(row, flat, steps=6000, **kw)
+    first = json.loads((runpy_mod.RESULTS / f"{base}.json").read_text())
+    assert res["meta"]["warm_start_step"] == 3000 and res["meta"]["config"]["warm_start"] == f"{base}.pt"
+    assert first["meta"]["step"] == 3000
+    new_hours = (res["meta"]["train_seconds"] - first["meta"]["train_seconds"]) / 3600
+    threads = {1: "one thread", 2: "two threads"}[kw["threads"]]
+    assert f"the 3000 new iterations took {new_hours:.1f} h on {threads}" in flat
+    return res, first
+
+
 def test_results_md_smal_sup_deltaconv_ours_6k_paragraph_is_the_rows_results():
     """The paragraph on the supervised modified SMAL_r DeltaConv continued to 6000 iterations
     quotes its result against its own 3000-iteration model's, the paper's and the modified
@@ -2068,14 +2082,10 @@ def test_results_md_smal_sup_deltaconv_ours_6k_paragraph_is_the_rows_results():
 
     flat = " ".join((REPO / "docs" / "results.md").read_text().split())
     row, base = "smal_sup_deltaconv_ours_6k", "smal_sup_deltaconv_ours"
-    res = _deltaconv_row(row, flat, n_pairs=136, loss="supervised", properness="feature", hours=2.9, threads=2,
-                         steps=6000)
-    first = json.loads((runpy_mod.RESULTS / f"{base}.json").read_text())
+    res, first = _continued_row(row, base, flat, n_pairs=136, loss="supervised", properness="feature", hours=2.9,
+                                threads=2)
     dg = json.loads((runpy_mod.RESULTS / "smal_sup_dgcnn_ours.json").read_text())
-    assert res["meta"]["warm_start_step"] == 3000 and res["meta"]["config"]["warm_start"] == f"{base}.pt"
     assert dg["meta"]["step"] == 3000
-    new_hours = (res["meta"]["train_seconds"] - first["meta"]["train_seconds"]) / 3600
-    assert f"the 3000 new iterations took {new_hours:.1f} h on two threads" in flat
     m, pairs, paper = res["mean"], res["pairs"], res["meta"]["paper_fm_nn"]
     f0, d = first["mean"], dg["mean"]
     assert f"Against its 3000-iteration model ({f0['fm_error']:.2f} / {f0['nn_error']:.2f}) both columns fall" in flat
@@ -2101,6 +2111,81 @@ def test_results_md_smal_sup_deltaconv_ours_6k_paragraph_is_the_rows_results():
     learn = " ".join((REPO / "docs" / "learn.md").read_text().split())
     assert (f"the supervised modified SMAL_r row reads FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f} (`{row}`), "
             "with NN within 10 % of FM") in learn
+
+
+def test_results_md_vanilla_deltaconv_6k_paragraphs_are_the_rows_results():
+    """The paragraphs on the two supervised vanilla DeltaConv rows continued to 6000 iterations
+    (SMAL_r, the control of the modified 6000-iteration row, and FAUST_r) quote their results
+    against their 3000-iteration models', the paper's and the rows they are compared with, their
+    NN gaps, their splits and their losses, from the committed files."""
+    import report
+
+    flat = " ".join((REPO / "docs" / "results.md").read_text().split())
+
+    def load(name):
+        return json.loads((runpy_mod.RESULTS / f"{name}.json").read_text())
+
+    def pct(ours, paper):
+        return round(100 * (ours / paper - 1))
+
+    # SMAL_r
+    row = "smal_sup_deltaconv_vanilla_6k"
+    res, first = _continued_row(row, "smal_sup_deltaconv_vanilla", flat, n_pairs=136, loss="supervised",
+                                properness="none", hours=2.7, threads=1)
+    m, pairs, (pfm, pnn) = res["mean"], res["pairs"], res["meta"]["paper_fm_nn"]
+    f0, ours = first["mean"], load("smal_sup_deltaconv_ours_6k")["mean"]
+    assert m["fm_error"] < f0["fm_error"] and m["nn_error"] < f0["nn_error"]
+    assert f"The longer run lowers both columns (from {f0['fm_error']:.2f} / {f0['nn_error']:.2f})" in flat
+    below, over = sum(p["nn_error"] <= p["fm_error"] for p in pairs), sum(p["nn_error"] > 20 for p in pairs)
+    assert below == 0 and over == 136
+    assert (f"(NN {m['nn_error'] / m['fm_error']:.2f}x FM, the paper's {pnn / pfm:.2f}x; NN at or below FM on no "
+            f"pair, above 20 on all 136); {sum(p['fm_error'] > 20 for p in pairs)} pair is above 20 with FM") in flat
+    assert (f"at the same 6000 iterations ({ours['fm_error']:.2f} / {ours['nn_error']:.2f}) the modifications lower "
+            f"FM by {round(100 * (1 - ours['fm_error'] / m['fm_error']))} % and NN "
+            f"{m['nn_error'] / ours['nn_error']:.1f}x, with completeness rising from {m['completeness1']:.3f} to "
+            f"{ours['completeness1']:.3f}") in flat
+    assert f"FM by {pct(m['fm_error'], pfm)} % and NN by {pct(m['nn_error'], pnn)} %" in flat
+    groups, n_one = _hippo_split_quote(row)
+    assert f"The {n_one} pairs with one test hippo are the worst {groups}" in flat
+    assert _heading_split_quote(row) in flat
+    assert _falling_loss_quote(row) + " iterations, from " + f"{report.loss_windows(row)[0]['mean_loss']:.2f}" in flat
+
+    # FAUST_r
+    row = "faust_sup_deltaconv_vanilla_6k"
+    res, first = _continued_row(row, "faust_sup_deltaconv_vanilla", flat, n_pairs=190, loss="supervised",
+                                properness="none", hours=2.6, threads=1)
+    m, pairs, (pfm, pnn) = res["mean"], res["pairs"], res["meta"]["paper_fm_nn"]
+    f0, dg = first["mean"], load("faust_sup_dgcnn_vanilla")["mean"]
+    ours = load("faust_sup_deltaconv_ours")
+    assert not any(p["fm_error"] > 20 for p in pairs)
+    assert (f"(FM from {f0['fm_error']:.2f} to {m['fm_error']:.2f}; no pair above 20 with FM, from "
+            f"{sum(p['fm_error'] > 20 for p in first['pairs'])})") in flat
+    assert (f"(from {f0['nn_error']:.2f} to {m['nn_error']:.2f}; {sum(p['nn_error'] > 20 for p in pairs)} of the "
+            f"190 pairs above 20)") in flat
+    assert m["nn_error"] / m["fm_error"] > f0["nn_error"] / f0["fm_error"] and pnn / pfm < m["nn_error"] / m["fm_error"]
+    assert not any(p["nn_error"] <= p["fm_error"] for p in pairs)
+    assert (f"(NN {m['nn_error'] / m['fm_error']:.2f}x FM, the paper's {pnn / pfm:.2f}x; NN at or below FM on no "
+            "pair)") in flat
+    assert f"the same protocol ({dg['fm_error']:.2f} / {dg['nn_error']:.2f}); forgiving left-right swaps" in flat
+    assert (f"lowers its FM a little, to {m['fm_error_sym']:.2f}, and its NN by a third, to "
+            f"{m['nn_error_sym']:.2f}") in flat and 0.6 < m["nn_error_sym"] / m["nn_error"] < 0.72
+    assert f"FM by {pct(m['fm_error'], pfm)} % and NN by {pct(m['nn_error'], pnn)} %" in flat
+    assert f"(completeness {m['completeness1']:.3f})" in flat
+    assert ours["meta"]["step"] == 3000 and ours["mean"]["fm_error"] > 4 * m["fm_error"]
+    assert f"(`faust_sup_deltaconv_ours`, {ours['mean']['fm_error']:.2f} / {ours['mean']['nn_error']:.2f}, at 3000" in flat
+    pose8 = [p for p in pairs if {p["shape1"], p["shape2"]} & set(report.FAUST_POSE8_TEST)]
+    rest = [p for p in pairs if p not in pose8]
+    assert (f"({_mean(pose8, 'fm_error'):.2f} / {_mean(pose8, 'nn_error'):.2f} against {_mean(rest, 'fm_error'):.2f} / "
+            f"{_mean(rest, 'nn_error'):.2f} for the other {len(rest)})") in flat
+    w = {x["end"]: x["mean_loss"] for x in report.loss_windows(row)}
+    assert (f"the 250-step windows' means {w[5000]:.2f} over steps 4750-5000, {w[5500]:.2f} at 5500 and "
+            f"{w[6000]:.2f} at 6000, with a bump to {w[5750]:.2f} between") in flat
+    assert max(w[e] for e in (5000, 5500, 6000)) < 7 and w[5750] == max(w[e] for e in w if e > 4750)
+
+    learn = " ".join((REPO / "docs" / "learn.md").read_text().split())
+    for r in ("smal_sup_deltaconv_vanilla_6k", "faust_sup_deltaconv_vanilla_6k"):
+        mm = load(r)["mean"]
+        assert f"FM {mm['fm_error']:.2f} / NN {mm['nn_error']:.2f} (`{r}`)" in learn
 
 
 def test_results_md_targets_paragraph_quotes_the_next_closest_smal_rows():
