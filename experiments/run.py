@@ -142,6 +142,11 @@ ROWS = {
                                        {**_FAUST, **_DELTA, **_VANILLA, "loss": "supervised",
                                         "warm_start": str(PARKED / "faust_sup_deltaconv_vanilla.pt")}, 6000,
                                        (2.7, 13.8)),
+    # and the modified row continued the same way, the comparison at an equal budget (its loss was
+    # flat at 3000, but the vanilla row's fmap mended most after 3000)
+    "faust_sup_deltaconv_ours_6k": ("DeltaConv - Ours, 6000 iterations",
+                                    {**_FAUST, **_DELTA, **_OURS_DGCNN, "loss": "supervised",
+                                     "warm_start": str(PARKED / "faust_sup_deltaconv_ours.pt")}, 6000, (2.6, 2.5)),
     # table 3 (SMAL_r)
     "smal_sup_dfn_vanilla": ("DiffusionNet", {**_SMAL, **_DFN, **_VANILLA, "loss": "supervised"}, 3000, (6.1, 8.7)),
     "smal_sup_dfn_feature": ("DiffusionNet - Ours", {**_SMAL, **_DFN, **_FEAT, "loss": "supervised"}, 3000, (5.7, 7.8)),
