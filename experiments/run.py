@@ -136,17 +136,6 @@ ROWS = {
                                     (2.7, 13.8)),
     "faust_sup_deltaconv_ours": ("DeltaConv - Ours", {**_FAUST, **_DELTA, **_OURS_DGCNN, "loss": "supervised"}, 3000,
                                  (2.6, 2.5)),
-    # the supervised vanilla DeltaConv continued from its parked 3000-iteration model to 6000 (its loss
-    # was still falling at 3000; FM 17.43 against the paper's 2.7): weights only, a fresh Adam
-    "faust_sup_deltaconv_vanilla_6k": ("DeltaConv, 6000 iterations",
-                                       {**_FAUST, **_DELTA, **_VANILLA, "loss": "supervised",
-                                        "warm_start": str(PARKED / "faust_sup_deltaconv_vanilla.pt")}, 6000,
-                                       (2.7, 13.8)),
-    # and the modified row continued the same way, the comparison at an equal budget (its loss was
-    # flat at 3000, but the vanilla row's fmap mended most after 3000)
-    "faust_sup_deltaconv_ours_6k": ("DeltaConv - Ours, 6000 iterations",
-                                    {**_FAUST, **_DELTA, **_OURS_DGCNN, "loss": "supervised",
-                                     "warm_start": str(PARKED / "faust_sup_deltaconv_ours.pt")}, 6000, (2.6, 2.5)),
     # table 3 (SMAL_r)
     "smal_sup_dfn_vanilla": ("DiffusionNet", {**_SMAL, **_DFN, **_VANILLA, "loss": "supervised"}, 3000, (6.1, 8.7)),
     "smal_sup_dfn_feature": ("DiffusionNet - Ours", {**_SMAL, **_DFN, **_FEAT, "loss": "supervised"}, 3000, (5.7, 7.8)),
@@ -204,18 +193,6 @@ ROWS = {
                                      (9.5, 24.1)),
     "smal_unsup_deltaconv_ours": ("DeltaConv - Ours", {**_SMAL, **_DELTA, **_OURS_DGCNN, "loss": "unsupervised"},
                                   3000, (5.1, 5.6)),
-    # the supervised modified DeltaConv continued from its parked 3000-iteration model to 6000 (its
-    # loss was still falling at 3000, and NN was 26 % above FM): weights only, a fresh Adam, as the
-    # FAUST_r 6000-iteration rows
-    "smal_sup_deltaconv_ours_6k": ("DeltaConv - Ours, 6000 iterations",
-                                   {**_SMAL, **_DELTA, **_OURS_DGCNN, "loss": "supervised",
-                                    "warm_start": str(PARKED / "smal_sup_deltaconv_ours.pt")}, 6000, (4.7, 4.2)),
-    # its control: the supervised vanilla DeltaConv continued the same way (its loss was still falling
-    # at 3000 too), so that the 6000-iteration modified row is compared at an equal budget
-    "smal_sup_deltaconv_vanilla_6k": ("DeltaConv, 6000 iterations",
-                                      {**_SMAL, **_DELTA, **_VANILLA, "loss": "supervised",
-                                       "warm_start": str(PARKED / "smal_sup_deltaconv_vanilla.pt")}, 6000,
-                                      (5.4, 20.7)),
     # ablation (supplementary's table, "FA on FA"), DGCNN FAUST_r unsupervised, at a 1000-iteration
     # budget: the modified DGCNN was at its best there (13.4 / 13.2 at 1000, 16.6 / 16.1 at 3000), and
     # one core trains a row in 1.2-1.5 h. "none" and "feature + smooth" are the step-1000 snapshots
@@ -257,6 +234,17 @@ ROWS = {
                                    (3.9, 2.8)),
 }
 
+
+# the supervised DeltaConv rows continued from their parked 3000-iteration models to 6000: weights
+# only, a fresh Adam, as the FAUST_r 6000-iteration rows. Both SMAL_r rows' losses and the FAUST_r
+# vanilla row's were still falling at 3000 (and the modified SMAL_r row's NN was 26 % above its FM);
+# each vanilla row is its modified row's comparison at an equal budget, and the other way round
+for _base in ("faust_sup_deltaconv_vanilla", "faust_sup_deltaconv_ours", "smal_sup_deltaconv_vanilla",
+              "smal_sup_deltaconv_ours"):
+    _label, _over, _, _paper = ROWS[_base]
+    ROWS[f"{_base}_6k"] = (f"{_label}, 6000 iterations", {**_over, "warm_start": str(PARKED / f"{_base}.pt")},
+                           6000, _paper)
+del _base, _label, _over, _paper
 
 # seeds 1 and 2 of faust_unsup_dfn_wks_feature_pw1 (initialisation, pair order, augmentation): is
 # the spread of seeds larger than the 0.014 by which the decay row's NN 2.61 misses the paper's 2.6?
