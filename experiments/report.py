@@ -106,7 +106,11 @@ def shape_fm_errors(pairs):
 def worst_shapes(pairs, n=2):
     """The ``n`` shapes of the highest mean FM error over their pairs, the worst first (the
     distribution table's "worst shapes")."""
-    per_shape = shape_fm_errors(pairs)
+    return _worst_of(shape_fm_errors(pairs), n)
+
+
+def _worst_of(per_shape, n=2):
+    """:func:`worst_shapes` from the ``{shape: [FM errors]}`` of :func:`shape_fm_errors`."""
     return sorted(per_shape, key=lambda s: -statistics.mean(per_shape[s]))[:n]
 
 
@@ -198,7 +202,7 @@ def distribution(tags=("",)) -> str:
             return f"{100 * sum(test(p[key]) for p in pairs) / len(pairs):.0f}%"
 
         per_shape = shape_fm_errors(pairs)
-        worst = worst_shapes(pairs)
+        worst = _worst_of(per_shape)
         rest = [p for p in pairs if p["shape1"] not in worst and p["shape2"] not in worst]
         without = (f"{statistics.mean(p['fm_error'] for p in rest):.2f} / "
                    f"{statistics.mean(p['nn_error'] for p in rest):.2f} ({len(rest)})" if rest else "-")
@@ -365,16 +369,24 @@ def pose8_table() -> str:
 SMAL_HEADING_SPLIT = "smal_unsup_dgcnn_ours_aligned.json"
 
 
+def heading_apart():
+    """``{frozenset((shape1, shape2)): facing more than 90 degrees apart}`` over the SMAL_r test
+    pairs, from :data:`SMAL_HEADING_SPLIT` (unordered: either direction of a pair); ``None``
+    when that file is absent."""
+    path = RESULTS / SMAL_HEADING_SPLIT
+    if not path.is_file():
+        return None
+    return {frozenset((p["shape1"], p["shape2"])): bool(p["facing_apart"]) for p in json.loads(path.read_text())["pairs"]}
+
+
 def heading_table() -> str:
     """Per SMAL_r result of the tables: mean FM / NN over the test pairs whose shapes face
     more than 90 degrees apart and over the others, the split read from
     :data:`SMAL_HEADING_SPLIT` (``python experiments/rotation_probe.py smal_unsup_dgcnn_ours
     --align cow2``). A diagnostic of where the failures sit, not a score."""
-    path = RESULTS / SMAL_HEADING_SPLIT
-    if not path.is_file():
+    apart = heading_apart()
+    if apart is None:
         return f"Not run: the split needs {SMAL_HEADING_SPLIT} (`rotation_probe.py smal_unsup_dgcnn_ours --align cow2`)."
-    apart = {frozenset((p["shape1"], p["shape2"])): bool(p["facing_apart"])
-             for p in json.loads(path.read_text())["pairs"]}  # unordered: either direction of a pair
 
     rows = []
     for name, tag, res in results_on("SMAL_r"):

@@ -1909,11 +1909,10 @@ def _heading_split_quote(row):
 
 def _heading_groups(row):
     """A SMAL_r row's test pairs facing more than 90 degrees apart and those facing alike, split
-    by the heading split file's flags (as ``report.heading_table`` splits them)."""
+    by ``report.heading_apart`` (the flags ``report.heading_table`` splits by)."""
     import report
 
-    split = json.loads((runpy_mod.RESULTS / report.SMAL_HEADING_SPLIT).read_text())["pairs"]
-    apart = {frozenset((p["shape1"], p["shape2"])): bool(p["facing_apart"]) for p in split}
+    apart = report.heading_apart()
     pairs = json.loads((runpy_mod.RESULTS / f"{row}.json").read_text())["pairs"]
     far = [p for p in pairs if apart[frozenset((p["shape1"], p["shape2"]))]]
     return far, [p for p in pairs if not apart[frozenset((p["shape1"], p["shape2"]))]]
