@@ -193,6 +193,15 @@ ROWS = {
                                      (9.5, 24.1)),
     "smal_unsup_deltaconv_ours": ("DeltaConv - Ours", {**_SMAL, **_DELTA, **_OURS_DGCNN, "loss": "unsupervised"},
                                   3000, (5.1, 5.6)),
+    # the heading protocol above (an oracle, not the paper's) for DeltaConv, whose unsupervised
+    # SMAL_r rows fail as the DGCNN ones did (37.1 / 46.5 and 38.7 / 37.7): do the modifications
+    # lower FM once the headings agree?
+    "smal_heading_unsup_deltaconv_vanilla": ("DeltaConv, SMAL_r turned onto one heading (oracle)",
+                                             {**_SMAL, **_DELTA, **_VANILLA, "loss": "unsupervised", **_ALIGNED},
+                                             3000, (None, None)),
+    "smal_heading_unsup_deltaconv_ours": ("DeltaConv - Ours, SMAL_r turned onto one heading (oracle)",
+                                          {**_SMAL, **_DELTA, **_OURS_DGCNN, "loss": "unsupervised", **_ALIGNED},
+                                          3000, (None, None)),
     # ablation (supplementary's table, "FA on FA"), DGCNN FAUST_r unsupervised, at a 1000-iteration
     # budget: the modified DGCNN was at its best there (13.4 / 13.2 at 1000, 16.6 / 16.1 at 3000), and
     # one core trains a row in 1.2-1.5 h. "none" and "feature + smooth" are the step-1000 snapshots

@@ -2058,17 +2058,18 @@ def test_results_md_smal_sup_deltaconv_ours_paragraph_is_the_rows_results():
     assert _falling_loss_quote(row) in flat
 
 
-def _continued_row(row, base, flat, **kw):
+def _continued_row(row, base, flat, *, on=None, **kw):
     """A DeltaConv row continued from ``base``'s parked 3000-iteration model to 6000 (weights
     only): its result (:func:`_deltaconv_row`), the base's, and the paragraph's time for the 3000
-    new iterations (``... took X h on ...``)."""
+    new iterations (``... took X h on ON``, ON by default the final ``threads``: "one thread" or
+    "two threads")."""
     res = _deltaconv_row(row, flat, steps=6000, **kw)
     first = json.loads((runpy_mod.RESULTS / f"{base}.json").read_text())
     assert res["meta"]["warm_start_step"] == 3000 and res["meta"]["config"]["warm_start"] == f"{base}.pt"
     assert first["meta"]["step"] == 3000
     new_hours = (res["meta"]["train_seconds"] - first["meta"]["train_seconds"]) / 3600
-    threads = {1: "one thread", 2: "two threads"}[kw["threads"]]
-    assert f"the 3000 new iterations took {new_hours:.1f} h on {threads}" in flat
+    on = on or {1: "one thread", 2: "two threads"}[kw["threads"]]
+    assert f"the 3000 new iterations took {new_hours:.1f} h on {on}" in flat
     return res, first
 
 
@@ -2185,6 +2186,61 @@ def test_results_md_vanilla_deltaconv_6k_paragraphs_are_the_rows_results():
     for r in ("smal_sup_deltaconv_vanilla_6k", "faust_sup_deltaconv_vanilla_6k"):
         mm = load(r)["mean"]
         assert f"FM {mm['fm_error']:.2f} / NN {mm['nn_error']:.2f} (`{r}`)" in learn
+
+
+def test_results_md_faust_sup_deltaconv_ours_6k_paragraph_is_the_rows_results():
+    """The paragraph on the supervised modified FAUST_r DeltaConv continued to 6000 iterations
+    quotes its result against its own 3000-iteration model's, the vanilla 6000-iteration row's and
+    the paper's, its NN share, its pose-8 split with and without swaps, and its loss windows (the
+    whole loss and its fmap part), from the committed files; learn.md quotes it too."""
+    import statistics
+
+    import report
+
+    flat = " ".join((REPO / "docs" / "results.md").read_text().split())
+    row = "faust_sup_deltaconv_ours_6k"
+    res, first = _continued_row(row, "faust_sup_deltaconv_ours", flat, on="two threads, then one", n_pairs=190,
+                                loss="supervised", properness="feature", hours=3.9, threads=1)
+    van = json.loads((runpy_mod.RESULTS / "faust_sup_deltaconv_vanilla_6k.json").read_text())
+    m, pairs, (pfm, pnn), f0 = res["mean"], res["pairs"], res["meta"]["paper_fm_nn"], first["mean"]
+    assert (f"(`faust_sup_deltaconv_ours_6k`, below), its fmap mends by half and stays "
+            f"{m['fm_error'] / van['mean']['fm_error']:.1f}x this row's") in flat
+    assert 0.45 < m["fm_error"] / f0["fm_error"] < 0.55
+    assert (f"from the 3000 model's ({f0['fm_error']:.2f} / {f0['nn_error']:.2f}; "
+            f"{sum(p['fm_error'] > 20 for p in pairs)} pairs above 20 with FM, from "
+            f"{sum(p['fm_error'] > 20 for p in first['pairs'])}), FM faster than NN") in flat
+    within = [sum(p["nn_error"] <= 1.1 * p["fm_error"] for p in q) for q in (pairs, first["pairs"])]
+    assert (f"so NN is now {m['nn_error'] / m['fm_error']:.2f}x FM and within 10 % of it on only {within[0]} of "
+            f"the 190 pairs ({within[1]} at 3000)") in flat
+    key = [(p["shape1"], p["shape2"]) for p in pairs]
+    assert key == [(p["shape1"], p["shape2"]) for p in van["pairs"]]
+    nn_lower = sum(a["nn_error"] < b["nn_error"] for a, b in zip(pairs, van["pairs"]))
+    fm_lower = sum(a["fm_error"] < b["fm_error"] for a, b in zip(pairs, van["pairs"]))
+    vm = van["mean"]
+    assert (f"at the same 6000 iterations ({vm['fm_error']:.2f} / {vm['nn_error']:.2f}) the modifications lower NN "
+            f"by {round(100 * (1 - m['nn_error'] / vm['nn_error']))} % (on {nn_lower} of the 190 pairs) and raise "
+            f"completeness from {vm['completeness1']:.3f} to {m['completeness1']:.3f}") in flat
+    assert f"but leave FM {m['fm_error'] / vm['fm_error']:.1f}x the vanilla's (lower on only {fm_lower} pairs)" in flat
+    pose8 = [p for p in pairs if {p["shape1"], p["shape2"]} & set(report.FAUST_POSE8_TEST)]
+    rest = [p for p in pairs if p not in pose8]
+    assert (f"the {len(pose8)} pairs with a pose-8 shape read {_mean(pose8, 'fm_error'):.2f} / "
+            f"{_mean(pose8, 'nn_error'):.2f}, the other {len(rest)} {_mean(rest, 'fm_error'):.2f} / "
+            f"{_mean(rest, 'nn_error'):.2f}") in flat
+    assert (f"takes the pose-8 pairs to {_mean(pose8, 'fm_error_sym'):.2f} / {_mean(pose8, 'nn_error_sym'):.2f}. "
+            f"Over all pairs the swap-forgiven means are {m['fm_error_sym']:.2f} / {m['nn_error_sym']:.2f} (the "
+            f"vanilla row's {vm['fm_error_sym']:.2f} / {vm['nn_error_sym']:.2f})") in flat
+    assert (f"FM by {round(100 * (m['fm_error'] / pfm - 1))} % and NN by "
+            f"{round(100 * (m['nn_error'] / pnn - 1))} %") in flat
+    w = {x["end"]: x["mean_loss"] for x in report.loss_windows(row)}
+    with open(runpy_mod.RESULTS / f"{row}.metrics.csv", newline="") as fh:
+        log = [(int(r["step"]), float(r["fmap_loss"])) for r in csv.DictReader(fh)]
+    fmap = {e: statistics.mean(v for s, v in log if e - 250 < s <= e) for e in (3250, 4000, 5000, 6000)}
+    assert (f"the 250-step windows' means {w[3250]:.2f} over steps 3000-3250, {w[4000]:.2f} at 4000, "
+            f"{w[5000]:.2f} at 5000 and {w[6000]:.2f} at 6000; its fmap part {fmap[3250]:.2f}, {fmap[4000]:.2f}, "
+            f"{fmap[5000]:.2f} and {fmap[6000]:.2f}") in flat
+    assert w[6000] < w[4000] < w[3250] and min(w.values()) > 25
+    learn = " ".join((REPO / "docs" / "learn.md").read_text().split())
+    assert f"FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f} (`{row}`)" in learn
 
 
 def test_results_md_targets_paragraph_quotes_the_next_closest_smal_rows():
