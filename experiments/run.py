@@ -255,6 +255,14 @@ for _base in ("faust_sup_deltaconv_vanilla", "faust_sup_deltaconv_ours", "smal_s
                            6000, _paper)
 del _base, _label, _over, _paper
 
+# the modified supervised SMAL_r DeltaConv row continued once more, from its parked 6000-iteration
+# model to 9000 with the learning rate lowered: its loss was still falling at 6000, FM 24 % and NN
+# 46 % above the paper's. lr 1e-3 * 0.5 ** (step // 3000) is 2.5e-4 over steps 6000-8999
+ROWS["smal_sup_deltaconv_ours_9k_decay"] = (
+    "DeltaConv - Ours, 9000 iterations, lr 2.5e-4 after 6000",
+    {**ROWS["smal_sup_deltaconv_ours"][1], "lr_decay_every": 3000,
+     "warm_start": str(PARKED / "smal_sup_deltaconv_ours_6k.pt")}, 9000, ROWS["smal_sup_deltaconv_ours"][3])
+
 # seeds 1 and 2 of faust_unsup_dfn_wks_feature_pw1 (initialisation, pair order, augmentation): is
 # the spread of seeds larger than the 0.014 by which the decay row's NN 2.61 misses the paper's 2.6?
 for _seed in (1, 2):

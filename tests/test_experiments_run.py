@@ -1960,8 +1960,11 @@ def _deltaconv_row(row, flat, *, n_pairs, loss, properness, hours, threads, step
     assert round(res["meta"]["train_seconds"] / 3600, 1) == hours and cfg["threads"] == threads
     paper = res["meta"]["paper_fm_nn"]
     med = [statistics.median(p[k] for p in pairs) for k in ("fm_error", "nn_error")]
-    assert (f"**FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f}** (median {med[0]:.2f} / {med[1]:.2f}) against the "
-            f"paper's {paper[0]} / {paper[1]}") in flat
+    bold = f"**FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f}** (median {med[0]:.2f} / {med[1]:.2f})"
+    if paper[0] is None:  # an oracle row of our own: no paper number to quote
+        assert cfg["align_to"] and bold in flat and f"{bold} against" not in flat
+    else:
+        assert f"{bold} against the paper's {paper[0]} / {paper[1]}" in flat
     return res
 
 
