@@ -35,6 +35,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+import time
 from pathlib import Path
 from typing import NamedTuple
 
@@ -457,6 +458,7 @@ def main(argv=None):
         torch.set_num_threads(a.threads)
     for name in a.rows:
         tag = _tag(a.snapshot)
+        start = time.perf_counter()
         if a.objective is not None:
             out, path = objective(name, a.objective or None, a.snapshot), RESULTS / f"{name}{tag}_objective.json"
         elif a.align is not None:
@@ -464,6 +466,10 @@ def main(argv=None):
             path = RESULTS / f"{name}{tag}_aligned.json"
         else:
             out, path = probe(name, a.progress), RESULTS / f"{name}_rotation.json"
+        # the wall time and threads of the probe, so that a page quoting its cost reads it here
+        import torch
+
+        out["seconds"], out["threads"] = round(time.perf_counter() - start, 1), torch.get_num_threads()
         RESULTS.mkdir(parents=True, exist_ok=True)
         write_json(path, out)
     return 0

@@ -883,7 +883,7 @@ def test_rotation_probe_objective_reads_the_training_maps(tiny_dataset_root, tmp
     monkeypatch.setattr(rp, "RESULTS", results)
     assert rp.main(["row_o", "--objective", "a", "--snapshot", "5"]) == 0
     written = json.loads((results / "row_o_step5_objective.json").read_text())
-    assert written["step"] == 5
+    assert written["step"] == 5 and written["seconds"] > 0 and written["threads"] == torch.get_num_threads()
     assert [p["eq8_given"] for p in written["pairs"]] == pytest.approx([p["eq8_given"] for p in snap["pairs"]])
 
 
