@@ -1960,11 +1960,8 @@ def _deltaconv_row(row, flat, *, n_pairs, loss, properness, hours, threads, step
     assert round(res["meta"]["train_seconds"] / 3600, 1) == hours and cfg["threads"] == threads
     paper = res["meta"]["paper_fm_nn"]
     med = [statistics.median(p[k] for p in pairs) for k in ("fm_error", "nn_error")]
-    bold = f"**FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f}** (median {med[0]:.2f} / {med[1]:.2f})"
-    if paper[0] is None:  # an oracle row of our own: no paper number to quote
-        assert cfg["align_to"] and bold in flat and f"{bold} against" not in flat
-    else:
-        assert f"{bold} against the paper's {paper[0]} / {paper[1]}" in flat
+    assert (f"**FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f}** (median {med[0]:.2f} / {med[1]:.2f}) against the "
+            f"paper's {paper[0]} / {paper[1]}") in flat
     return res
 
 
@@ -2322,6 +2319,88 @@ def test_results_md_smal_unsup_deltaconv_ours_paragraph_is_the_rows_results():
     learn = " ".join((REPO / "docs" / "learn.md").read_text().split())
     assert (f"unsupervised: `smal_unsup_deltaconv_vanilla`, FM {van['fm_error']:.2f} / NN {van['nn_error']:.2f}, "
             f"and `{row}`, FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f})") in learn
+
+
+def _heading_row(row, *, extractor, properness, hours, threads):
+    """A row of the heading-aligned SMAL_r protocol: its committed result, checked against the
+    training its paragraph states (3000 iterations, unsupervised, turned onto ``cow2`` with no yaw
+    augmentation, the properness and smoothing of its kind, the hours and threads), and its
+    paragraph's bold line (the means and medians; the protocol has no paper numbers)."""
+    import statistics
+
+    flat = " ".join((REPO / "docs" / "results.md").read_text().split())
+    res = json.loads((runpy_mod.RESULTS / f"{row}.json").read_text())
+    m, pairs, cfg = res["mean"], res["pairs"], res["meta"]["config"]
+    assert res["meta"]["step"] == 3000 and len(pairs) == 136 and res["meta"]["paper_fm_nn"] == [None, None]
+    assert cfg["align_to"] == "cow2" and cfg["rotate"] == "none" and cfg["extractor"] == extractor
+    assert cfg["loss"] == "unsupervised" and cfg["properness"] == properness
+    assert cfg["smooth"] == (properness != "none")
+    assert round(res["meta"]["train_seconds"] / 3600, 1) == hours and cfg["threads"] == threads
+    med = [statistics.median(p[k] for p in pairs) for k in ("fm_error", "nn_error")]
+    assert f"**FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f}** (median {med[0]:.2f} / {med[1]:.2f})" in flat
+    return res, flat
+
+
+def _share(pairs, test):
+    """A share of pairs as the distribution table prints it."""
+    return f"{100 * sum(map(test, pairs)) / len(pairs):.0f} %"
+
+
+def test_results_md_smal_heading_dgcnn_paragraphs_are_the_rows_results():
+    """The paragraphs on the heading-aligned DGCNN rows quote their results against the rows
+    trained on the shapes as stored (split by heading), the oracle probe's turned-back means, the
+    paper's numbers and each other, from the committed files."""
+    import statistics
+
+    ours, flat = _heading_row("smal_heading_unsup_dgcnn_ours", extractor="dgcnn", properness="feature", hours=1.2,
+                              threads=2)
+    van, _ = _heading_row("smal_heading_unsup_dgcnn_vanilla", extractor="dgcnn", properness="none", hours=0.8,
+                          threads=2)
+    assert "1.2 h alone with two threads over two sessions" in flat and "0.8 h alone with two threads" in flat
+    m, v = ours["mean"], van["mean"]
+    assert f"NN within {round(100 * (m['nn_error'] / m['fm_error'] - 1))} % of FM" in flat
+    stored = json.loads((runpy_mod.RESULTS / "smal_unsup_dgcnn_ours.json").read_text())["mean"]
+    assert f"the row trained on the shapes as stored ({stored['fm_error']:.2f} / {stored['nn_error']:.2f})" in flat
+    (far0, alike0), (far, alike) = _heading_groups("smal_unsup_dgcnn_ours"), _heading_groups(
+        "smal_heading_unsup_dgcnn_ours")
+    q = {k: f"{_mean(g, 'fm_error'):.2f} / {_mean(g, 'nn_error'):.2f}" for k, g in
+         (("far0", far0), ("alike0", alike0), ("far", far), ("alike", alike))}
+    assert (f"the pairs facing apart in the stored data fall from {q['far0']} to {q['far']}, and the pairs facing "
+            f"alike stay where they were ({q['alike0']} before, {q['alike']} now)") in flat
+    pairs = ours["pairs"]
+    assert (f"{_share(pairs, lambda p: p['fm_error'] > 20)} of the pairs are above 20 with FM, and "
+            f"{_share(pairs, lambda p: p['nn_error'] > 20)} with NN") in flat
+    per_shape = {}
+    for p in pairs:
+        for n in (p["shape1"], p["shape2"]):
+            per_shape.setdefault(n, []).append(p["fm_error"])
+    worst = max(per_shape, key=lambda n: statistics.mean(per_shape[n]))
+    assert (f"the worst test shape, `{worst}`, has a mean FM of {statistics.mean(per_shape[worst]):.1f} over its "
+            f"pairs") in flat
+    turned = {}
+    for row in ("smal_unsup_dgcnn_ours", "smal_unsup_dgcnn_vanilla"):
+        rows = json.loads((runpy_mod.RESULTS / f"{row}_aligned.json").read_text())["rows"]
+        (turned[row],) = [(r["fm_error"], r["nn_error"]) for r in rows
+                          if r["case"].startswith("turned") and r["pairs"] == "all"]
+    t = turned["smal_unsup_dgcnn_ours"]
+    assert (f"({m['fm_error']:.2f} / {m['nn_error']:.2f} against {t[0]:.2f} / {t[1]:.2f}, above;") in flat
+    assert m["fm_error"] > t[0] and m["nn_error"] > t[1]  # "slightly above", "bought no accuracy"
+    paper = json.loads((runpy_mod.RESULTS / "smal_unsup_dgcnn_ours.json").read_text())["meta"]["paper_fm_nn"]
+    assert round(m["fm_error"] / paper[0], 1) == round(m["nn_error"] / paper[1], 1)
+    assert f"It stays {m['fm_error'] / paper[0]:.1f}x the paper's {paper[0]} / {paper[1]}" in flat
+    below = {r: _share(res["pairs"], lambda p: p["nn_error"] <= p["fm_error"]) for r, res in (("v", van), ("o", ours))}
+    assert (f"Its NN is {round(100 * (v['nn_error'] / v['fm_error'] - 1))} % above its FM and at or below it on "
+            f"{below['v']} of the pairs, against {below['o']} for the modified row") in flat
+    paper_van = json.loads((runpy_mod.RESULTS / "smal_unsup_dgcnn_vanilla.json").read_text())["meta"]["paper_fm_nn"]
+    assert (f"the modifications lower FM by {round(100 * (1 - m['fm_error'] / v['fm_error']))} % and NN by "
+            f"{round(100 * (1 - m['nn_error'] / v['nn_error']))} % and close the NN gap (NN "
+            f"{round(100 * (m['nn_error'] / m['fm_error'] - 1))} % above FM): the direction of the paper's claim "
+            f"({paper_van[0]} / {paper_van[1]} -> {paper[0]} / {paper[1]}), with a vanilla gap far smaller than its "
+            f"{round(100 * (paper_van[1] / paper_van[0] - 1))} %") in flat
+    tv = turned["smal_unsup_dgcnn_vanilla"]
+    assert f"turned back by the oracle at test time, read {tv[0]:.2f} / {tv[1]:.2f} (above)" in flat
+    # "Training on one heading helps the vanilla model more than the modified one"
+    assert tv[0] - v["fm_error"] > t[0] - m["fm_error"] and tv[1] - v["nn_error"] > t[1] - m["nn_error"]
 
 
 def test_results_md_smal_unsup_heading_probe_table_is_the_probe_files():
