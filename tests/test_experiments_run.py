@@ -2321,6 +2321,54 @@ def test_results_md_smal_unsup_deltaconv_ours_paragraph_is_the_rows_results():
             f"and `{row}`, FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f})") in learn
 
 
+def _result_in_history(commit, row):
+    """``experiments/results/ROW.json`` as committed at ``commit`` (the page quotes some results
+    that a later run overwrote); skips where the clone lacks that history."""
+    import subprocess
+
+    try:
+        text = subprocess.run(["git", "show", f"{commit}:experiments/results/{row}.json"], cwd=REPO, check=True,
+                              capture_output=True, text=True).stdout
+    except (OSError, subprocess.CalledProcessError):
+        pytest.skip(f"no git history with commit {commit} in this clone")
+    return json.loads(text)
+
+
+def test_results_md_overwritten_results_are_the_git_history():
+    """The earlier results the page quotes from the git history (a run's result at a parked step,
+    overwritten when it went on) are the files at the commits it names."""
+    flat = " ".join((REPO / "docs" / "results.md").read_text().split())
+
+    def mean(commit, row, step, n_pairs):
+        res = _result_in_history(commit, row)
+        assert res["meta"]["step"] == step and len(res["pairs"]) == n_pairs
+        return res["mean"]
+
+    m = mean("e9ff2a1", "faust_unsup_dfn_wks_feature", 700, 60)
+    now = json.loads((runpy_mod.RESULTS / "faust_unsup_dfn_wks_feature.json").read_text())
+    assert now["meta"]["step"] == 3000 and len(now["pairs"]) == 190
+    assert (f"completeness fell from {m['completeness1']:.2f} at 700 iterations, on the first 60 pairs, to "
+            f"{now['mean']['completeness1']:.2f} at 3000 on all 190; the 700-iteration result file is "
+            f"`experiments/results/faust_unsup_dfn_wks_feature.json` at commit e9ff2a1)") in flat
+    m = mean("d9c00a0", "smal_unsup_dfn_wks_feature", 2500, 136)
+    assert (f"At 2500 the WKS row read {m['fm_error']:.2f} / {m['nn_error']:.2f} "
+            f"(`experiments/results/smal_unsup_dfn_wks_feature.json` at commit d9c00a0)") in flat
+    f, v = mean("aa3092e", "faust_sup_dfn_feature", 2000, 190), mean("aa3092e", "faust_sup_dfn_vanilla", 2500, 190)
+    assert (f"the properness row went from {f['fm_error']:.2f} / {f['nn_error']:.2f} (2000 iterations) to 4.08 / "
+            f"8.86 and the vanilla row from {v['fm_error']:.2f} / {v['nn_error']:.2f} (2500) to 14.52 / 20.93 (the "
+            f"result files at the stop") in flat
+    assert f"({f['nn_error']:.2f} -> 8.86 against {f['fm_error']:.2f} -> 4.08)" in flat
+    for row, (fm, nn) in (("faust_sup_dfn_feature", (4.08, 8.86)), ("faust_sup_dfn_vanilla", (14.52, 20.93))):
+        final = json.loads((runpy_mod.RESULTS / f"{row}.json").read_text())
+        assert final["meta"]["step"] == 3000 and (round(final["mean"]["fm_error"], 2), round(
+            final["mean"]["nn_error"], 2)) == (fm, nn)
+    # the 1700-iteration vanilla WKS model, "in the git history before commit 125d7a8"
+    old = _result_in_history("125d7a8^", "faust_unsup_dfn_wks_vanilla")
+    assert old["meta"]["step"] == 1700 and len(old["pairs"]) == 60
+    assert (f"read {old['mean']['fm_error']:.2f} / {old['mean']['nn_error']:.2f} on the first 60 pairs (its result "
+            f"file is in the git history before commit 125d7a8") in flat
+
+
 def _heading_row(row, *, extractor, properness, hours, threads):
     """A row of the heading-aligned SMAL_r protocol: its committed result, checked against the
     training its paragraph states (3000 iterations, unsupervised, turned onto ``cow2`` with no yaw
