@@ -2321,6 +2321,34 @@ def test_results_md_smal_unsup_deltaconv_ours_paragraph_is_the_rows_results():
             f"and `{row}`, FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f})") in learn
 
 
+def test_results_md_every_bold_result_is_a_named_rows_file():
+    """Every bold ``**FM a / NN b**`` of the page (with the ``(median c / d`` after it, where
+    quoted) is the result file of a row its paragraph names before it, unless it is the mean of a
+    group of pairs ("On the N pairs ..."): no paragraph's headline number is typed by hand."""
+    import re
+    import statistics
+
+    def quoted(row):
+        res = json.loads((runpy_mod.RESULTS / f"{row}.json").read_text())
+        med = [f"{statistics.median(p[k] for p in res['pairs']):.2f}" for k in ("fm_error", "nn_error")]
+        return f"{res['mean']['fm_error']:.2f}", f"{res['mean']['nn_error']:.2f}", *med
+
+    text = (REPO / "docs" / "results.md").read_text()
+    seen = 0
+    for para in re.split(r"\n\s*\n", text):
+        flat = " ".join(para.split())
+        for mt in re.finditer(r"\*\*FM (\d+\.\d\d) / NN (\d+\.\d\d)\*\*( \(median (\d+\.\d\d) / (\d+\.\d\d))?",
+                              flat):
+            if re.search(r"\b[Oo]n the \d+ pairs\b[^.]*$", flat[:mt.start()]):
+                continue  # a group of a row's pairs, which the paragraph's own test reads
+            names = {n for n in re.findall(r"`([a-z0-9_]+)`", flat[:mt.start()]) if n in runpy_mod.ROWS}
+            width = 4 if mt.group(3) else 2
+            want = tuple(x for x in mt.group(1, 2, 4, 5) if x)
+            assert any(quoted(n)[:width] == want for n in names), (mt.group(0), sorted(names))
+            seen += 1
+    assert seen >= 25  # the regex still reads the page
+
+
 def _result_in_history(commit, row):
     """``experiments/results/ROW.json`` as committed at ``commit`` (the page quotes some results
     that a later run overwrote); skips where the clone lacks that history."""
