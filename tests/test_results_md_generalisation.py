@@ -7,7 +7,6 @@ quotes an overwritten result, the rotation probe's output for the bounding-box e
 import contextlib
 import importlib
 import io
-import json
 import re
 import statistics
 
@@ -15,44 +14,20 @@ import pytest
 
 pytest.importorskip("torch")
 
-from test_experiments_run import REPO, _mean, _pose8_split, _result_in_history, _share, runpy_mod  # noqa: E402
+from results_page import SYM, flat_page, fn, load, means, medians, train_hours, training_log  # noqa: E402
+from test_experiments_run import _mean, _pose8_split, _result_in_history, _share, runpy_mod  # noqa: E402
 
 report = importlib.import_module("report")  # experiments/report.py (test_experiments_run puts experiments/ on sys.path)
 
-#: The page the tests read (a test of the tests points it at a modified copy).
-PAGE = REPO / "docs" / "results.md"
 POSE7 = ("tr_reg_087", "tr_reg_097")
-
-
-def _flat():
-    return " ".join(PAGE.read_text().split())
-
-
-def _load(name):
-    return json.loads((runpy_mod.RESULTS / f"{name}.json").read_text())
 
 
 def _gen(row, dataset):
     """The committed result of ``run.py eval ROW --on DATASET``, on all the set's pairs."""
-    res = _load(f"{row}_on_{dataset}")
+    res = load(f"{row}_on_{dataset}")
     assert res["meta"]["row"] == row and res["meta"]["dataset"] == dataset
     assert len(res["pairs"]) == res["meta"]["n_pairs_total"]
     return res
-
-
-def _fn(m, sym=False):
-    """``"FM / NN"`` of a result's means (``sym``: with a left-right swap forgiven), as the page prints them."""
-    keys = ("fm_error_sym", "nn_error_sym") if sym else ("fm_error", "nn_error")
-    return f"{m[keys[0]]:.2f} / {m[keys[1]]:.2f}"
-
-
-def _means(pairs, sym=False):
-    """``"FM / NN"``: the mean errors of a group of pairs (the report's split tables)."""
-    return report.pair_means(pairs, ("fm_error_sym", "nn_error_sym") if sym else ("fm_error", "nn_error"))
-
-
-def _median(res):
-    return " / ".join(f"{statistics.median(p[k] for p in res['pairs']):.2f}" for k in ("fm_error", "nn_error"))
 
 
 def _n(pairs, test):
@@ -63,10 +38,6 @@ def _with(pairs, shapes):
     """The pairs with one of ``shapes`` and the others."""
     hit = [p for p in pairs if {p["shape1"], p["shape2"]} & set(shapes)]
     return hit, [p for p in pairs if p not in hit]
-
-
-def _hours(res):
-    return f"{res['meta']['train_seconds'] / 3600:.1f} h"
 
 
 def _failing_shape(pairs, key):
@@ -85,10 +56,7 @@ def _loss_falls_to_the_end(row):
 
 def _step_seconds(row, after=0):
     """Seconds per iteration between the logged steps of a row's committed training log."""
-    import csv
-
-    with open(runpy_mod.RESULTS / f"{row}.metrics.csv", newline="") as fh:
-        rows = [(int(r["step"]), float(r["seconds"])) for r in csv.DictReader(fh)]
+    rows = [(int(r["step"]), float(r["seconds"])) for r in training_log(row)]
     return [(s1 - s0) / (t1 - t0) for (t0, s0), (t1, s1) in zip(rows, rows[1:]) if t1 > after]
 
 
@@ -99,22 +67,22 @@ def test_results_md_faust_sup_dfn_paragraph_is_the_rows_results():
     pose-8 shapes, the NN / FM ratio, and both losses still falling at 3000
     (faust_sup_dfn_{feature,vanilla}.json and .metrics.csv; the stop values are the git history's,
     checked by test_results_md_overwritten_results_are_the_git_history)."""
-    flat = _flat()
-    f, v = _load("faust_sup_dfn_feature"), _load("faust_sup_dfn_vanilla")
+    flat = flat_page()
+    f, v = load("faust_sup_dfn_feature"), load("faust_sup_dfn_vanilla")
     for res, properness in ((f, "feature"), (v, "none")):
         cfg = res["meta"]["config"]
         assert res["meta"]["step"] == cfg["iterations"] == 3000 and len(res["pairs"]) == 190
         assert cfg["loss"] == "supervised" and cfg["properness"] == properness and cfg["threads"] == 1
         step = _step_seconds(res["meta"]["row"])
         assert max(step) > 10 * statistics.median(step)  # the paused minutes, "the long gaps in the `seconds` column"
-    assert f"one core each, {_hours(v)} and {_hours(f)} of wall time" in flat
+    assert f"one core each, {train_hours(v):.1f} h and {train_hours(f):.1f} h of wall time" in flat
     fp, vp = f["pairs"], v["pairs"]
     pf, pv = f["meta"]["paper_fm_nn"], v["meta"]["paper_fm_nn"]
     assert _n(fp, lambda p: p["fm_error"] > 20) == 0
     assert (f"The properness model reads FM {f['mean']['fm_error']:.2f} / NN {f['mean']['nn_error']:.2f} (median "
-            f"{_median(f)}; {_share(fp, lambda p: p['fm_error'] < 5)} of the pairs under 5 with FM, none above 20) "
+            f"{medians(f['pairs'])}; {_share(fp, lambda p: p['fm_error'] < 5)} of the pairs under 5 with FM, none above 20) "
             f"against the paper's {pf[0]} / {pf[1]}; the vanilla model FM {v['mean']['fm_error']:.2f} / NN "
-            f"{v['mean']['nn_error']:.2f} (median {_median(v)}; {_share(vp, lambda p: p['fm_error'] > 20)} of its "
+            f"{v['mean']['nn_error']:.2f} (median {medians(v['pairs'])}; {_share(vp, lambda p: p['fm_error'] > 20)} of its "
             f"pairs above 20) against {pv[0]} / {pv[1]}") in flat
     assert round(5 * _n(vp, lambda p: p["fm_error"] > 20) / len(vp)) == 1  # "fails on a fifth of the pairs"
     assert pf[0] == pv[0] and f"are close ({pf[0]} both)" in flat
@@ -138,34 +106,34 @@ def test_results_md_faust_sup_dgcnn_paragraph_is_the_rows_results():
     modifications' effect against the paper's), from faust_sup_dgcnn_{ours,vanilla}.json, the
     report's pose-8 split and faust_sup_dgcnn_ours.metrics.csv (the step-2500 values are in
     test_results_md_history_quotes_without_a_named_commit_are_the_git_history)."""
-    flat = _flat()
-    o, v = _load("faust_sup_dgcnn_ours"), _load("faust_sup_dgcnn_vanilla")
+    flat = flat_page()
+    o, v = load("faust_sup_dgcnn_ours"), load("faust_sup_dgcnn_vanilla")
     for res, properness in ((o, "feature"), (v, "none")):
         cfg = res["meta"]["config"]
         assert res["meta"]["step"] == 3000 and len(res["pairs"]) == 190 and cfg["extractor"] == "dgcnn"
         assert cfg["loss"] == "supervised" and cfg["properness"] == properness and cfg["smooth"] == (properness != "none")
         assert cfg["input"] == "xyz" and cfg["threads"] == 2
     assert 1.5 <= statistics.median(_step_seconds("faust_sup_dgcnn_ours", after=400)) <= 2
-    assert f"3000 iterations in one session ({_hours(o)}: the first 400 on one core" in flat
+    assert f"3000 iterations in one session ({train_hours(o):.1f} h: the first 400 on one core" in flat
     om, vm, op, vp = o["mean"], v["mean"], o["pairs"], v["pairs"]
     po, pv = o["meta"]["paper_fm_nn"], v["meta"]["paper_fm_nn"]
-    assert (f"**FM {om['fm_error']:.2f} / NN {om['nn_error']:.2f}** (median {_median(o)}) against the paper's "
+    assert (f"**FM {om['fm_error']:.2f} / NN {om['nn_error']:.2f}** (median {medians(o['pairs'])}) against the paper's "
             f"{po[0]} / {po[1]}") in flat
     assert f"{_share(op, lambda p: p['fm_error'] > 20)} of the pairs are above 20 with FM" in flat
     (o8, orest), (v8, vrest) = _pose8_split(op), _pose8_split(vp)
-    assert f"pairs read {_means(o8)} against {_means(orest)} for the other {len(orest)} (the pose-8 table)" in flat
+    assert f"pairs read {means(o8)} against {means(orest)} for the other {len(orest)} (the pose-8 table)" in flat
     below = _share(op, lambda p: p["nn_error"] <= p["fm_error"])
     assert (f"But the NN column is {om['nn_error'] / om['fm_error']:.1f}x the FM column, and NN is at or below FM on "
             f"{below} of the pairs") in flat
-    fdfn = _load("faust_sup_dfn_feature")["mean"]
+    fdfn = load("faust_sup_dfn_feature")["mean"]
     assert fdfn["nn_error"] > 1.1 * fdfn["fm_error"] and om["nn_error"] > 1.1 * om["fm_error"]  # the target missed
-    assert f"as for the supervised DiffusionNet row above ({_fn(fdfn)})" in flat
+    assert f"as for the supervised DiffusionNet row above ({fn(fdfn)})" in flat
     assert (f"takes the NN column from {om['nn_error']:.2f} to {om['nn_error_sym']:.2f} and the FM column from "
             f"{om['fm_error']:.2f} to {om['fm_error_sym']:.2f}") in flat
     assert _loss_falls_to_the_end("faust_sup_dgcnn_ours")
     assert "The loss was still falling at 3000 (the log: `experiments/results/faust_sup_dgcnn_ours.metrics.csv`)" in flat
-    assert f"sessions ({_hours(v)} alone with two threads; parked at 2500 and resumed)" in flat
-    assert (f"**FM {vm['fm_error']:.2f} / NN {vm['nn_error']:.2f}** (median {_median(v)}) against the paper's "
+    assert f"sessions ({train_hours(v):.1f} h alone with two threads; parked at 2500 and resumed)" in flat
+    assert (f"**FM {vm['fm_error']:.2f} / NN {vm['nn_error']:.2f}** (median {medians(v['pairs'])}) against the paper's "
             f"{pv[0]} / {pv[1]}") in flat
     med_o, med_v = (statistics.median(p["fm_error"] for p in r["pairs"]) for r in (o, v))
     assert med_v < med_o
@@ -177,8 +145,8 @@ def test_results_md_faust_sup_dgcnn_paragraph_is_the_rows_results():
     assert (f"as in the paper ({pv[0]} / {pv[1]} -> {po[0]} / {po[1]}), the modifications leave the fmap about where it "
             f"was and roughly halve the NN error ({vm['nn_error']:.2f} -> {om['nn_error']:.2f}); they do not close the "
             f"gap ({om['nn_error'] / om['fm_error']:.1f}x)") in flat
-    assert (f"({_means(v8)} against {_means(vrest)} for the other {len(vrest)}, the pose-8 table; the modified row reads "
-            f"{_means(o8)} and {_means(orest)})") in flat
+    assert (f"({means(v8)} against {means(vrest)} for the other {len(vrest)}, the pose-8 table; the modified row reads "
+            f"{means(o8)} and {means(orest)})") in flat
 
 
 def test_results_md_generalisation_wks_feature_paragraph_is_the_results():
@@ -187,7 +155,7 @@ def test_results_md_generalisation_wks_feature_paragraph_is_the_results():
     both (the FM following the NN, no TOSCA_r pair above 20, SCAPE's failures the 19 pairs of
     mesh055 for both models) and the two compared
     (faust_unsup_dfn_wks_feature{,_pw1}_on_{TOSCA_r,SCAPE}.json)."""
-    flat = _flat()
+    flat = flat_page()
     wt, ws = _gen("faust_unsup_dfn_wks_feature", "TOSCA_r"), _gen("faust_unsup_dfn_wks_feature", "SCAPE")
     pt, ps = _gen("faust_unsup_dfn_wks_feature_pw1", "TOSCA_r"), _gen("faust_unsup_dfn_wks_feature_pw1", "SCAPE")
     w_med_nn = statistics.median(p["nn_error"] for p in ws["pairs"])
@@ -197,8 +165,8 @@ def test_results_md_generalisation_wks_feature_paragraph_is_the_results():
             ) in flat
     assert pt["meta"]["eval_threads"] == 1 and pt["meta"]["step"] == 3000
     assert _n(pt["pairs"], lambda p: max(p["fm_error"], p["nn_error"]) > 20) == 0
-    assert (f"TOSCA_r FM {pt['mean']['fm_error']:.2f} / NN {pt['mean']['nn_error']:.2f} (median {_median(pt)}; no pair "
-            f"above 20), SCAPE {_fn(ps['mean'])} (median {_median(ps)})") in flat
+    assert (f"TOSCA_r FM {pt['mean']['fm_error']:.2f} / NN {pt['mean']['nn_error']:.2f} (median {medians(pt['pairs'])}; no pair "
+            f"above 20), SCAPE {fn(ps['mean'])} (median {medians(ps['pairs'])})") in flat
     shape, n = _failing_shape(ps["pairs"], "fm_error")
     assert _failing_shape(ps["pairs"], "nn_error") == (shape, n) == _failing_shape(ws["pairs"], "nn_error")
     assert f"Its SCAPE failures are the {n} pairs of `{shape}`, the same shape as the model without the term" in flat
@@ -213,16 +181,16 @@ def test_results_md_generalisation_wks_vanilla_paragraph_is_the_results():
     above 20, mesh055's NN, and the means without each model's two worst shapes as the
     generalisation distribution table gives them), from
     faust_unsup_dfn_wks_{vanilla,feature}_on_{TOSCA_r,SCAPE}.json."""
-    flat = _flat()
+    flat = flat_page()
     vt, vs = _gen("faust_unsup_dfn_wks_vanilla", "TOSCA_r"), _gen("faust_unsup_dfn_wks_vanilla", "SCAPE")
     wt, ws = _gen("faust_unsup_dfn_wks_feature", "TOSCA_r"), _gen("faust_unsup_dfn_wks_feature", "SCAPE")
     assert vt["meta"]["step"] == vs["meta"]["step"] == 3000
     assert vt["meta"]["eval_threads"] == vs["meta"]["eval_threads"] == 2
     assert (f"--on TOSCA_r --threads 2`, and `--on SCAPE`, {vt['mean']['seconds']:.1f} and {vs['mean']['seconds']:.1f} "
             "s a pair alone)") in flat
-    assert (f"TOSCA_r FM {vt['mean']['fm_error']:.2f} / NN {vt['mean']['nn_error']:.2f} (median {_median(vt)}; "
-            f"{vt['mean']['nn_error_sym']:.2f} for NN with a left-right swap forgiven), SCAPE {_fn(vs['mean'])} (median "
-            f"{_median(vs)})") in flat
+    assert (f"TOSCA_r FM {vt['mean']['fm_error']:.2f} / NN {vt['mean']['nn_error']:.2f} (median {medians(vt['pairs'])}; "
+            f"{vt['mean']['nn_error_sym']:.2f} for NN with a left-right swap forgiven), SCAPE {fn(vs['mean'])} (median "
+            f"{medians(vs['pairs'])})") in flat
 
     def count(res, key, test):
         return _n(res["pairs"], lambda p: test(p[key]))
@@ -246,7 +214,7 @@ def test_results_md_generalisation_wks_vanilla_paragraph_is_the_results():
 
     def without_worst(res):
         worst = report.worst_shapes(res["pairs"])
-        return worst, _means(_with(res["pairs"], worst)[1])
+        return worst, means(_with(res["pairs"], worst)[1])
 
     (w1, w2), wrest = without_worst(ws)
     (v1, v2), vrest = without_worst(vs)
@@ -260,7 +228,7 @@ def test_results_md_generalisation_wks_6k_decay_rows_are_the_results():
     michael5's 7 TOSCA_r pairs above 20, while on FAUST_r the continued model with the term is
     better (faust_unsup_dfn_wks_{vanilla,feature_pw1}_6k_decay{,_on_TOSCA_r,_on_SCAPE}.json,
     faust_unsup_dfn_wks_feature_pw1_on_{TOSCA_r,SCAPE}.json)."""
-    flat = _flat()
+    flat = flat_page()
     pt, ps = _gen("faust_unsup_dfn_wks_feature_pw1", "TOSCA_r"), _gen("faust_unsup_dfn_wks_feature_pw1", "SCAPE")
     dt, ds = _gen("faust_unsup_dfn_wks_vanilla_6k_decay", "TOSCA_r"), _gen("faust_unsup_dfn_wks_vanilla_6k_decay", "SCAPE")
     qt, qs = (_gen("faust_unsup_dfn_wks_feature_pw1_6k_decay", "TOSCA_r"),
@@ -269,8 +237,8 @@ def test_results_md_generalisation_wks_6k_decay_rows_are_the_results():
         assert res["meta"]["step"] == 6000
     for worse, base in ((dt, pt), (ds, ps), (qt, pt), (qs, ps)):  # "slightly worse", "a little worse"
         assert all(worse["mean"][k] > base["mean"][k] for k in ("fm_error", "nn_error"))
-    assert (f"TOSCA_r FM {dt['mean']['fm_error']:.2f} / NN {dt['mean']['nn_error']:.2f} (median {_median(dt)}), SCAPE "
-            f"{_fn(ds['mean'])} (median {_median(ds)}), against {_fn(pt['mean'])} and {_fn(ps['mean'])}") in flat
+    assert (f"TOSCA_r FM {dt['mean']['fm_error']:.2f} / NN {dt['mean']['nn_error']:.2f} (median {medians(dt['pairs'])}), SCAPE "
+            f"{fn(ds['mean'])} (median {medians(ds['pairs'])}), against {fn(pt['mean'])} and {fn(ps['mean'])}") in flat
     shape, n = _failing_shape(ds["pairs"], "fm_error")
     assert _failing_shape(ds["pairs"], "nn_error") == (shape, n)
     bad = [p for p in dt["pairs"] if max(p["fm_error"], p["nn_error"]) > 20]
@@ -281,13 +249,13 @@ def test_results_md_generalisation_wks_6k_decay_rows_are_the_results():
     assert _n(qt["pairs"], lambda p: max(p["fm_error"], p["nn_error"]) > 20) == 0
     shape, n = _failing_shape(qs["pairs"], "fm_error")
     assert _failing_shape(qs["pairs"], "nn_error") == (shape, n)
-    assert (f"reads TOSCA_r {_fn(qt['mean'])} (median {_median(qt)}, no pair above 20) and SCAPE {_fn(qs['mean'])} "
-            f"(median {_median(qs)}, the {n} pairs of `{shape}` above 20 with both maps)") in flat
-    faust, faust3000 = _load("faust_unsup_dfn_wks_feature_pw1_6k_decay"), _load("faust_unsup_dfn_wks_feature_pw1")
+    assert (f"reads TOSCA_r {fn(qt['mean'])} (median {medians(qt['pairs'])}, no pair above 20) and SCAPE {fn(qs['mean'])} "
+            f"(median {medians(qs['pairs'])}, the {n} pairs of `{shape}` above 20 with both maps)") in flat
+    faust, faust3000 = load("faust_unsup_dfn_wks_feature_pw1_6k_decay"), load("faust_unsup_dfn_wks_feature_pw1")
     assert faust["meta"]["step"] == 6000 and len(faust["pairs"]) == 190
     assert all(faust["mean"][k] < faust3000["mean"][k] for k in ("fm_error", "nn_error"))  # "fits FAUST_r better"
-    assert (f"bring its FAUST_r errors to {_fn(faust['mean'])} leave it a little worse away from FAUST_r than at 3000 "
-            f"({_fn(pt['mean'])} and {_fn(ps['mean'])})") in flat
+    assert (f"bring its FAUST_r errors to {fn(faust['mean'])} leave it a little worse away from FAUST_r than at 3000 "
+            f"({fn(pt['mean'])} and {fn(ps['mean'])})") in flat
 
 
 def test_results_md_generalisation_dgcnn_tosca_paragraphs_are_the_results():
@@ -295,7 +263,7 @@ def test_results_md_generalisation_dgcnn_tosca_paragraphs_are_the_results():
     vanilla model's pairs above 20 with either map), NN at or below FM on most pairs only with
     feature properness, the swap-forgiven means still a failure
     (faust_unsup_dgcnn_{ours,vanilla}_on_TOSCA_r.json)."""
-    flat = _flat()
+    flat = flat_page()
     o, v = _gen("faust_unsup_dgcnn_ours", "TOSCA_r"), _gen("faust_unsup_dgcnn_vanilla", "TOSCA_r")
     assert o["meta"]["step"] == v["meta"]["step"] == 3000
     assert (f"fails on TOSCA_r's humans: FM {o['mean']['fm_error']:.2f} / NN {o['mean']['nn_error']:.2f} over the "
@@ -304,13 +272,13 @@ def test_results_md_generalisation_dgcnn_tosca_paragraphs_are_the_results():
     assert v["meta"]["eval_threads"] == 1
     assert all(_n(vp, lambda p: p[k] > 20) > 0.9 * len(vp) for k in ("fm_error", "nn_error"))
     assert (f"--threads 1`, {len(vp)} pairs, {v['mean']['seconds']:.1f} s a pair beside another evaluation): FM "
-            f"{v['mean']['fm_error']:.2f} / NN {v['mean']['nn_error']:.2f} (median {_median(v)}), with more than 90 % of "
-            "the pairs above 20 with either map") in flat
+            f"{v['mean']['fm_error']:.2f} / NN {v['mean']['nn_error']:.2f} (median {medians(v['pairs'])}), with more than 90 % "
+            "of the pairs above 20 with either map") in flat
     below = [_n(r["pairs"], lambda p: p["nn_error"] <= p["fm_error"]) for r in (o, v)]
     assert below[0] > len(o["pairs"]) / 2 > below[1]
     assert f"NN is at or below FM on most pairs ({below[0]} of {len(o['pairs'])}), without it on {below[1]}" in flat
     assert min(v["mean"]["fm_error_sym"], v["mean"]["nn_error_sym"]) > 20  # "not the failure"
-    assert f"(forgiven point by point: {_fn(v['mean'], sym=True)}), not the failure" in flat
+    assert f"(forgiven point by point: {fn(v['mean'], SYM)}), not the failure" in flat
 
 
 def test_results_md_generalisation_dgcnn_scape_paragraphs_are_the_results():
@@ -319,8 +287,8 @@ def test_results_md_generalisation_dgcnn_scape_paragraphs_are_the_results():
     (seconds a pair, means and medians, no pair under 5, at least 80 % above 20, NN at or below FM)
     against the WKS model on the same pairs (faust_unsup_dgcnn_ours_val_on_SCAPE_first20.json,
     faust_unsup_dgcnn_{vanilla,ours}_on_SCAPE.json, faust_unsup_dfn_wks_feature_on_SCAPE.json)."""
-    flat = _flat()
-    val = _load("faust_unsup_dgcnn_ours_val_on_SCAPE_first20")
+    flat = flat_page()
+    val = load("faust_unsup_dgcnn_ours_val_on_SCAPE_first20")
     meta = val["meta"]
     assert meta["row"] == "faust_unsup_dgcnn_ours_val" and meta["dataset"] == "SCAPE" and meta["step"] == 2000
     assert meta["eval_threads"] == 1 and len(val["pairs"]) == meta["n_pairs"] == 20
@@ -338,15 +306,15 @@ def test_results_md_generalisation_dgcnn_scape_paragraphs_are_the_results():
     assert (f"(`python experiments/run.py eval ROW --on SCAPE --threads 1`, the two side by side, "
             f"{v['mean']['seconds']:.1f} and {o['mean']['seconds']:.1f} s a pair), fail as the validated one does on its "
             f"first 20: `faust_unsup_dgcnn_vanilla` reads FM {v['mean']['fm_error']:.2f} / NN {v['mean']['nn_error']:.2f} "
-            f"(median {_median(v)}) and `faust_unsup_dgcnn_ours` {_fn(o['mean'])} (median {_median(o)}), with no pair "
-            "under 5 and at least 80 % of the pairs above 20 with either map") in flat
+            f"(median {medians(v['pairs'])}) and `faust_unsup_dgcnn_ours` {fn(o['mean'])} (median {medians(o['pairs'])}), with "
+            "no pair under 5 and at least 80 % of the pairs above 20 with either map") in flat
     below = [_n(r["pairs"], lambda p: p["nn_error"] <= p["fm_error"]) for r in (o, v)]
     assert below[0] > len(o["pairs"]) / 2 > below[1]
     assert (f"the modified model's NN is at or below its FM on most pairs ({below[0]} of {len(o['pairs'])}) and the "
             f"vanilla model's on few ({below[1]} of {len(v['pairs'])})") in flat
     keys = [{(p["shape1"], p["shape2"]) for p in r["pairs"]} for r in (v, o, w)]
     assert keys[0] == keys[1] == keys[2]  # "on the same pairs"
-    assert f"the WKS model, whose input does not depend on orientation, reads {_fn(w['mean'])} on the same pairs" in flat
+    assert f"the WKS model, whose input does not depend on orientation, reads {fn(w['mean'])} on the same pairs" in flat
 
 
 def test_results_md_generalisation_xyz_diffusionnet_paragraphs_are_the_results():
@@ -354,7 +322,7 @@ def test_results_md_generalisation_xyz_diffusionnet_paragraphs_are_the_results()
     pair, means and medians, pairs under 5 and shares above 20, NN at or below FM, and the
     swap-forgiven TOSCA_r means (a quarter to a third off the modified row's columns), from
     faust_unsup_dfn_{feature,vanilla}_on_{TOSCA_r,SCAPE}.json."""
-    flat = _flat()
+    flat = flat_page()
     ft, fs = _gen("faust_unsup_dfn_feature", "TOSCA_r"), _gen("faust_unsup_dfn_feature", "SCAPE")
     vt, vs = _gen("faust_unsup_dfn_vanilla", "TOSCA_r"), _gen("faust_unsup_dfn_vanilla", "SCAPE")
     for res in (ft, fs, vt, vs):
@@ -365,8 +333,8 @@ def test_results_md_generalisation_xyz_diffusionnet_paragraphs_are_the_results()
         assert all(_n(res["pairs"], lambda p: p[k] > 20) > 0.88 * len(res["pairs"]) for k in ("fm_error", "nn_error"))
     assert (f"the two side by side, {ft['mean']['seconds']:.1f} and {fs['mean']['seconds']:.1f} s a pair) fails the same "
             f"way: TOSCA_r's humans FM {ft['mean']['fm_error']:.2f} / NN {ft['mean']['nn_error']:.2f} (median "
-            f"{_median(ft)}), SCAPE {_fn(fs['mean'])} (median {_median(fs)}), with no pair under 5 with FM and more than "
-            "88 % of the pairs above 20 with either map") in flat
+            f"{medians(ft['pairs'])}), SCAPE {fn(fs['mean'])} (median {medians(fs['pairs'])}), with no pair under 5 with FM "
+            "and more than 88 % of the pairs above 20 with either map") in flat
 
     def below(res):
         return f"{_n(res['pairs'], lambda p: p['nn_error'] <= p['fm_error'])} of {len(res['pairs'])}"
@@ -374,13 +342,13 @@ def test_results_md_generalisation_xyz_diffusionnet_paragraphs_are_the_results()
     assert f"Its NN is at or below its FM on most pairs ({below(ft)}, {below(fs)}), as for the modified DGCNN" in flat
     off = [1 - ft["mean"][f"{k}_sym"] / ft["mean"][k] for k in ("fm_error", "nn_error")]
     assert all(0.25 <= x <= 1 / 3 for x in off)
-    assert f"takes a quarter to a third off each column ({_fn(ft['mean'], sym=True)})" in flat
+    assert f"takes a quarter to a third off each column ({fn(ft['mean'], SYM)})" in flat
     assert (f"--on TOSCA_r --threads {vt['meta']['eval_threads']}`, {vt['mean']['seconds']:.1f} s a pair beside another "
             f"evaluation, and `--on SCAPE --threads {vs['meta']['eval_threads']}`, {vs['mean']['seconds']:.1f} s a pair "
             "alone)") in flat
     assert (vt["meta"]["eval_threads"], vs["meta"]["eval_threads"]) == (1, 2)
-    assert (f"TOSCA_r's humans FM {vt['mean']['fm_error']:.2f} / NN {vt['mean']['nn_error']:.2f} (median {_median(vt)}), "
-            f"SCAPE {_fn(vs['mean'])} (median {_median(vs)})") in flat
+    assert (f"TOSCA_r's humans FM {vt['mean']['fm_error']:.2f} / NN {vt['mean']['nn_error']:.2f} (median "
+            f"{medians(vt['pairs'])}), SCAPE {fn(vs['mean'])} (median {medians(vs['pairs'])})") in flat
     under = {_n(r["pairs"], lambda p: p["fm_error"] < 5) for r in (vt, vs)}
     assert len(under) == 1 and all(v["mean"]["fm_error"] < f["mean"]["fm_error"] for v, f in ((vt, ft), (vs, fs)))
     assert (f"Its FM fails less than the modified row's ({ft['mean']['fm_error']:.2f} and {fs['mean']['fm_error']:.2f}), "
@@ -390,7 +358,7 @@ def test_results_md_generalisation_xyz_diffusionnet_paragraphs_are_the_results()
             "with NN)") in flat
     assert (f"Its NN is at or below its FM on few pairs ({below(vt)}, {below(vs)}) against most for the modified row "
             f"({below(ft)}, {below(fs)})") in flat
-    assert f"A left-right swap forgiven on TOSCA_r gives {_fn(vt['mean'], sym=True)}." in flat
+    assert f"A left-right swap forgiven on TOSCA_r gives {fn(vt['mean'], SYM)}." in flat
 
 
 def test_results_md_bounding_box_extents_are_the_rotation_probes_output(monkeypatch):
@@ -404,7 +372,7 @@ def test_results_md_bounding_box_extents_are_the_rotation_probes_output(monkeypa
     for dataset in ("FAUST_r", "TOSCA_r", "SCAPE"):
         data_path(dataset)
     monkeypatch.setattr(rp, "DATA", data_path())
-    flat = _flat()
+    flat = flat_page()
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
         rp.print_extents()
@@ -430,11 +398,11 @@ def test_results_md_table1_xyz_diffusionnet_modified_row_is_the_rows_results():
     (before commit 002fdea) and what the last 1700 iterations changed, its bimodal errors, the
     pose-8 and pose-7 splits (plain and swap-forgiven), the pair of the two pose-7 shapes and the
     share of each column the swaps make (faust_unsup_dfn_feature.json)."""
-    flat = _flat()
-    res = _load("faust_unsup_dfn_feature")
+    flat = flat_page()
+    res = load("faust_unsup_dfn_feature")
     m, pairs, paper = res["mean"], res["pairs"], res["meta"]["paper_fm_nn"]
     assert res["meta"]["step"] == 3000 and len(pairs) == 190 and res["meta"]["config"]["threads"] == 2
-    assert (f"to its planned 3000 iterations ({_hours(res)} alone with two threads, about "
+    assert (f"to its planned 3000 iterations ({train_hours(res):.1f} h alone with two threads, about "
             f"{res['meta']['train_seconds'] / 3000:.1f} s an iteration;") in flat
     windows = {w["end"]: w["mean_loss"] for w in report.loss_windows("faust_unsup_dfn_feature")}
     last = [windows[e] for e in (2250, 2500, 2750, 3000)]
@@ -442,12 +410,12 @@ def test_results_md_table1_xyz_diffusionnet_modified_row_is_the_rows_results():
     assert (f"the loss had levelled off by 2000 (250-step means {last[0]:.2f}, {last[1]:.2f}, {last[2]:.2f} and "
             f"{last[3]:.2f} over steps 2000-3000;") in flat
     assert abs(m["nn_error"] / m["fm_error"] - 1) < 0.02
-    assert (f"It reads FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f} (median {_median(res)}) against the paper's "
+    assert (f"It reads FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f} (median {medians(res['pairs'])}) against the paper's "
             f"{paper[0]} / {paper[1]}: NN is within 2 % of FM") in flat
     old = _result_in_history("002fdea^", "faust_unsup_dfn_feature")
     assert old["meta"]["step"] == 1300 and len(old["pairs"]) == 190
     om = old["mean"]
-    assert (f"The same row trained to 1300 iterations in an earlier session read {_fn(om)} (median {_median(old)}; its "
+    assert (f"The same row trained to 1300 iterations in an earlier session read {fn(om)} (median {medians(old['pairs'])}; its "
             "result file is in the git history before commit 002fdea") in flat
     assert (f"the last 1700 iterations lowered FM by {round(100 * (1 - m['fm_error'] / om['fm_error']))} % and NN by "
             f"{round(100 * (1 - m['nn_error'] / om['nn_error']))} %") in flat
@@ -457,17 +425,17 @@ def test_results_md_table1_xyz_diffusionnet_modified_row_is_the_rows_results():
     assert "a quarter of the pairs are under 5 with either map and a quarter above 20 (the distribution table)" in flat
     p8_old, _ = _pose8_split(old["pairs"])
     p8, _ = _pose8_split(pairs)
-    assert (f"which failed at 1300 iterations ({_means(p8_old)}) and read {_means(p8)} at 3000 (the pose-8 table)"
+    assert (f"which failed at 1300 iterations ({means(p8_old)}) and read {means(p8)} at 3000 (the pose-8 table)"
             ) in flat
     assert set(report.worst_shapes(pairs)) == set(POSE7)
     hit, rest = _with(pairs, POSE7)
-    assert (f"the {len(hit)} pairs with a pose-7 test shape (`{POSE7[0]}`, `{POSE7[1]}`): {_means(hit)}, against "
-            f"{_means(rest)} on the other {len(rest)}") in flat
+    assert (f"the {len(hit)} pairs with a pose-7 test shape (`{POSE7[0]}`, `{POSE7[1]}`): {means(hit)}, against "
+            f"{means(rest)} on the other {len(rest)}") in flat
     (both,) = [p for p in pairs if {p["shape1"], p["shape2"]} == set(POSE7)]
-    assert (f"the pose-7 pairs read {_means(hit, sym=True)} (the other pairs {_means(rest, sym=True)}), and the one pair "
+    assert (f"the pose-7 pairs read {means(hit, SYM)} (the other pairs {means(rest, SYM)}), and the one pair "
             f"between the two pose-7 shapes reads {both['fm_error']:.1f} (its per-pair record)") in flat
     assert all(round(m[f"{k}_sym"] / m[k], 1) == 0.5 for k in ("fm_error", "nn_error"))  # "half of each column"
-    assert f"the swaps are half of each column ({_fn(m, sym=True)} with them forgiven, the symmetry-aware table)" in flat
+    assert f"the swaps are half of each column ({fn(m, SYM)} with them forgiven, the symmetry-aware table)" in flat
 
 
 def test_results_md_table1_xyz_diffusionnet_vanilla_row_and_comparison_are_the_rows_results():
@@ -476,21 +444,21 @@ def test_results_md_table1_xyz_diffusionnet_vanilla_row_and_comparison_are_the_r
     ratio against the paper's, its pose-8 failures and the other pairs, the two rows against each
     other and the paper's, and the 120 pairs with neither pose-7 nor pose-8 shape, with the WKS
     row's trade-off (faust_unsup_dfn_{vanilla,feature,wks_feature}.json)."""
-    flat = _flat()
-    v, f, w = _load("faust_unsup_dfn_vanilla"), _load("faust_unsup_dfn_feature"), _load("faust_unsup_dfn_wks_feature")
+    flat = flat_page()
+    v, f, w = load("faust_unsup_dfn_vanilla"), load("faust_unsup_dfn_feature"), load("faust_unsup_dfn_wks_feature")
     vm, fm, pairs = v["mean"], f["mean"], v["pairs"]
     pv, pf = v["meta"]["paper_fm_nn"], f["meta"]["paper_fm_nn"]
     assert v["meta"]["step"] == 3000 and len(pairs) == 190 and v["meta"]["config"]["threads"] == 2
-    assert (f"({_hours(v)} alone with two threads, about {v['meta']['train_seconds'] / v['meta']['step']:.1f} s an "
+    assert (f"({train_hours(v):.1f} h alone with two threads, about {v['meta']['train_seconds'] / v['meta']['step']:.1f} s an "
             "iteration; parked;") in flat
-    assert (f"It reads FM {vm['fm_error']:.2f} / NN {vm['nn_error']:.2f} (median {_median(v)}) against the paper's "
+    assert (f"It reads FM {vm['fm_error']:.2f} / NN {vm['nn_error']:.2f} (median {medians(v['pairs'])}) against the paper's "
             f"{pv[0]} / {pv[1]}") in flat
     assert (f"(NN {vm['nn_error'] / vm['fm_error']:.2f}x FM, the paper's {pv[1] / pv[0]:.2f}x), and NN is at or below "
             f"FM on {_n(pairs, lambda p: p['nn_error'] <= p['fm_error'])} of 190 pairs") in flat
     p8, rest = _pose8_split(pairs)
     assert set(report.worst_shapes(pairs)) == set(runpy_mod.FAUST_POSE8_TEST)
-    assert f"Its failures are the {len(p8)} pose-8 pairs ({_means(p8)})" in flat
-    assert f"On the other {len(rest)} pairs it reads {_means(rest)} (the pose-8 table)" in flat
+    assert f"Its failures are the {len(p8)} pose-8 pairs ({means(p8)})" in flat
+    assert f"On the other {len(rest)} pairs it reads {means(rest)} (the pose-8 table)" in flat
     assert fm["nn_error"] < vm["nn_error"] and fm["fm_error"] > vm["fm_error"]
     assert (f"The modified model's NN is {round(100 * (1 - fm['nn_error'] / vm['nn_error']))} % lower than the vanilla "
             f"one's ({fm['nn_error']:.2f} against {vm['nn_error']:.2f}) and equals its own FM, but its FM is "
@@ -502,7 +470,7 @@ def test_results_md_table1_xyz_diffusionnet_vanilla_row_and_comparison_are_the_r
     assert len(nv) == len(nf)
     assert (f"On the {len(nv)} pairs with neither (`python experiments/report.py --split {' '.join(shapes)} --rows "
             "faust_unsup_dfn_vanilla faust_unsup_dfn_feature`, the \"other\" column), the vanilla model reads "
-            f"{_means(nv)} and the modified one {_means(nf)}") in flat
+            f"{means(nv)} and the modified one {means(nf)}") in flat
     assert _mean(nf, "nn_error") < _mean(nv, "nn_error") and _mean(nf, "fm_error") > _mean(nv, "fm_error")
     assert f"(FM {w['mean']['fm_error']:.2f} against NN {w['mean']['nn_error']:.2f})" in flat
 
@@ -512,14 +480,14 @@ def test_results_md_history_quotes_with_a_named_commit_are_the_git_history():
     names: the supervised vanilla DGCNN at 2500 (commit ff45caf), the vanilla xyz DiffusionNet at
     1500 (before bd67038), the early xyz feature-properness model with raw features, FM 40.5 (before
     df16d6a), and the first run of the WKS row with the term, stopped at 500 (before 8bb6da4)."""
-    flat = _flat()
+    flat = flat_page()
     old = _result_in_history("ff45caf", "faust_sup_dgcnn_vanilla")
     assert old["meta"]["step"] == 2500 and len(old["pairs"]) == 190
     p8_old, _ = _pose8_split(old["pairs"])
-    assert (f"At step 2500 the vanilla row read {_fn(old['mean'])}, with its pose-8 pairs failing ({_means(p8_old)}; "
+    assert (f"At step 2500 the vanilla row read {fn(old['mean'])}, with its pose-8 pairs failing ({means(p8_old)}; "
             "`experiments/results/faust_sup_dgcnn_vanilla.json` at commit ff45caf): the last 500 iterations mended the "
             "FM on those pairs, not the NN") in flat
-    p8, _ = _pose8_split(_load("faust_sup_dgcnn_vanilla")["pairs"])
+    p8, _ = _pose8_split(load("faust_sup_dgcnn_vanilla")["pairs"])
     mended = {k: _mean(p8_old, k) - _mean(p8, k) for k in ("fm_error", "nn_error")}
     assert mended["fm_error"] > 4 * mended["nn_error"] > 0
     old = _result_in_history("bd67038^", "faust_unsup_dfn_vanilla")
@@ -543,26 +511,26 @@ def test_results_md_closest_row_paragraph_is_the_rows_results():
     every pair under 5 and NN at or below FM, the distance to the paper's numbers, the row without
     the term (FM / NN, properness, completeness), the swap-forgiven means, and the properness term's
     share of the last loss window (faust_unsup_dfn_wks_feature{_pw1,}.json and the .metrics.csv)."""
-    flat = _flat()
-    res, base = _load("faust_unsup_dfn_wks_feature_pw1"), _load("faust_unsup_dfn_wks_feature")
+    flat = flat_page()
+    res, base = load("faust_unsup_dfn_wks_feature_pw1"), load("faust_unsup_dfn_wks_feature")
     m, b, pairs, paper = res["mean"], base["mean"], res["pairs"], res["meta"]["paper_fm_nn"]
     assert res["meta"]["step"] == 3000 and len(pairs) == 190 and res["meta"]["config"]["threads"] == 1
-    assert (f"({_hours(res)} on one core beside another run, parked), it reads **FM {m['fm_error']:.2f} / NN "
-            f"{m['nn_error']:.2f}** (median {_median(res)}) on all 190 pairs") in flat
+    assert (f"({train_hours(res):.1f} h on one core beside another run, parked), it reads **FM {m['fm_error']:.2f} / NN "
+            f"{m['nn_error']:.2f}** (median {medians(res['pairs'])}) on all 190 pairs") in flat
     assert all(max(p["fm_error"], p["nn_error"]) < 5 and p["nn_error"] <= p["fm_error"] for p in pairs)
     assert "Every pair is under 5 with both columns, and NN is at or below FM on every pair" in flat
     assert m["fm_error"] <= paper[0] and m["nn_error"] > paper[1]  # "misses only the NN target"
     assert (f"That is {100 * (1 - m['fm_error'] / paper[0]):.1f} % below the paper's FM of {paper[0]} and "
             f"{100 * (m['nn_error'] / paper[1] - 1):.1f} % above its NN of {paper[1]}") in flat
-    assert (f"Against the row without the term ({_fn(b)}) FM falls by {round(100 * (1 - m['fm_error'] / b['fm_error']))} "
+    assert (f"Against the row without the term ({fn(b)}) FM falls by {round(100 * (1 - m['fm_error'] / b['fm_error']))} "
             f"% and NN by {round(100 * (1 - m['nn_error'] / b['nn_error']))} %") in flat
     assert (f"(properness {m['properness']:.2f} against {b['properness']:.2f}) and the features are more complete on the "
             f"30-dimensional basis ({m['completeness1']:.3f} against {b['completeness1']:.3f})") in flat
     assert f"(FM {b['fm_error'] / b['nn_error']:.1f}x NN, above)" in flat
     p8, rest8 = _pose8_split(pairs)
     assert all(_mean(p8, k) < _mean(rest8, k) for k in ("fm_error", "nn_error"))  # "no pose-8 weakness"
-    assert (f"It has no pose-8 weakness (the {len(p8)} pairs with `tr_reg_088` or `tr_reg_098`: {_means(p8)}, the "
-            f"other {len(rest8)} {_means(rest8)}) and no left-right swaps (swap forgiven {_fn(m, sym=True)})") in flat
+    assert (f"It has no pose-8 weakness (the {len(p8)} pairs with `tr_reg_088` or `tr_reg_098`: {means(p8)}, the "
+            f"other {len(rest8)} {means(rest8)}) and no left-right swaps (swap forgiven {fn(m, SYM)})") in flat
     last = report.loss_windows("faust_unsup_dfn_wks_feature_pw1")[-1]
     assert last["end"] == 3000
     assert f"{last['mean_loss']:.1f} at 3000, of which {last['mean_proper']:.1f} is the properness term" in flat
@@ -575,30 +543,30 @@ def test_results_md_xyz_properness_term_paragraphs_are_the_rows_results():
     swap-forgiven), its TOSCA_r and SCAPE results against the row without the term's, and the two
     xyz rows' completeness (faust_unsup_dfn_feature{_pw1,}{,_on_TOSCA_r,_on_SCAPE}.json,
     faust_unsup_dfn_vanilla.json)."""
-    flat = _flat()
-    res, base = _load("faust_unsup_dfn_feature_pw1"), _load("faust_unsup_dfn_feature")
+    flat = flat_page()
+    res, base = load("faust_unsup_dfn_feature_pw1"), load("faust_unsup_dfn_feature")
     m, b, pairs = res["mean"], base["mean"], res["pairs"]
     assert res["meta"]["step"] == 3000 and len(pairs) == 190 and res["meta"]["config"]["threads"] == 1
-    assert f"faust_unsup_dfn_feature_pw1 --threads 1`; 3000 iterations, {_hours(res)} on one core" in flat
-    assert f"It reads FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f} (median {_median(res)}), against {_fn(b)}" in flat
+    assert f"faust_unsup_dfn_feature_pw1 --threads 1`; 3000 iterations, {train_hours(res):.1f} h on one core" in flat
+    assert f"It reads FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f} (median {medians(res['pairs'])}), against {fn(b)}" in flat
     assert m["properness"] < b["properness"] and m["completeness1"] > b["completeness1"]
     assert (f"The fmap is more proper ({m['properness']:.2f} against {b['properness']:.2f}) and the features more "
             f"complete ({m['completeness1']:.3f} against {b['completeness1']:.3f})") in flat
-    assert f"With a swap forgiven it reads {_fn(m, sym=True)}." in flat
+    assert f"With a swap forgiven it reads {fn(m, SYM)}." in flat
     p8, rest = _pose8_split(pairs)
     b8, _ = _pose8_split(base["pairs"])
-    assert (f"The {len(p8)} pose-8 pairs fail as in the vanilla xyz row ({_means(p8)}, where the row without the term "
-            f"read {_means(b8)}). The {len(rest)} other pairs read {_means(rest)}, and {_means(rest, sym=True)} with a "
+    assert (f"The {len(p8)} pose-8 pairs fail as in the vanilla xyz row ({means(p8)}, where the row without the term "
+            f"read {means(b8)}). The {len(rest)} other pairs read {means(rest)}, and {means(rest, SYM)} with a "
             "swap forgiven (the pose-8 table)") in flat
     t, s = _gen("faust_unsup_dfn_feature_pw1", "TOSCA_r"), _gen("faust_unsup_dfn_feature_pw1", "SCAPE")
     bt, bs = _gen("faust_unsup_dfn_feature", "TOSCA_r"), _gen("faust_unsup_dfn_feature", "SCAPE")
     assert t["meta"]["step"] == s["meta"]["step"] == 3000
-    assert (f"On TOSCA_r humans it reads {_fn(t['mean'])} (`run.py eval faust_unsup_dfn_feature_pw1 --on TOSCA_r`; the "
-            f"row without the term {_fn(bt['mean'])})") in flat
-    assert (f"On SCAPE (`--on SCAPE`) it reads {_fn(s['mean'])} (median {_median(s)}; "
+    assert (f"On TOSCA_r humans it reads {fn(t['mean'])} (`run.py eval faust_unsup_dfn_feature_pw1 --on TOSCA_r`; the "
+            f"row without the term {fn(bt['mean'])})") in flat
+    assert (f"On SCAPE (`--on SCAPE`) it reads {fn(s['mean'])} (median {medians(s['pairs'])}; "
             f"{_n(s['pairs'], lambda p: p['fm_error'] > 20)} of {len(s['pairs'])} pairs above 20 with FM), against "
-            f"{_fn(bs['mean'])} without the term") in flat
-    v = _load("faust_unsup_dfn_vanilla")["mean"]
+            f"{fn(bs['mean'])} without the term") in flat
+    v = load("faust_unsup_dfn_vanilla")["mean"]
     assert b["completeness1"] < v["completeness1"]
     assert (f"Completeness of the modified xyz row's features is lower than the vanilla row's ({b['completeness1']:.3f} "
             f"against {v['completeness1']:.3f})") in flat

@@ -7,12 +7,23 @@ import csv
 import json
 import math
 import statistics
-import subprocess
 
 import pytest
 
 pytest.importorskip("torch")
 
+from results_page import (  # noqa: E402
+    flat_page,
+    fn,
+    load,
+    means,
+    medians,
+    page_text,
+    pair,
+    parked_steps,
+    train_hours,
+    training_log,
+)
 from test_experiments_run import (  # noqa: E402
     REPO,
     _heading_groups,
@@ -23,8 +34,6 @@ from test_experiments_run import (  # noqa: E402
     runpy_mod,
 )
 
-#: The page the tests read (a module global, so that a mutation check can point it at a copy).
-PAGE = REPO / "docs" / "results.md"
 RESULTS = runpy_mod.RESULTS
 
 import report  # noqa: E402  (from experiments/, which test_experiments_run puts on sys.path)
@@ -35,84 +44,28 @@ PW1 = "smal_unsup_dfn_wks_feature_pw1"
 TRAIN_HIPPOS = "+".join(runpy_mod.SMAL_TRAIN_HIPPOS)
 
 
-def _flat():
-    return " ".join(PAGE.read_text().split())
-
-
-def _load(name):
-    return json.loads((RESULTS / f"{name}.json").read_text())
-
-
-def _pair(a, b):
-    return f"{a:.2f} / {b:.2f}"
-
-
-def _means(pairs):
-    """``"FM / NN"``: the means of a group of pairs."""
-    return _pair(_mean(pairs, "fm_error"), _mean(pairs, "nn_error"))
-
-
-def _medians(pairs):
-    return _pair(*(statistics.median(p[k] for p in pairs) for k in ("fm_error", "nn_error")))
-
-
-def _of(row, a="fm_error", b="nn_error"):
-    """``"a / b"`` of a summary row, a probe cell or a result's means."""
-    return _pair(row[a], row[b])
-
-
 def _pct(a, b):
     """How much ``a`` is above ``b``, in whole percent."""
     return round(100 * (a / b - 1))
 
 
-def _hours(res):
-    return f"{res['meta']['train_seconds'] / 3600:.1f} h"
-
-
 def _summary(name):
     """A probe file's summary rows by their pair group."""
-    return {s["pairs"]: s for s in _load(name)["summary"]}
+    return {s["pairs"]: s for s in load(name)["summary"]}
 
 
 def _aligned(name):
     """A heading probe file's (``rotation_probe.py --align``) cells: ``(case, pairs)`` -> row, the
     case ``as`` (as given) or ``turned`` (turned back by the measured yaw, the oracle)."""
-    d = _load(name)
+    d = load(name)
     return {(r["case"].split(" ")[0], r["pairs"]): r for r in d["rows"]}
-
-
-def _log(row):
-    with open(RESULTS / f"{row}.metrics.csv", newline="") as fh:
-        return list(csv.DictReader(fh))
 
 
 def _seconds_per_iteration(row, start=0):
     """The mean training seconds an iteration in a row's committed log, from step ``start`` on."""
-    at = {int(r["step"]): float(r["seconds"]) for r in _log(row)}
+    at = {int(r["step"]): float(r["seconds"]) for r in training_log(row)}
     last = max(at)
     return (at[last] - at.get(start, 0.0)) / (last - start)
-
-
-def _parked_steps(row):
-    """The steps at which a row's training log was committed (parked, then at its end): the last
-    step of each version of ``experiments/checkpoints/ROW.metrics.csv`` in the git history,
-    ascending; skips where the clone lacks the history."""
-    path = f"experiments/checkpoints/{row}.metrics.csv"
-
-    def git(*args):
-        return subprocess.run(["git", *args], cwd=REPO, check=True, capture_output=True, text=True).stdout
-
-    try:
-        if git("rev-parse", "--is-shallow-repository").strip() == "true":
-            pytest.skip("a shallow clone has no parking history")
-        commits = git("log", "--diff-filter=AM", "--format=%h", "--", path).split()
-        steps = sorted(int(git("show", f"{c}:{path}").strip().splitlines()[-1].split(",")[0]) for c in commits)
-    except (OSError, subprocess.CalledProcessError):
-        pytest.skip(f"no git history of {path} in this clone")
-    if not steps:
-        pytest.skip(f"no git history of {path} in this clone")
-    return steps
 
 
 def _worst_quote(pairs):
@@ -124,18 +77,18 @@ def _worst_quote(pairs):
 
 def _check_row(row, *, hours, threads, loss, extractor, steps=3000, n_pairs=136):
     """A SMAL_r row's committed result, checked against the training its paragraph states."""
-    res = _load(row)
+    res = load(row)
     cfg = res["meta"]["config"]
     assert res["meta"]["step"] == steps == runpy_mod.config_for(row).iterations and len(res["pairs"]) == n_pairs
     assert cfg["loss"] == loss and cfg["extractor"] == extractor and cfg["threads"] == threads
-    assert _hours(res) == f"{hours} h", row
+    assert f"{train_hours(res):.1f} h" == f"{hours} h", row
     return res
 
 
 def _bold(res):
     """A paragraph's bold line: ``**FM a / NN b** (median c / d) against the paper's p / q``."""
     paper = res["meta"]["paper_fm_nn"]
-    return (f"**FM {res['mean']['fm_error']:.2f} / NN {res['mean']['nn_error']:.2f}** (median {_medians(res['pairs'])}) "
+    return (f"**FM {res['mean']['fm_error']:.2f} / NN {res['mean']['nn_error']:.2f}** (median {medians(res['pairs'])}) "
             f"against the paper's {paper[0]} / {paper[1]}")
 
 
@@ -145,23 +98,23 @@ def test_results_md_smal_pw1_paragraph_is_the_rows_results():
     without it: means, properness, completeness, medians, the share under 5, the hippo pairs as
     the only failures and the 105 others all under 7, and the report command's split; from
     smal_unsup_dfn_wks_feature{,_pw1}.json and the shipped model's record."""
-    flat = _flat()
+    flat = flat_page()
     res = _check_row(PW1, hours=1.9, threads=1, loss="unsupervised", extractor="diffusionnet")
-    ref = _load("smal_unsup_dfn_wks_feature")
+    ref = load("smal_unsup_dfn_wks_feature")
     cfg, base = runpy_mod.config_for(PW1), runpy_mod.config_for("smal_unsup_dfn_wks_feature")
     assert cfg.replace(proper_weight=base.proper_weight, out_dir=base.out_dir) == base
     assert cfg.proper_weight == runpy_mod.config_for("faust_unsup_dfn_wks_feature_pw1").proper_weight
-    assert (f"`{PW1}` (`python experiments/run.py all {PW1} --threads 1`; 3000 iterations, {_hours(res)} on one core "
+    assert (f"`{PW1}` (`python experiments/run.py all {PW1} --threads 1`; 3000 iterations, {train_hours(res):.1f} h on one core "
             "beside two or three other runs, parked) is the WKS row above plus the term of "
             "`faust_unsup_dfn_wks_feature_pw1`") in flat
     m, r = res["mean"], ref["mean"]
     assert 0 < r["fm_error"] - m["fm_error"] < 1  # "hardly better"
     assert (f"On all {len(res['pairs'])} pairs it reads FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f}, hardly better "
-            f"than the row without the term ({_of(r)})") in flat
+            f"than the row without the term ({fn(r)})") in flat
     assert (f"(properness {m['properness']:.2f} against {r['properness']:.2f}) and the features are more complete "
             f"({m['completeness1']:.3f} against {r['completeness1']:.3f})") in flat
     under5 = [_share(x["pairs"], lambda p: p["fm_error"] < 5) for x in (res, ref)]
-    assert (f"The medians fall to {_medians(res['pairs'])} (against {_medians(ref['pairs'])}), and {under5[0]} of the "
+    assert (f"The medians fall to {medians(res['pairs'])} (against {medians(ref['pairs'])}), and {under5[0]} of the "
             f"pairs are under 5 with FM (against {under5[1]})") in flat
     _, one, both, rest = _hippo_groups(PW1)
     _, _, _, rest0 = _hippo_groups("smal_unsup_dfn_wks_feature")
@@ -169,17 +122,17 @@ def test_results_md_smal_pw1_paragraph_is_the_rows_results():
     above = [p for p in res["pairs"] if p["fm_error"] > 20]
     assert all(p in hit for p in above)  # "the failures are the hippos alone"
     assert (f"the {len(above)} pairs above 20 are {len(above)} of the {len(hit)} pairs with `hippo_alpha` or `hippos` "
-            f"({_means(hit)} over those {len(hit)}), and the pair of the two hippos reads {both['fm_error']:.1f} / "
+            f"({means(hit)} over those {len(hit)}), and the pair of the two hippos reads {both['fm_error']:.1f} / "
             f"{both['nn_error']:.1f}") in flat
     worst = max(p["fm_error"] for p in rest)
     assert worst < 7 and "**SMAL_r with the properness term: every pair without a hippo is under 7.**" in flat
-    assert (f"The {len(rest)} pairs without a hippo read **{_means(rest)}**, against {_means(rest0)} without the term, "
+    assert (f"The {len(rest)} pairs without a hippo read **{means(rest)}**, against {means(rest0)} without the term, "
             f"and none of them is above {math.ceil(10 * worst) / 10:.1f} with FM") in flat
     command = ("python experiments/report.py --split hippo_alpha hippos --rows smal_unsup_dfn_wks_feature "
                f"{PW1} --dataset SMAL_r")
     assert f"(`{command}`)" in flat
     table = report.shape_split_table(HIPPOS, "hippo", "SMAL_r", rows=["smal_unsup_dfn_wks_feature", PW1])
-    assert f"| {_means(rest)} |" in table and f"| {_means(rest0)} |" in table
+    assert f"| {means(rest)} |" in table and f"| {means(rest0)} |" in table
     paper = res["meta"]["paper_fm_nn"]
     assert f"Those {len(rest)} pairs are not the paper's protocol" in flat and f"beside its {paper[0]} / {paper[1]}" in flat
     record = json.loads((REPO / "geofmap_learn" / "pretrained_models" / "smal_unsup_diffusionnet_wks_feature_pw1.json")
@@ -195,12 +148,12 @@ def test_results_md_smal_shape_probe_count_and_fox_pairs_are_the_probe_files():
     import re
     import shlex
 
-    flat = _flat()
-    m = re.search(r"`(python experiments/shape_probe\.py --table [^`]+)`", PAGE.read_text())
+    flat = flat_page()
+    m = re.search(r"`(python experiments/shape_probe\.py --table [^`]+)`", page_text())
     n = len(shlex.split(m.group(1))[3:])
     assert f"from {WORDS[n]} probes, each writing the file named in its row" in flat
     assert f"The {WORDS[n]} probes:" in flat
-    fox = _load(f"shape_probe_{PW1}_test_fox")["pairs"]
+    fox = load(f"shape_probe_{PW1}_test_fox")["pairs"]
     hip = [p for p in fox if {p["shape1"], p["shape2"]} & set(HIPPOS)]
     assert (f"(The fox's {len(fox)} include its {WORDS[len(hip)]} hippo pairs; its other {len(fox) - len(hip)}, from the "
             f"file's pairs") in flat
@@ -213,7 +166,7 @@ def test_results_md_smal_shape_probe_bullets_are_the_probe_files():
     below the truth on every probed pair of two species, the truth lower on 2 of the 7 hippo-hippo
     pairs), and the row without the term reads the same; from the pw1 probe files of the test
     hippos, the training hippos and the fox, and the probe of smal_unsup_dfn_wks_feature."""
-    flat = _flat()
+    flat = flat_page()
     names = {"test": f"shape_probe_{PW1}_test_hippo_alpha+hippos", "train": f"shape_probe_{PW1}_train_{TRAIN_HIPPOS}",
              "fox": f"shape_probe_{PW1}_test_fox"}
     s = {k: _summary(n) for k, n in names.items()}
@@ -223,10 +176,10 @@ def test_results_md_smal_shape_probe_bullets_are_the_probe_files():
     for x in (test, train):  # "a fifth of the points land in the true quadrant, less than chance, and more than half on
         assert round(1 / x["fm_q_same"]) == 5 and x["fm_q_same"] < 0.25  # the wrong half both ways"
         assert x["fm_wrong_long"] > 0.5 and x["fm_wrong_across"] > 0.5
-    assert (f"The training hippos fail as the test hippos do ({_of(train)} over {train['n_pairs']} pairs), and the hippos "
+    assert (f"The training hippos fail as the test hippos do ({fn(train)} over {train['n_pairs']} pairs), and the hippos "
             f"map among themselves well ({s['test']['between']['fm_error']:.2f} and "
             f"{s['train']['between']['fm_error']:.2f})") in flat
-    fox = _load(names["fox"])["pairs"]
+    fox = load(names["fox"])["pairs"]
     right = [p for p in fox if not {p["shape1"], p["shape2"]} & set(HIPPOS)]
     lo, hi = min(p["loss"] for p in right), max(p["loss"] for p in right)
     # "at the top of the range of right pairs or just above it": the test hippos' inside, the training ones' above
@@ -234,9 +187,9 @@ def test_results_md_smal_shape_probe_bullets_are_the_probe_files():
     assert "the top of the range of right pairs or just above it" in flat
     assert (f"({test['loss']:.2f} on the test hippo pairs, {train['loss']:.2f} on the training ones, against {lo:.2f} to "
             f"{hi:.2f} on the fox's right pairs)") in flat
-    assert (f"({_of(test, 'eq8_nn', 'eq8_truth').replace(' / ', ' against ')} on the test pairs, "
-            f"{_of(train, 'eq8_nn', 'eq8_truth').replace(' / ', ' against ')} on the training pairs)") in flat
-    pairs = [p for n in names.values() for p in _load(n)["pairs"]]
+    assert (f"({fn(test, ('eq8_nn', 'eq8_truth')).replace(' / ', ' against ')} on the test pairs, "
+            f"{fn(train, ('eq8_nn', 'eq8_truth')).replace(' / ', ' against ')} on the training pairs)") in flat
+    pairs = [p for n in names.values() for p in load(n)["pairs"]]
     assert all(p["eq8_nn"] < p["eq8_truth"] for p in pairs if p["probed"] == 1)  # every pair of two species
     assert all(p["eq8_nn"] < p["eq8_truth"] for p in fox)
     assert (f"(all {len(fox)} of the fox's pairs; its right pairs {_mean(right, 'eq8_nn'):.2f} against "
@@ -247,8 +200,8 @@ def test_results_md_smal_shape_probe_bullets_are_the_probe_files():
     no_term = _summary("shape_probe_smal_unsup_dfn_wks_feature_test_hippo_alpha+hippos")
     one, two = no_term["with one"], no_term["between"]
     assert one["fm_error"] > 50 and one["fm_q_same"] < 0.3  # "reads the same"
-    assert (f"(`smal_unsup_dfn_wks_feature`, the two rows above the last two: {_of(one)}, `same q` {one['fm_q_same']:.2f}, "
-            f"`r up` {one['fm_r_up']:.2f}; the hippo pair {_of(two)}), so the term did not cause it") in flat
+    assert (f"(`smal_unsup_dfn_wks_feature`, the two rows above the last two: {fn(one)}, `same q` {one['fm_q_same']:.2f}, "
+            f"`r up` {one['fm_r_up']:.2f}; the hippo pair {fn(two)}), so the term did not cause it") in flat
 
 
 def test_results_md_smal_descriptor_probe_bullets_are_the_probe_files():
@@ -256,8 +209,8 @@ def test_results_md_smal_descriptor_probe_bullets_are_the_probe_files():
     spectral class apart (no column overlapping the other 43 shapes', the quoted bounds), the truth
     ranks of hippo and other pairs, the 34 pairs with input as poor and their worst pair, and the
     shared grid's numbers; from the spectrum and pair files of descriptor_probe_{PW1}_*."""
-    flat = _flat()
-    spec = _load(f"descriptor_probe_{PW1}_spectrum_Hippo_for_Nat+hippo5+hippo_alpha+hippo_alpha_mouthopen2+hippo_walking"
+    flat = flat_page()
+    spec = load(f"descriptor_probe_{PW1}_spectrum_Hippo_for_Nat+hippo5+hippo_alpha+hippo_alpha_mouthopen2+hippo_walking"
                  "+hippos")
     assert {s["split"] for s in spec["spectra"]} == {"train", "test"}  # "training and test"
     hip, other = ([s for s in spec["spectra"] if s["probed"] is p] for p in (True, False))
@@ -271,7 +224,7 @@ def test_results_md_smal_descriptor_probe_bullets_are_the_probe_files():
     l1, l2 = ([x[k] for x in hip] for k in ("lambda_1", "lambda_2"))
     assert (f"(`lambda_1` {min(l1):.2f} to {max(l1):.2f} against at most {max(x['lambda_1'] for x in other):.2f}; "
             f"`lambda_2` at least {min(l2):.2f} against at most {max(x['lambda_2'] for x in other):.2f})") in flat
-    res = _load(f"descriptor_probe_{PW1}_test_hippo_alpha+hippos")
+    res = load(f"descriptor_probe_{PW1}_test_hippo_alpha+hippos")
     assert f"the WKS spreads its {res['n_energies']} energies on each shape" in flat
     s = {x["pairs"]: x for x in res["summary"]}
     one, others, poor = s["with one"], s["others"], s["others, input as poor"]
@@ -282,8 +235,8 @@ def test_results_md_smal_descriptor_probe_bullets_are_the_probe_files():
             f"{poor['model_fm_error']:.2f} / NN {poor['model_nn_error']:.2f}") in flat
     assert f"The {others['n_pairs']} other pairs read at most" in flat
     assert one["shared_rank"] > others["shared_rank"]  # "does not close the gap"
-    assert (f"(the hippo pairs read {_of(one, 'shared_error', 'shared_rank')} on it, against "
-            f"{_of(one, 'shape_error', 'shape_rank')} on their own grids)") in flat
+    assert (f"(the hippo pairs read {fn(one, ('shared_error', 'shared_rank'))} on it, against "
+            f"{fn(one, ('shape_error', 'shape_rank'))} on their own grids)") in flat
 
 
 def test_results_md_smal_tested_paragraphs_leftovers_are_the_files():
@@ -291,18 +244,18 @@ def test_results_md_smal_tested_paragraphs_leftovers_are_the_files():
     without the hippos, the heading row's parking step and the probe-against-split 64.59 / 64.60,
     the 49 shapes and the 63 / 73 split of the heading-aligned protocol; from the result files, the
     heading probe's file, the descriptor spectrum file and the parked log's git history."""
-    flat = _flat()
-    nohippo = _load(f"{PW1}_nohippo")
-    assert f"with the same 3000 iterations, seed and test pairs ({_hours(nohippo)})." in flat
-    steps = _parked_steps("smal_heading_unsup_dgcnn_ours")
+    flat = flat_page()
+    nohippo = load(f"{PW1}_nohippo")
+    assert f"with the same 3000 iterations, seed and test pairs ({train_hours(nohippo):.1f} h)." in flat
+    steps = parked_steps("smal_heading_unsup_dgcnn_ours")
     assert len(steps) == 2 and steps[-1] == 3000
-    hours = _hours(_load("smal_heading_unsup_dgcnn_ours"))
+    hours = f"{train_hours(load('smal_heading_unsup_dgcnn_ours')):.1f} h"
     assert f"{hours} alone with two threads over two sessions, parked at {steps[0]} and resumed)" in flat
     probe = _aligned("smal_unsup_dgcnn_ours_aligned")["as", "facing apart"]["nn_error"]
     split = _mean(_heading_groups("smal_unsup_dgcnn_ours")[0], "nn_error")
     assert f"{probe:.2f}" != f"{split:.2f}"
     assert f"differ in the second decimal: {probe:.2f} in the probe's table above, {split:.2f} here" in flat
-    spec = _load(f"descriptor_probe_{PW1}_spectrum_Hippo_for_Nat+hippo5+hippo_alpha+hippo_alpha_mouthopen2+hippo_walking"
+    spec = load(f"descriptor_probe_{PW1}_spectrum_Hippo_for_Nat+hippo5+hippo_alpha+hippo_alpha_mouthopen2+hippo_walking"
                  "+hippos")
     assert f"every two of the {len(spec['spectra'])} shapes face within 20 degrees of each other" in flat
     cells = _aligned("smal_unsup_dgcnn_ours_aligned")
@@ -315,11 +268,11 @@ def test_results_md_smal_unsup_dgcnn_vanilla_paragraph_and_probe_table_are_the_f
     above 20, the pairs without the worst two shapes, no NN gap, against the modified row) and the
     heading probe table after it, each cell from the probe files; from
     smal_unsup_dgcnn_{vanilla,ours}[_aligned].json, the log and its parking history."""
-    flat = _flat()
+    flat = flat_page()
     row = "smal_unsup_dgcnn_vanilla"
     res = _check_row(row, hours=1.8, threads=2, loss="unsupervised", extractor="dgcnn")
-    assert len(_parked_steps(row)) == 2
-    assert (f"3000 iterations ({_hours(res)} over two sessions with two threads, partly beside other jobs; "
+    assert len(parked_steps(row)) == 2
+    assert (f"3000 iterations ({train_hours(res):.1f} h over two sessions with two threads, partly beside other jobs; "
             f"{_seconds_per_iteration(row):.1f} s an iteration on average over the log), all {len(res['pairs'])} test "
             f"pairs: {_bold(res)}") in flat
     pairs, m = res["pairs"], res["mean"]
@@ -328,14 +281,14 @@ def test_results_md_smal_unsup_dgcnn_vanilla_paragraph_and_probe_table_are_the_f
             "with FM") in flat
     worst = report.worst_shapes(pairs)
     rest = [p for p in pairs if p["shape1"] not in worst and p["shape2"] not in worst]
-    assert f"Even the {len(rest)} pairs without the worst two test shapes read {_means(rest)}" in flat
+    assert f"Even the {len(rest)} pairs without the worst two test shapes read {means(rest)}" in flat
     assert m["nn_error"] <= 1.1 * m["fm_error"]  # "shows no NN gap"
-    ours = _load("smal_unsup_dgcnn_ours")
+    ours = load("smal_unsup_dgcnn_ours")
     med, med0 = (statistics.median(p["fm_error"] for p in r["pairs"]) for r in (ours, res))
     assert ours["mean"]["fm_error"] < m["fm_error"] and ours["mean"]["nn_error"] < m["nn_error"] and med < med0 / 2
-    assert (f"The modified row below ({_of(ours['mean'])}) is better on the mean, and far better on the median "
+    assert (f"The modified row below ({fn(ours['mean'])}) is better on the mean, and far better on the median "
             f"({med:.2f} against {med0:.2f})") in flat
-    d = _load(f"{row}_aligned")
+    d = load(f"{row}_aligned")
     assert d["step"] == 3000 and f"(`{d['command']}`, file `experiments/results/{row}_aligned.json`;" in flat
     c = _aligned(f"{row}_aligned")
     assert (f"| row | as given: facing apart ({c['as', 'facing apart']['n_pairs']}) / alike "
@@ -343,8 +296,8 @@ def test_results_md_smal_unsup_dgcnn_vanilla_paragraph_and_probe_table_are_the_f
             f"{c['turned', 'all']['n_pairs']} |") in flat
     for name in (row, "smal_unsup_dgcnn_ours"):
         c = _aligned(f"{name}_aligned")
-        assert (f"| `{name}` | {_of(c['as', 'facing apart'])} and {_of(c['as', 'facing alike'])} | "
-                f"{_of(c['turned', 'all'])} |") in flat, name
+        assert (f"| `{name}` | {fn(c['as', 'facing apart'])} and {fn(c['as', 'facing alike'])} | "
+                f"{fn(c['turned', 'all'])} |") in flat, name
 
 
 def test_results_md_smal_unsup_dgcnn_probe_table_comment_is_the_probe_files():
@@ -352,12 +305,12 @@ def test_results_md_smal_unsup_dgcnn_probe_table_comment_is_the_probe_files():
     model's NN gap against the paper's, its NN at the paper's, the modifications' FM drop and closed
     gap, and both rows' factors to the paper; from the two _aligned.json files and the rows'
     paper numbers."""
-    flat = _flat()
+    flat = flat_page()
     van, ours = _aligned("smal_unsup_dgcnn_vanilla_aligned"), _aligned("smal_unsup_dgcnn_ours_aligned")
     for c in (van, ours):  # "Both rows fail between shapes that face apart"
         assert c["as", "facing apart"]["fm_error"] > 2 * c["as", "facing alike"]["fm_error"]
-    pv = _load("smal_unsup_dgcnn_vanilla")["meta"]["paper_fm_nn"]
-    po = _load("smal_unsup_dgcnn_ours")["meta"]["paper_fm_nn"]
+    pv = load("smal_unsup_dgcnn_vanilla")["meta"]["paper_fm_nn"]
+    po = load("smal_unsup_dgcnn_ours")["meta"]["paper_fm_nn"]
     tv, to = van["turned", "all"], ours["turned", "all"]
     assert abs(tv["nn_error"] - pv[1]) < 0.02 * pv[1]  # "is at the paper's"
     assert (f"(NN {_pct(tv['nn_error'], tv['fm_error'])} % above FM, where the paper's vanilla row has "
@@ -379,27 +332,27 @@ def test_results_md_smal_unsup_dgcnn_ours_paragraphs_are_the_rows_results():
     log and its parking history, and the results it compares with."""
     import rotation_probe
 
-    flat = _flat()
+    flat = flat_page()
     row = "smal_unsup_dgcnn_ours"
     res = _check_row(row, hours=2.2, threads=2, loss="unsupervised", extractor="dgcnn")
-    first, last = _parked_steps(row)
+    first, last = parked_steps(row)
     assert last == 3000
-    assert (f"xyz input, {last} iterations ({_hours(res)} over two sessions: {first} on one core beside other jobs, then "
-            f"{last - first} alone with two "
+    assert (f"xyz input, {last} iterations ({train_hours(res):.1f} h over two sessions: {first} on one core beside other jobs, "
+            f"then {last - first} alone with two "
             f"threads at about {_seconds_per_iteration(row, first):.1f} s an iteration), all {len(res['pairs'])} test "
             f"pairs: {_bold(res)}") in flat
     m, paper = res["mean"], res["meta"]["paper_fm_nn"]
     assert f"NN is within {100 * (m['nn_error'] / m['fm_error'] - 1):.1f} % of FM" in flat
     miss = [m["fm_error"] / paper[0], m["nn_error"] / paper[1]]
     assert f"both columns miss its numbers by a factor of {miss[0]:.1f} (FM) and {miss[1]:.1f} (NN)." in flat
-    d, c = _load(f"{row}_aligned"), _aligned(f"{row}_aligned")
+    d, c = load(f"{row}_aligned"), _aligned(f"{row}_aligned")
     apart, alike = c["as", "facing apart"], c["as", "facing alike"]
     shapes = {s for p in res["pairs"] for s in (p["shape1"], p["shape2"])}
     assert shapes == set(d["yaws_deg"]) and round(apart["fm_error"], -1) == 60  # "fail between them, at about 60"
     assert (f"The pairs split the {len(shapes)} test shapes into two groups, which match well inside each group and fail "
             f"between them, at about {round(apart['fm_error'], -1):.0f}.") in flat
-    assert (f"the {alike['n_pairs']} pairs whose shapes face alike read {_of(alike)}, and the {apart['n_pairs']} pairs "
-            f"facing apart read {_of(apart)}") in flat
+    assert (f"the {alike['n_pairs']} pairs whose shapes face alike read {fn(alike)}, and the {apart['n_pairs']} pairs "
+            f"facing apart read {fn(apart)}") in flat
     yaws = d["yaws_deg"]
     dogs = sorted((s for s in yaws if yaws[s] < -90), key=str.lower)
     short = {"Brown-And-White-Akita-Dog_alph": "Akita", "stalking_wolf_cub_by_nieme": "stalking_wolf_cub"}
@@ -411,12 +364,12 @@ def test_results_md_smal_unsup_dgcnn_ours_paragraphs_are_the_rows_results():
     assert (f"| case | all {c['as', 'all']['n_pairs']} pairs: FM / NN | {apart['n_pairs']} pairs facing > 90 deg apart | "
             f"{alike['n_pairs']} pairs facing alike |") in flat
     for case, label in (("as", "as given"), ("turned", "each shape turned back by its yaw (oracle)")):
-        assert (f"| {label} | {_of(c[case, 'all'])} | {_of(c[case, 'facing apart'])} | "
-                f"{_of(c[case, 'facing alike'])} |") in flat, case
+        assert (f"| {label} | {fn(c[case, 'all'])} | {fn(c[case, 'facing apart'])} | "
+                f"{fn(c[case, 'facing alike'])} |") in flat, case
     t = c["turned", "all"]
     factor = f"{t['fm_error'] / paper[0]:.1f}"
     assert factor == f"{t['nn_error'] / paper[1]:.1f}" and t["nn_error"] <= t["fm_error"]  # "with NN on FM"
-    assert (f"Aligned, the model reads {_of(t)}: {factor}x the paper's numbers rather than {miss[0]:.1f}x and "
+    assert (f"Aligned, the model reads {fn(t)}: {factor}x the paper's numbers rather than {miss[0]:.1f}x and "
             f"{miss[1]:.1f}x, with NN on FM.") in flat
     lion = [p for p in d["pairs"] if "MaleLion800" in (p["shape1"], p["shape2"])
             and {p["shape1"], p["shape2"]} & set(dogs)]
@@ -429,17 +382,17 @@ def test_results_md_smal_unsup_dgcnn_ours_paragraphs_are_the_rows_results():
     sa, sl, st, sg = s["as", "facing apart"], s["as", "facing alike"], s["turned", "all"], s["as", "all"]
     assert abs(sa["fm_error"] - sl["fm_error"]) < 0.05 * sg["fm_error"]  # "no heading effect on its fmap"
     assert abs(st["fm_error"] - sg["fm_error"]) < 0.05 * sg["fm_error"]
-    assert (f"`{_load('smal_sup_dfn_vanilla_aligned')['command']}`), trained with the same augmentation") in flat
+    assert (f"`{load('smal_sup_dfn_vanilla_aligned')['command']}`), trained with the same augmentation") in flat
     assert (f"Its FM reads {sa['fm_error']:.2f} on the pairs facing apart and {sl['fm_error']:.2f} on those facing alike, "
             f"and {st['fm_error']:.2f} once aligned, against {sg['fm_error']:.2f} as given. (Its NN column, "
             f"{sa['nn_error']:.2f} / {sl['nn_error']:.2f}, is the vanilla gap; aligned it reads {st['nn_error']:.2f}.)") in flat
     pose8 = _summary("faust_unsup_dgcnn_ours_objective")["facing apart"]["n_pairs"] / 190
     assert 0.4 < apart["n_pairs"] / len(res["pairs"]) < 0.5 and 0.15 < pose8 < 0.25  # "nearly half ... a fifth"
-    heading = _load("smal_heading_unsup_dgcnn_ours")
+    heading = load("smal_heading_unsup_dgcnn_ours")
     far, near = (_mean(g, "fm_error") for g in _heading_groups("smal_heading_unsup_dgcnn_ours"))
     assert abs(far - near) < 0.2 * heading["mean"]["fm_error"]  # "with no split between the pairs"
-    assert f"the modified row reads {_of(heading['mean'])}, with no split between the pairs" in flat
-    assert f"(the WKS row above, {_of(_load('smal_unsup_dfn_wks_feature')['mean'])})" in flat
+    assert f"the modified row reads {fn(heading['mean'])}, with no split between the pairs" in flat
+    assert f"(the WKS row above, {fn(load('smal_unsup_dfn_wks_feature')['mean'])})" in flat
 
 
 def test_results_md_smal_unsup_objective_probe_is_the_probe_files():
@@ -448,13 +401,13 @@ def test_results_md_smal_unsup_objective_probe_is_the_probe_files():
     FAUST_r's pose-8 pairs) and the paragraph on it, with the soft-map columns, the shares of pairs,
     the supervised control and the commute row's weight; from the *_objective.json files of
     smal_unsup_dgcnn_ours, faust_unsup_dgcnn_ours and smal_sup_dfn_vanilla."""
-    flat = _flat()
+    flat = flat_page()
     files = {"smal": "smal_unsup_dgcnn_ours_objective", "faust": "faust_unsup_dgcnn_ours_objective",
              "sup": "smal_sup_dfn_vanilla_objective"}
     for key, name in files.items():
-        d = _load(name)
+        d = load(name)
         row = d["row"]
-        assert d["step"] == _load(row)["meta"]["step"] == 3000, name
+        assert d["step"] == load(row)["meta"]["step"] == 3000, name
         assert d["command"] in flat or d["command"].replace("python experiments/rotation_probe.py ", "") in flat, name
     assert "file `experiments/results/smal_unsup_dgcnn_ours_objective.json`" in flat
     smal, faust = _summary(files["smal"])["facing apart"], _summary(files["faust"])
@@ -468,8 +421,8 @@ def test_results_md_smal_unsup_objective_probe_is_the_probe_files():
     assert (f"| `faust_unsup_dgcnn_ours`, {fa['n_pairs']} FAUST_r pose-8 pairs | {cells(fa, 'eq8')} | "
             f"{cells(fa, 'commute')} |") in flat
     pose8 = set(runpy_mod.FAUST_POSE8_TEST)
-    apart = [p for p in _load(files["faust"])["pairs"] if p["facing_apart"]]
-    assert apart == [p for p in _load(files["faust"])["pairs"] if len({p["shape1"], p["shape2"]} & pose8) == 1]
+    apart = [p for p in load(files["faust"])["pairs"] if p["facing_apart"]]
+    assert apart == [p for p in load(files["faust"])["pairs"] if len({p["shape1"], p["shape2"]} & pose8) == 1]
     a, b = runpy_mod.FAUST_POSE8_TEST
     assert (f"FAUST_r's {len(apart)} pairs of `{a}` or `{b}` with the other test shapes, all facing apart") in flat
     assert f"Means over the {smal['n_pairs']} SMAL_r pairs facing apart, where the model fails" in flat
@@ -492,7 +445,7 @@ def test_results_md_smal_unsup_objective_probe_is_the_probe_files():
     assert (f"the failed map scores below the aligned one on {100 * smal['eq8_given_nn_below_turned_nn']:.0f} % of these "
             "pairs (`eq8_given_nn_below_turned_nn` in the file's summary), a coin flip") in flat
     sup = _summary(files["sup"])["facing apart"]
-    assert _load(files["sup"])["maps_read"] == "fmap layer" and sup["eq8_given"] > sup["eq8_truth"]
+    assert load(files["sup"])["maps_read"] == "fmap layer" and sup["eq8_given"] > sup["eq8_truth"]
     assert (f"eq. 8 of its fmaps is above the truth's ({sup['eq8_given']:.2f} against {sup['eq8_truth']:.2f} on the pairs "
             "facing apart)") in flat
     assert smal["commute_given_nn"] > smal["commute_turned_nn"] > smal["commute_truth"]
@@ -519,30 +472,30 @@ def test_results_md_smal_unsup_commute_row_is_the_rows_results():
     file), the sentences on it, and the final objective probe; from
     smal_unsup_dgcnn_ours[_commute][_step1500]_aligned.json, the two *_objective.json files, the
     result files and the parking history."""
-    flat = _flat()
+    flat = flat_page()
     row, base = "smal_unsup_dgcnn_ours_commute", "smal_unsup_dgcnn_ours"
     res = _check_row(row, hours=2.4, threads=2, loss="unsupervised", extractor="dgcnn")
-    assert len(_parked_steps(row)) == 2
+    assert len(parked_steps(row)) == 2
     cfg, bcfg = runpy_mod.config_for(row), runpy_mod.config_for(base)
     assert cfg.replace(commute_weight=bcfg.commute_weight, out_dir=bcfg.out_dir) == bcfg  # "the same seed and sampler"
-    ref = _load(base)
+    ref = load(base)
     med, med0 = ([statistics.median(p[k] for p in r["pairs"]) for k in ("fm_error", "nn_error")] for r in (res, ref))
     assert med[0] > med0[0] and med[1] > med0[1]  # "worse on the medians"
-    assert (f"went on to its 3000 iterations ({_hours(res)} over two sessions with two threads, partly beside another job) "
-            f"and reads **FM {res['mean']['fm_error']:.2f} / NN {res['mean']['nn_error']:.2f}** on all "
-            f"{len(res['pairs'])} pairs (median {_pair(*med)}; Table 3), against {_of(ref['mean'])} (median "
-            f"{_pair(*med0)}) without the term") in flat
+    assert (f"went on to its 3000 iterations ({train_hours(res):.1f} h over two sessions with two threads, partly beside another "
+            f"job) and reads **FM {res['mean']['fm_error']:.2f} / NN {res['mean']['nn_error']:.2f}** on all "
+            f"{len(res['pairs'])} pairs (median {pair(*med)}; Table 3), against {fn(ref['mean'])} (median "
+            f"{pair(*med0)}) without the term") in flat
     assert "The heading probe at step 1500 and at the end" in flat
     probe = {}
     for name in (base, row):
         for step in (1500, 3000):
             file = f"{name}_step{step}_aligned" if step < 3000 else f"{name}_aligned"
-            d = _load(file)
+            d = load(file)
             assert d["step"] == step and d["command"] == (f"python experiments/rotation_probe.py {name} --align cow2"
                                                           + (f" --snapshot {step}" if step < 3000 else ""))
             c = probe[name, step] = _aligned(file)
-            assert (f"| `{name}`, {step} | {_of(c['as', 'all'])} | {_of(c['as', 'facing apart'])} | "
-                    f"{_of(c['as', 'facing alike'])} | {_of(c['turned', 'all'])} |") in flat, (name, step)
+            assert (f"| `{name}`, {step} | {fn(c['as', 'all'])} | {fn(c['as', 'facing apart'])} | "
+                    f"{fn(c['as', 'facing alike'])} | {fn(c['turned', 'all'])} |") in flat, (name, step)
     c = probe[row, 3000]
     assert (f"| row, step | as given: all {c['as', 'all']['n_pairs']} | facing apart ({c['as', 'facing apart']['n_pairs']}) "
             f"| facing alike ({c['as', 'facing alike']['n_pairs']}) | turned back by yaw (oracle), all "
@@ -561,7 +514,7 @@ def test_results_md_smal_unsup_commute_row_is_the_rows_results():
     assert (f"Once aligned the commute model is even twice as wrong as the base row ({ct:.2f} against {bt:.2f}; its "
             f"aligned pairs facing alike read {ca:.2f}, worse than the same pairs as given, {c30:.2f})") in flat
     o, o0 = _summary(f"{row}_objective")["facing apart"], _summary(f"{base}_objective")["facing apart"]
-    assert _load(f"{row}_objective")["command"] in flat
+    assert load(f"{row}_objective")["command"] in flat
     assert o["commute_given_nn"] < o0["commute_given_nn"]  # "the training did lower the term on the failed maps"
     assert (f"on the {o['n_pairs']} pairs facing apart the hard NN maps' commutativity reads {o['commute_given_nn']:.2f} "
             f"as given, {o['commute_turned_nn']:.2f} turned back and {o['commute_truth']:.2f} for the truth "
@@ -583,9 +536,9 @@ def test_results_md_smal_sup_dfn_vanilla_paragraph_is_the_rows_results():
     baseline it is set against, the xyz DiffusionNet rows of Table 3, and the row at 3000 against
     the paper; from smal_sup_dfn_vanilla[_step2000].json, benchmarks/results/baseline/SMAL_r.csv and
     Table 3's results."""
-    flat = _flat()
+    flat = flat_page()
     row = "smal_sup_dfn_vanilla"
-    snap = _load(f"{row}_step2000")
+    snap = load(f"{row}_step2000")
     res = _check_row(row, hours=1.7, threads=1, loss="supervised", extractor="diffusionnet")
     assert snap["meta"]["step"] == 2000 and 3 * snap["meta"]["step"] == 2 * res["meta"]["step"]  # "two thirds"
     p, paper = snap["pairs"], snap["meta"]["paper_fm_nn"]
@@ -594,14 +547,14 @@ def test_results_md_smal_sup_dfn_vanilla_paragraph_is_the_rows_results():
     assert f"The vanilla row's snapshot at {snap['meta']['step']} of its {res['meta']['step']} iterations" in flat
     assert (f"(`python experiments/run.py eval {row} --snapshot 2000`, result file "
             f"`experiments/results/{row}_step2000.json`, all {len(p)} pairs) reads FM {s['fm_error']:.2f} / NN "
-            f"{s['nn_error']:.2f} (median {_medians(p)}; {_share(p, lambda x: x['fm_error'] > 20)} of the pairs above 20 "
+            f"{s['nn_error']:.2f} (median {medians(p)}; {_share(p, lambda x: x['fm_error'] > 20)} of the pairs above 20 "
             f"with FM, {_share(p, lambda x: x['nn_error'] > 20)} with NN) against the paper's {paper[0]} / {paper[1]}") in flat
     with open(REPO / "benchmarks" / "results" / "baseline" / "SMAL_r.csv", newline="") as fh:
         base = [float(r["geofmap_zoomout_x100"]) for r in csv.DictReader(fh)]
     assert len(base) == len(p)  # "on the same pairs"
     assert f"far below the axiomatic WKS + ZoomOut baseline ({statistics.mean(base):.1f})" in flat
     (table3,) = [names for title, names in report.TABLES if title.startswith("Table 3")]
-    unsup = [_load(n) for n, _ in report.entries(table3) if (RESULTS / f"{n}.json").is_file()
+    unsup = [load(n) for n, _ in report.entries(table3) if (RESULTS / f"{n}.json").is_file()
              and runpy_mod.config_for(n).loss == "unsupervised"]
     xyz = [r["mean"]["fm_error"] for r in unsup
            if r["meta"]["config"]["extractor"] == "diffusionnet" and r["meta"]["config"]["input"] == "xyz"]
@@ -611,7 +564,7 @@ def test_results_md_smal_sup_dfn_vanilla_paragraph_is_the_rows_results():
     assert s["fm_error"] < min(r["mean"]["fm_error"] for r in unsup)  # "far below ... the unsupervised rows"
     assert s["nn_error"] / s["fm_error"] > paper[1] / paper[0]  # "more strongly than the paper's"
     assert f"only needs their projection on {res['meta']['config']['k']} eigenfunctions" in flat
-    at = {int(r["step"]): float(r["seconds"]) for r in _log(row)}
+    at = {int(r["step"]): float(r["seconds"]) for r in training_log(row)}
     blocks = [(at[e] - at[e - 100]) / 100 for e in range(2100, 3001, 100)]
     assert f"({min(blocks):.1f}-{max(blocks):.1f} s an iteration on one core beside another job)" in flat
     assert m["fm_error"] < paper[0] and m["nn_error"] > 2 * paper[1]
@@ -625,19 +578,19 @@ def test_results_md_smal_sup_dfn_feature_paragraph_is_the_rows_results():
     the paper's and against the vanilla row (NN down by a third, FM up, the shares above 20), the
     ratios to the paper, the log's terms pulling apart, and the worst shapes; from
     smal_sup_dfn_{feature,vanilla}.json, smal_sup_dfn_feature.metrics.csv and its parking history."""
-    flat = _flat()
+    flat = flat_page()
     row = "smal_sup_dfn_feature"
     res = _check_row(row, hours=2.2, threads=1, loss="supervised", extractor="diffusionnet")
     cfg = runpy_mod.config_for(row)
     assert cfg.properness == "feature" and cfg.effective_proper_weight == 1  # "(eq. 7, weight 1, feature-based)"
     assert f"`{row}` (eq. 7, weight {cfg.effective_proper_weight:g}, feature-based)" in flat
-    steps = _parked_steps(row)
+    steps = parked_steps(row)
     assert steps[-1] == 3000 and f"went on from its parked {steps[-2]} to 3000 iterations in a later session" in flat
     assert f"parked again at {steps[-1]})" in flat
     p, paper, m = res["pairs"], res["meta"]["paper_fm_nn"], res["mean"]
-    assert (f"On the same {len(p)} pairs it reads FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f} (median {_medians(p)}) "
+    assert (f"On the same {len(p)} pairs it reads FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f} (median {medians(p)}) "
             f"against the paper's {paper[0]} / {paper[1]}") in flat
-    van = _load("smal_sup_dfn_vanilla")
+    van = load("smal_sup_dfn_vanilla")
     v, vp = van["mean"], van["pairs"]
     assert abs(1 - m["nn_error"] / v["nn_error"] - 1 / 3) < 0.05  # "improves by a third"
     assert (f"the NN column improves by a third ({v['nn_error']:.2f} -> {m['nn_error']:.2f}; "
@@ -651,14 +604,14 @@ def test_results_md_smal_sup_dfn_feature_paragraph_is_the_rows_results():
             f"{m['nn_error'] / paper[1]:.1f}") in flat
     assert f"The log (`experiments/results/{row}.metrics.csv`) shows the two terms of eq. 7 pulling apart" in flat
     windows = {}
-    for r in _log(row):
+    for r in training_log(row):
         end = -(-int(r["step"]) // 250) * 250
         windows.setdefault(end, []).append((float(r["loss"]), float(r["fmap_loss"]), float(r["proper_loss"])))
-    means = {e: [statistics.fmean(c) for c in zip(*w)] for e, w in windows.items()}
+    window_means = {e: [statistics.fmean(c) for c in zip(*w)] for e, w in windows.items()}
     for i in (0, 1):  # "the fmap term and the total were still falling at 3000": the last window the run's lowest
-        assert means[3000][i] == min(x[i] for x in means.values())
-    assert means[3000][2] > means[1500][2]  # "the properness term rose over the second half of the run"
-    assert max(means) == 3000 and "the fmap term and the total were still falling at 3000 while" in flat
+        assert window_means[3000][i] == min(x[i] for x in window_means.values())
+    assert window_means[3000][2] > window_means[1500][2]  # "the properness term rose over the second half of the run"
+    assert max(window_means) == 3000 and "the fmap term and the total were still falling at 3000 while" in flat
     worst, mfm = _worst_quote(p)
     assert sorted(worst) == sorted(HIPPOS) and f"The worst pairs are again the hippos (mean FM {mfm[0]} and {mfm[1]})." in flat
 
@@ -669,26 +622,26 @@ def test_results_md_smal_sup_dgcnn_ours_paragraph_is_the_rows_results():
     paper, the heading split against the unsupervised modified row's, below the heading-aligned
     rows, against the supervised xyz DiffusionNet rows and the paper's DGCNN claim, and the worst
     shapes; from smal_sup_dgcnn_{ours,vanilla}.json and the results it compares with."""
-    flat = _flat()
+    flat = flat_page()
     row = "smal_sup_dgcnn_ours"
     res = _check_row(row, hours=1.4, threads=2, loss="supervised", extractor="dgcnn")
-    assert _parked_steps(row) == [3000]  # "in one session"
+    assert parked_steps(row) == [3000]  # "in one session"
     cfg = res["meta"]["config"]
     assert cfg["properness"] == "feature" and cfg["smooth"] and cfg["rotate"] == "y"
     weight = runpy_mod.config_for(row).effective_proper_weight
     assert f"feature-based properness (eq. 7, weight {weight:g}) and smoothing" in flat
-    assert (f"3000 iterations in one session ({_hours(res)} alone with two threads, {_seconds_per_iteration(row):.1f} s an "
-            f"iteration), all {len(res['pairs'])} pairs: {_bold(res)}") in flat
+    assert (f"3000 iterations in one session ({train_hours(res):.1f} h alone with two threads, "
+            f"{_seconds_per_iteration(row):.1f} s an iteration), all {len(res['pairs'])} pairs: {_bold(res)}") in flat
     p, m, paper = res["pairs"], res["mean"], res["meta"]["paper_fm_nn"]
     assert not [x for x in p if x["fm_error"] > 20 or x["nn_error"] > 20]
     assert "and no pair is above 20 with either map (the distribution table)" in flat
     # "the lowest of the 3000-iteration rows of the paper's SMAL_r protocol here" (no heading turn, every shape
     # trained on unsupervised or every one supervised), and a continued row goes lower
-    rows = [_load(n) for n in runpy_mod.ROWS if n.startswith("smal_") and (RESULTS / f"{n}.json").is_file()]
+    rows = [load(n) for n in runpy_mod.ROWS if n.startswith("smal_") and (RESULTS / f"{n}.json").is_file()]
     paper_protocol = [r for r in rows if r["meta"]["step"] == 3000 and not r["meta"]["config"].get("align_to")
                       and not r["meta"]["config"].get("exclude_shapes") and not r["meta"]["config"].get("supervised_shapes")]
     assert min(paper_protocol, key=lambda r: r["mean"]["nn_error"])["meta"]["row"] == row
-    assert _load("smal_sup_deltaconv_ours_6k")["mean"]["nn_error"] < res["mean"]["nn_error"]
+    assert load("smal_sup_deltaconv_ours_6k")["mean"]["nn_error"] < res["mean"]["nn_error"]
     assert ("the lowest of the 3000-iteration rows of the paper's SMAL_r protocol here (the modified DeltaConv "
             "continued to 6000 iterations goes lower, below)") in flat
     below = sum(x["nn_error"] <= x["fm_error"] for x in p)
@@ -700,17 +653,17 @@ def test_results_md_smal_sup_dgcnn_ours_paragraph_is_the_rows_results():
             f"{_pct(m['nn_error'], paper[1])} %") in flat
     far, alike = _heading_groups(row)
     far0, alike0 = _heading_groups("smal_unsup_dgcnn_ours")
-    assert (f"the pairs facing more than 90 degrees apart read {_means(far)} and those facing alike {_means(alike)} (the "
-            f"heading split table), where the unsupervised modified row read {_means(far0)} and {_means(alike0)}") in flat
-    heading = [_load(f"smal_heading_unsup_dgcnn_{k}")["mean"] for k in ("ours", "vanilla")]
+    assert (f"the pairs facing more than 90 degrees apart read {means(far)} and those facing alike {means(alike)} (the "
+            f"heading split table), where the unsupervised modified row read {means(far0)} and {means(alike0)}") in flat
+    heading = [load(f"smal_heading_unsup_dgcnn_{k}")["mean"] for k in ("ours", "vanilla")]
     assert all(m["fm_error"] < h["fm_error"] and m["nn_error"] < h["nn_error"] for h in heading)
-    assert f"It is also below the heading-aligned oracle rows ({_of(heading[0])} for the modified unsupervised one)" in flat
-    dv, df = _load("smal_sup_dfn_vanilla")["mean"], _load("smal_sup_dfn_feature")["mean"]
+    assert f"It is also below the heading-aligned oracle rows ({fn(heading[0])} for the modified unsupervised one)" in flat
+    dv, df = load("smal_sup_dfn_vanilla")["mean"], load("smal_sup_dfn_feature")["mean"]
     assert m["nn_error"] < min(dv["nn_error"], df["nn_error"]) and dv["fm_error"] < m["fm_error"] < df["fm_error"]
     assert (f"the DGCNN's NN column is far lower ({m['nn_error']:.2f} against {dv['nn_error']:.2f} vanilla and "
             f"{df['nn_error']:.2f} with properness), while its FM is between theirs ({dv['fm_error']:.2f} and "
             f"{df['fm_error']:.2f})") in flat
-    pv = _load("smal_sup_dgcnn_vanilla")["meta"]["paper_fm_nn"]
+    pv = load("smal_sup_dgcnn_vanilla")["meta"]["paper_fm_nn"]
     assert f"the paper's claim for DGCNN on SMAL_r ({pv[0]} / {pv[1]} -> {paper[0]} / {paper[1]})" in flat
     worst, mfm = _worst_quote(p)
     assert worst[1] == "hippos"
@@ -724,14 +677,14 @@ def test_results_md_smal_sup_dgcnn_vanilla_paragraph_is_the_rows_results():
     the modified row, the 2000-iteration result of the git history and the heading split; from
     smal_sup_dgcnn_{vanilla,ours}.json, the parking history and the vanilla result parked at commit
     9547af2, which the page names."""
-    flat = _flat()
+    flat = flat_page()
     row = "smal_sup_dgcnn_vanilla"
     res = _check_row(row, hours=1.0, threads=2, loss="supervised", extractor="dgcnn")
     cfg = res["meta"]["config"]
     assert cfg["properness"] == "none" and not cfg["smooth"]
-    first, last = _parked_steps(row)
-    assert (f"reached its {last} iterations over two sessions (parked at {first}, resumed; {_hours(res)} in all, alone "
-            f"with two threads, {_seconds_per_iteration(row):.1f} s an iteration): {_bold(res)}") in flat
+    first, last = parked_steps(row)
+    assert (f"reached its {last} iterations over two sessions (parked at {first}, resumed; {train_hours(res):.1f} h in all, "
+            f"alone with two threads, {_seconds_per_iteration(row):.1f} s an iteration): {_bold(res)}") in flat
     p, m, paper = res["pairs"], res["mean"], res["meta"]["paper_fm_nn"]
     assert not [x for x in p if x["nn_error"] <= x["fm_error"]]  # "at or below it on no pair"
     assert (f"NN is {m['nn_error'] / m['fm_error']:.1f}x FM and at or below it on no pair; "
@@ -739,19 +692,19 @@ def test_results_md_smal_sup_dgcnn_vanilla_paragraph_is_the_rows_results():
     assert m["nn_error"] / m["fm_error"] > paper[1] / paper[0]  # "wider"
     assert (f"(the paper's NN is {paper[1] / paper[0]:.1f}x its FM), and its FM is "
             f"{round(100 * (1 - m['fm_error'] / paper[0]))} % below the paper's vanilla number") in flat
-    ours = _load("smal_sup_dgcnn_ours")
+    ours = load("smal_sup_dgcnn_ours")
     o, po = ours["mean"], ours["meta"]["paper_fm_nn"]
     assert abs(o["fm_error"] - m["fm_error"]) < 0.05 * m["fm_error"]  # "the fmap is about the same"
-    assert (f"Against the modified row ({_of(o)}) the fmap is about the same (the paper has {paper[0]} -> {po[0]}), while "
+    assert (f"Against the modified row ({fn(o)}) the fmap is about the same (the paper has {paper[0]} -> {po[0]}), while "
             f"the NN error falls by a factor of {m['nn_error'] / o['nn_error']:.1f} and the gap between NN and FM nearly "
             f"closes (the paper: {paper[1]} -> {po[1]})") in flat
     old = _result_in_history("9547af2", row)
     assert old["meta"]["step"] == first and len(old["pairs"]) == len(p)
     om = old["mean"]
     assert 1 - m["fm_error"] / om["fm_error"] > 2 * (1 - m["nn_error"] / om["nn_error"]) > 0  # "far more than the NN"
-    assert (f"At {first} iterations the row read {_of(om)} (`experiments/results/{row}.json` at commit 9547af2): "
+    assert (f"At {first} iterations the row read {fn(om)} (`experiments/results/{row}.json` at commit 9547af2): "
             f"the last {last - first} iterations mended the fmap far more "
             "than the NN map") in flat
     far, alike = _heading_groups(row)
     assert _mean(far, "fm_error") < 1.5 * _mean(alike, "fm_error")  # "no heading failure either"
-    assert f"Its heading split ({_means(far)} facing apart, {_means(alike)} alike) shows no heading failure either." in flat
+    assert f"Its heading split ({means(far)} facing apart, {means(alike)} alike) shows no heading failure either." in flat
