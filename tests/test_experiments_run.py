@@ -2349,6 +2349,42 @@ def test_results_md_every_bold_result_is_a_named_rows_file():
     assert seen >= 25  # the regex still reads the page
 
 
+def test_results_md_smal_heading_deltaconv_vanilla_paragraph_is_the_rows_results():
+    """The paragraph on the heading-aligned vanilla DeltaConv row quotes its result against the
+    same network trained on the shapes as stored (as given, and turned back by the oracle probe),
+    the heading DGCNN rows, its NN gap, its heading split and its last loss windows, from the
+    committed files."""
+    import report
+
+    res, flat = _heading_row("smal_heading_unsup_deltaconv_vanilla", extractor="deltaconv", properness="none",
+                             hours=1.5, threads=1)
+    assert "3000 iterations, 1.5 h on one thread beside another job" in flat
+    m, pairs = res["mean"], res["pairs"]
+    stored = json.loads((runpy_mod.RESULTS / "smal_unsup_deltaconv_vanilla.json").read_text())["mean"]
+    rows = json.loads((runpy_mod.RESULTS / "smal_unsup_deltaconv_vanilla_aligned.json").read_text())["rows"]
+    (turned,) = [(r["fm_error"], r["nn_error"]) for r in rows if r["case"].startswith("turned") and r["pairs"] == "all"]
+    assert (f"the same network read {stored['fm_error']:.2f} / {stored['nn_error']:.2f}, and {turned[0]:.2f} / "
+            f"{turned[1]:.2f} with its test shapes turned back by the oracle") in flat
+    assert m["fm_error"] < turned[0] / 1.5 and m["nn_error"] < turned[1] / 1.4  # "buys much more"
+    dg = {k: json.loads((runpy_mod.RESULTS / f"smal_heading_unsup_dgcnn_{k}.json").read_text())["mean"]["fm_error"]
+          for k in ("vanilla", "ours")}
+    assert m["fm_error"] < min(dg.values())
+    assert f"Its FM is below both heading DGCNN rows' ({dg['vanilla']:.2f} vanilla, {dg['ours']:.2f} modified)" in flat
+    below = sum(p["nn_error"] <= p["fm_error"] for p in pairs)
+    assert (f"NN is {round(100 * (m['nn_error'] / m['fm_error'] - 1))} % above FM and at or below it on {below} of the "
+            f"136 pairs, {sum(p['nn_error'] > 20 for p in pairs)} pairs are above 20 with NN against "
+            f"{sum(p['fm_error'] > 20 for p in pairs)} with FM, and completeness is {m['completeness1']:.3f}") in flat
+    far, alike = _heading_groups("smal_heading_unsup_deltaconv_vanilla")
+    q = [f"{_mean(g, 'fm_error'):.2f} / {_mean(g, 'nn_error'):.2f}" for g in (far, alike)]
+    assert f"now read alike ({q[0]} and {q[1]}, the split table)" in flat
+    assert abs(_mean(far, "fm_error") - _mean(alike, "fm_error")) < 0.05 * m["fm_error"]
+    w = {x["end"]: x["mean_loss"] for x in report.loss_windows("smal_heading_unsup_deltaconv_vanilla")}
+    last = [w[e] for e in (2250, 2500, 2750, 3000)]
+    assert last == sorted(last, reverse=True) and last[-1] < 0.6 * last[0]  # "still falling steeply"
+    assert (f"means {last[0]:.2f} over steps 2000-2250, then {last[1]:.2f}, {last[2]:.2f} and {last[3]:.2f}; `python "
+            f"experiments/report.py --losses smal_heading_unsup_deltaconv_vanilla`)") in flat
+
+
 def _result_in_history(commit, row):
     """``experiments/results/ROW.json`` as committed at ``commit`` (the page quotes some results
     that a later run overwrote); skips where the clone lacks that history."""
