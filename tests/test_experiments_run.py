@@ -2385,6 +2385,46 @@ def test_results_md_smal_heading_deltaconv_vanilla_paragraph_is_the_rows_results
             f"experiments/report.py --losses smal_heading_unsup_deltaconv_vanilla`)") in flat
 
 
+def test_results_md_smal_heading_deltaconv_ours_paragraph_is_the_rows_results():
+    """The paragraph on the heading-aligned modified DeltaConv row quotes its result against the
+    same network trained on the shapes as stored (as given and turned back by the oracle probe),
+    the protocol's vanilla DeltaConv row pair by pair, the modified DGCNN's NN, its diagnostics and
+    its last loss windows, from the committed files."""
+    import report
+
+    row = "smal_heading_unsup_deltaconv_ours"
+    res, flat = _heading_row(row, extractor="deltaconv", properness="feature", hours=2.3, threads=1)
+    assert "3000 iterations, 2.3 h on one thread beside another job" in flat
+    m, pairs = res["mean"], res["pairs"]
+    stored = json.loads((runpy_mod.RESULTS / "smal_unsup_deltaconv_ours.json").read_text())["mean"]
+    rows = json.loads((runpy_mod.RESULTS / "smal_unsup_deltaconv_ours_aligned.json").read_text())["rows"]
+    (turned,) = [(r["fm_error"], r["nn_error"]) for r in rows if r["case"].startswith("turned") and r["pairs"] == "all"]
+    assert (f"On the shapes as stored it read {stored['fm_error']:.2f} / {stored['nn_error']:.2f}, and {turned[0]:.2f} / "
+            f"{turned[1]:.2f} turned back by the oracle at test time") in flat
+    van = json.loads((runpy_mod.RESULTS / "smal_heading_unsup_deltaconv_vanilla.json").read_text())
+    vm = van["mean"]
+    assert [(p["shape1"], p["shape2"]) for p in pairs] == [(p["shape1"], p["shape2"]) for p in van["pairs"]]
+    nn_lower = sum(a["nn_error"] < b["nn_error"] for a, b in zip(pairs, van["pairs"]))
+    fm_lower = sum(a["fm_error"] < b["fm_error"] for a, b in zip(pairs, van["pairs"]))
+    assert (f"Against the vanilla row of the protocol ({vm['fm_error']:.2f} / {vm['nn_error']:.2f}) the modifications "
+            f"lower NN by {round(100 * (1 - m['nn_error'] / vm['nn_error']))} % (on {nn_lower} of the 136 pairs) and "
+            f"raise FM by {round(100 * (m['fm_error'] / vm['fm_error'] - 1))} % (lower on {fm_lower} pairs)") in flat
+    heading = [json.loads((runpy_mod.RESULTS / f"smal_heading_unsup_{k}.json").read_text())["mean"]["nn_error"]
+               for k in ("dgcnn_vanilla", "dgcnn_ours", "deltaconv_vanilla")]
+    assert m["nn_error"] < min(heading)  # "the lowest NN of the protocol's rows"
+    below = sum(p["nn_error"] <= p["fm_error"] for p in pairs)
+    assert (f"NN is now {m['nn_error'] / m['fm_error']:.2f}x FM, at or below it on {below} pairs, the lowest NN of the "
+            f"protocol's rows (the modified DGCNN: {heading[1]:.2f}), with {sum(p['nn_error'] > 20 for p in pairs)} "
+            f"pairs above 20 with NN and {sum(p['fm_error'] > 20 for p in pairs)} with FM") in flat
+    assert (f"(properness {m['properness']:.2f} against the vanilla row's {vm['properness']:.2f}) and completeness rises "
+            f"only from {vm['completeness1']:.3f} to {m['completeness1']:.3f}") in flat
+    w = {x["end"]: x["mean_loss"] for x in report.loss_windows(row)}
+    last = [w[e] for e in (2250, 2500, 2750, 3000)]
+    assert min(last[1:]) >= last[0] - 0.05  # "stopped falling after 2250"
+    assert (f"means {last[0]:.2f}, {last[1]:.2f}, {last[2]:.2f} and {last[3]:.2f} over steps 2000-3000; `python "
+            f"experiments/report.py --losses {row}`)") in flat
+
+
 def _result_in_history(commit, row):
     """``experiments/results/ROW.json`` as committed at ``commit`` (the page quotes some results
     that a later run overwrote); skips where the clone lacks that history."""
