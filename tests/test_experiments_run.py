@@ -2416,6 +2416,9 @@ def test_results_md_smal_heading_deltaconv_ours_paragraph_is_the_rows_results():
     assert (f"NN is now {m['nn_error'] / m['fm_error']:.2f}x FM, at or below it on {below} pairs, the lowest NN of the "
             f"protocol's rows (the modified DGCNN: {heading[1]:.2f}), with {sum(p['nn_error'] > 20 for p in pairs)} "
             f"pairs above 20 with NN and {sum(p['fm_error'] > 20 for p in pairs)} with FM") in flat
+    learn = " ".join((REPO / "docs" / "learn.md").read_text().split())
+    assert (f"the unsupervised rows read FM {vm['fm_error']:.2f} / NN {vm['nn_error']:.2f} "
+            f"(`smal_heading_unsup_deltaconv_vanilla`) and FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f} (`{row}`)") in learn
     assert (f"(properness {m['properness']:.2f} against the vanilla row's {vm['properness']:.2f}) and completeness rises "
             f"only from {vm['completeness1']:.3f} to {m['completeness1']:.3f}") in flat
     w = {x["end"]: x["mean_loss"] for x in report.loss_windows(row)}
