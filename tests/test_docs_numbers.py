@@ -22,11 +22,11 @@ one of them at a modified copy and check that a test then fails.
 import csv
 import io
 import re
-import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
+from git_history import git_show
 
 ROOT = Path(__file__).resolve().parents[1]
 BENCH = ROOT / "benchmarks" / "results"
@@ -80,14 +80,6 @@ def baseline_rows(name, source=None):
 
 def col(rows, key):
     return np.array([float(r[key]) for r in rows if r[key] != ""])
-
-
-def git_show(spec):
-    """A file as committed (``COMMIT:PATH``); skips where the clone lacks that history."""
-    try:
-        return subprocess.run(["git", "show", spec], cwd=ROOT, check=True, capture_output=True, text=True).stdout
-    except (OSError, subprocess.CalledProcessError):
-        pytest.skip(f"no {spec} in this clone's history")
 
 
 # --- docs/benchmarks.md, against committed files ------------------------------------------------

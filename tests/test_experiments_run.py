@@ -2431,14 +2431,9 @@ def test_results_md_smal_heading_deltaconv_ours_paragraph_is_the_rows_results():
 def _result_in_history(commit, row):
     """``experiments/results/ROW.json`` as committed at ``commit`` (the page quotes some results
     that a later run overwrote); skips where the clone lacks that history."""
-    import subprocess
+    from git_history import git_show
 
-    try:
-        text = subprocess.run(["git", "show", f"{commit}:experiments/results/{row}.json"], cwd=REPO, check=True,
-                              capture_output=True, text=True).stdout
-    except (OSError, subprocess.CalledProcessError):
-        pytest.skip(f"no git history with commit {commit} in this clone")
-    return json.loads(text)
+    return json.loads(git_show(f"{commit}:experiments/results/{row}.json"))
 
 
 def test_results_md_overwritten_results_are_the_git_history():

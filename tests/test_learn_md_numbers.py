@@ -16,9 +16,9 @@ at the end point it at a modified copy and check that a test then fails.
 import csv
 import inspect
 import re
-import subprocess
 
 import pytest
+from git_history import git_show
 
 pytest.importorskip("torch")
 
@@ -77,14 +77,6 @@ def train_table(name, text=None):
 
 def median_s(name, config, text=None):
     return float(train_table(name, text)[config]["median s"])
-
-
-def git_show(spec):
-    """A file as committed (``COMMIT:PATH``); skips where the clone lacks that history."""
-    try:
-        return subprocess.run(["git", "show", spec], cwd=REPO, check=True, capture_output=True, text=True).stdout
-    except (OSError, subprocess.CalledProcessError):
-        pytest.skip(f"no {spec} in this clone's history")
 
 
 def test_learn_md_pieces_and_properness_constants_are_the_code():
