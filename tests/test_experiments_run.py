@@ -2360,9 +2360,7 @@ def test_results_md_smal_heading_deltaconv_vanilla_paragraph_is_the_rows_results
                              hours=1.5, threads=1)
     assert "3000 iterations, 1.5 h on one thread beside another job" in flat
     m, pairs = res["mean"], res["pairs"]
-    stored = json.loads((runpy_mod.RESULTS / "smal_unsup_deltaconv_vanilla.json").read_text())["mean"]
-    rows = json.loads((runpy_mod.RESULTS / "smal_unsup_deltaconv_vanilla_aligned.json").read_text())["rows"]
-    (turned,) = [(r["fm_error"], r["nn_error"]) for r in rows if r["case"].startswith("turned") and r["pairs"] == "all"]
+    stored, turned = _stored_and_turned("smal_unsup_deltaconv_vanilla")
     assert (f"the same network read {stored['fm_error']:.2f} / {stored['nn_error']:.2f}, and {turned[0]:.2f} / "
             f"{turned[1]:.2f} with its test shapes turned back by the oracle") in flat
     assert m["fm_error"] < turned[0] / 1.5 and m["nn_error"] < turned[1] / 1.4  # "buys much more"
@@ -2396,9 +2394,7 @@ def test_results_md_smal_heading_deltaconv_ours_paragraph_is_the_rows_results():
     res, flat = _heading_row(row, extractor="deltaconv", properness="feature", hours=2.3, threads=1)
     assert "3000 iterations, 2.3 h on one thread beside another job" in flat
     m, pairs = res["mean"], res["pairs"]
-    stored = json.loads((runpy_mod.RESULTS / "smal_unsup_deltaconv_ours.json").read_text())["mean"]
-    rows = json.loads((runpy_mod.RESULTS / "smal_unsup_deltaconv_ours_aligned.json").read_text())["rows"]
-    (turned,) = [(r["fm_error"], r["nn_error"]) for r in rows if r["case"].startswith("turned") and r["pairs"] == "all"]
+    stored, turned = _stored_and_turned("smal_unsup_deltaconv_ours")
     assert (f"On the shapes as stored it read {stored['fm_error']:.2f} / {stored['nn_error']:.2f}, and {turned[0]:.2f} / "
             f"{turned[1]:.2f} turned back by the oracle at test time") in flat
     van = json.loads((runpy_mod.RESULTS / "smal_heading_unsup_deltaconv_vanilla.json").read_text())
@@ -2491,6 +2487,15 @@ def _heading_row(row, *, extractor, properness, hours, threads):
     return res, flat
 
 
+def _stored_and_turned(row):
+    """A SMAL_r row trained on the shapes as stored: its means, and the FM / NN of all its test
+    pairs turned back by the oracle heading probe (``ROW_aligned.json``)."""
+    stored = json.loads((runpy_mod.RESULTS / f"{row}.json").read_text())["mean"]
+    rows = json.loads((runpy_mod.RESULTS / f"{row}_aligned.json").read_text())["rows"]
+    (turned,) = [(r["fm_error"], r["nn_error"]) for r in rows if r["case"].startswith("turned") and r["pairs"] == "all"]
+    return stored, turned
+
+
 def _share(pairs, test):
     """A share of pairs as the distribution table prints it."""
     return f"{100 * sum(map(test, pairs)) / len(pairs):.0f} %"
@@ -2527,11 +2532,7 @@ def test_results_md_smal_heading_dgcnn_paragraphs_are_the_rows_results():
     worst = max(per_shape, key=lambda n: statistics.mean(per_shape[n]))
     assert (f"the worst test shape, `{worst}`, has a mean FM of {statistics.mean(per_shape[worst]):.1f} over its "
             f"pairs") in flat
-    turned = {}
-    for row in ("smal_unsup_dgcnn_ours", "smal_unsup_dgcnn_vanilla"):
-        rows = json.loads((runpy_mod.RESULTS / f"{row}_aligned.json").read_text())["rows"]
-        (turned[row],) = [(r["fm_error"], r["nn_error"]) for r in rows
-                          if r["case"].startswith("turned") and r["pairs"] == "all"]
+    turned = {row: _stored_and_turned(row)[1] for row in ("smal_unsup_dgcnn_ours", "smal_unsup_dgcnn_vanilla")}
     t = turned["smal_unsup_dgcnn_ours"]
     assert (f"({m['fm_error']:.2f} / {m['nn_error']:.2f} against {t[0]:.2f} / {t[1]:.2f}, above;") in flat
     assert m["fm_error"] > t[0] and m["nn_error"] > t[1]  # "slightly above", "bought no accuracy"
