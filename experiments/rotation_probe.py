@@ -452,9 +452,9 @@ def main(argv=None):
         p.error("give at least one row (and put --align / --objective SHAPE after the row names)")
     if a.snapshot and a.align is None and a.objective is None:
         p.error("--snapshot goes with --align or --objective")
-    if a.threads:
-        import torch
+    import torch
 
+    if a.threads:
         torch.set_num_threads(a.threads)
     for name in a.rows:
         tag = _tag(a.snapshot)
@@ -467,8 +467,6 @@ def main(argv=None):
         else:
             out, path = probe(name, a.progress), RESULTS / f"{name}_rotation.json"
         # the wall time and threads of the probe, so that a page quoting its cost reads it here
-        import torch
-
         out["seconds"], out["threads"] = round(time.perf_counter() - start, 1), torch.get_num_threads()
         RESULTS.mkdir(parents=True, exist_ok=True)
         write_json(path, out)

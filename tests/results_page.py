@@ -26,12 +26,12 @@ import csv
 import functools
 import json
 import statistics
-import subprocess
 
 import pytest
 
 pytest.importorskip("torch")
 
+from git_history import git, git_show  # noqa: E402
 from test_experiments_run import REPO, _mean, runpy_mod  # noqa: E402
 
 #: The page the tests read (a test of the tests points it at a modified copy, see above).
@@ -173,17 +173,10 @@ def parked_steps(row):
         The steps, ascending.
     """
     path = f"experiments/checkpoints/{row}.metrics.csv"
-
-    def git(*args):
-        return subprocess.run(["git", *args], cwd=REPO, check=True, capture_output=True, text=True).stdout
-
-    try:
-        if git("rev-parse", "--is-shallow-repository").strip() == "true":
-            pytest.skip("a shallow clone has no parking history")
-        commits = git("log", "--diff-filter=AM", "--format=%h", "--", path).split()
-        steps = sorted(int(git("show", f"{c}:{path}").strip().splitlines()[-1].split(",")[0]) for c in commits)
-    except (OSError, subprocess.CalledProcessError):
-        pytest.skip(f"no git history of {path} in this clone")
+    if git("rev-parse", "--is-shallow-repository").strip() == "true":
+        pytest.skip("a shallow clone has no parking history")
+    commits = git("log", "--diff-filter=AM", "--format=%h", "--", path).split()
+    steps = sorted(int(git_show(f"{c}:{path}").strip().splitlines()[-1].split(",")[0]) for c in commits)
     if not steps:
         pytest.skip(f"no git history of {path} in this clone")
     return steps
