@@ -62,7 +62,8 @@ TABLES = [
      "included, turned about the vertical onto cow2's heading by the yaw measured from the ground truth, "
      "an oracle; no yaw augmentation)",
      ["smal_heading_unsup_dgcnn_vanilla", "smal_heading_unsup_dgcnn_ours", "smal_heading_unsup_deltaconv_vanilla",
-      "smal_heading_unsup_deltaconv_ours"]),
+      "smal_heading_unsup_deltaconv_ours", "smal_heading_unsup_deltaconv_vanilla_6k",
+      "smal_heading_unsup_deltaconv_ours_6k"]),
     ("SMAL_r with the four training hippos left out of training, or with their pairs supervised "
      "(protocols of our own, not the paper's; the same test pairs, the two test hippos included)",
      ["smal_unsup_dfn_wks_feature_pw1", "smal_unsup_dfn_wks_feature_pw1_nohippo",

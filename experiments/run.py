@@ -263,6 +263,16 @@ ROWS["smal_sup_deltaconv_ours_9k_decay"] = (
     {**ROWS["smal_sup_deltaconv_ours"][1], "lr_decay_every": 3000,
      "warm_start": str(PARKED / "smal_sup_deltaconv_ours_6k.pt")}, 9000, ROWS["smal_sup_deltaconv_ours"][3])
 
+# the heading-aligned (oracle) DeltaConv rows continued from their parked 3000-iteration models to
+# 6000, weights only and a fresh Adam at lr 1e-3, as the supervised 6k rows: the vanilla row's loss
+# was still falling steeply at 3000 (23.14 in the last window, from 39.93 at 2000-2250), the
+# modified row's had levelled off after 2250. Where do their FM and NN settle?
+for _base in ("smal_heading_unsup_deltaconv_vanilla", "smal_heading_unsup_deltaconv_ours"):
+    _label, _over, _, _paper = ROWS[_base]
+    ROWS[f"{_base}_6k"] = (f"{_label}, 6000 iterations", {**_over, "warm_start": str(PARKED / f"{_base}.pt")},
+                           6000, _paper)
+del _base, _label, _over, _paper
+
 # seeds 1 and 2 of faust_unsup_dfn_wks_feature_pw1 (initialisation, pair order, augmentation): is
 # the spread of seeds larger than the 0.014 by which the decay row's NN 2.61 misses the paper's 2.6?
 for _seed in (1, 2):
