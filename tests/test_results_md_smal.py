@@ -369,8 +369,8 @@ def test_results_md_smal_unsup_dgcnn_ours_paragraphs_are_the_rows_results():
     t = c["turned", "all"]
     factor = f"{t['fm_error'] / paper[0]:.1f}"
     assert factor == f"{t['nn_error'] / paper[1]:.1f}" and t["nn_error"] <= t["fm_error"]  # "with NN on FM"
-    assert (f"Aligned, the model reads {fn(t)}: {factor}x the paper's numbers rather than {miss[0]:.1f}x and "
-            f"{miss[1]:.1f}x, with NN on FM.") in flat
+    assert (f"Aligned, the model reads {fn(t)}, with NN on FM: {factor}x the paper's {paper[0]} / {paper[1]} in both "
+            f"columns, where the model as given is {miss[0]:.1f}x (FM) and {miss[1]:.1f}x (NN) off.") in flat
     lion = [p for p in d["pairs"] if "MaleLion800" in (p["shape1"], p["shape2"])
             and {p["shape1"], p["shape2"]} & set(dogs)]
     assert any(not p["facing_apart"] for p in lion) and all(p["fm_error_given"] > 20 for p in lion)  # "also fails"
