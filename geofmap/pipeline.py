@@ -106,8 +106,8 @@ class WKSPipeline:
         WKS energies.
     k_descr : int or None, default=128
         Eigenpairs the WKS is computed from (``None``: ``k``). The fmap size ``k`` is far
-        too few: WKS from 30 eigenpairs doubled the error of the fitted map on FAUST_r
-        (``docs/benchmarks.md``).
+        too few: on FAUST_r, WKS from 30 eigenpairs raised the fitted map's error by 60 % and
+        doubled the error after ZoomOut (``benchmarks/baseline_ablation.py``, ``docs/benchmarks.md``).
     lap_weight : float, default=0.05
         Laplacian commutativity ``||C L1 - L2 C||^2``; all weights are relative, through
         ``fit``'s ``normalize_weights`` with ``weight_norm='expected'``.

@@ -4,7 +4,7 @@ against the committed files they come from.
 One test a section of a page. Each flattens the page (``" ".join(text.split())``), computes a
 phrase from a file with the page's formatting and asserts it is in the page. The files: the
 benchmark outputs under ``benchmarks/results`` (``tune_slices.md``, ``bench_zoomout_1000_1thread.md``,
-``bench_zoomout_bijective.md``, ``bench_evaluate.md``), the per-pair CSV files of the axiomatic
+``bench_zoomout_bijective.md``, ``bench_evaluate.md``, ``baseline_ablation.md``), the per-pair CSV files of the axiomatic
 baseline (``benchmarks/results/baseline/*.csv``, also as committed in 90b36b4) and, for constants
 and defaults, the code. The fenced ``# bench_*`` blocks are checked verbatim by
 ``tests/test_docs_verbatim.py`` and not repeated here.
@@ -252,6 +252,61 @@ def test_benchmarks_md_former_gap_is_the_first_runs_csv():
         f"on those same {len(first)} pairs")
 
 
+
+def _ablation():
+    """The lines of benchmarks/results/baseline_ablation.md by their first cell, and its footer."""
+    out = (BENCH / "baseline_ablation.md").read_text()
+    (table,) = md_tables(out)
+    return {r["change from the current defaults"].split(" (")[0]: r for r in table}, out
+
+
+def test_benchmarks_md_ablation_prose_is_baseline_ablation():
+    """The paragraph under the baseline ablation: each setting's fitted and ZoomOut errors, the pairs
+    above 15, the order of (1)-(4) by the fitted map's error, the area range and the run's minutes,
+    from benchmarks/results/baseline_ablation.md (the defaults' line there equals the baseline CSV)."""
+    t, out = _ablation()
+    fm, zo, above = (lambda k: t[k]["fmap"]), (lambda k: t[k]["+ ZoomOut"]), (lambda k: t[k]["+ ZoomOut above 15"])
+    none, adj, raw = "none", "adjoint instead of pullback conversion of the fitted map", "raw bases instead of unit-area ones"
+    dcomm, wks30 = "no descriptor commutativity", "WKS from the 30 fmap eigenpairs instead of 128"
+    free, former, pyfm = "first column of C free", "the former pipeline", "pyFM's README pipeline"
+    order = [adj, dcomm, wks30, raw]
+    assert [float(fm(k)) for k in order] == sorted((float(fm(k)) for k in order), reverse=True)
+    assert all(float(fm(k)) > float(fm(none)) for k in order)
+    assert max(int(above(k)) for k in t if k not in (wks30, former)) == int(above(none)) < int(above(wks30))
+    pairs = re.search(r"over (\d+) FAUST_r test pairs \(every (\d+)th", out)
+    seconds = int(re.search(r"; (\d+) s\n", out).group(1))
+    lo, hi = re.search(r"areas of the 20 FAUST_r test shapes: ([\d.]+) to ([\d.]+)", out).groups()
+    assert re.search(r"largest difference 0\.0000", out)
+    has("BENCHMARKS",
+        f"one changed at a time on {pairs.group(1)} of the 190 test pairs (every {pairs.group(2)}th; about "
+        f"{round(seconds / 600) * 10} minutes on one core",
+        f"(1) the adjoint conversion of the fitted map ({fm(adj)} against {fm(none)};",
+        f"which ZoomOut then repairs ({zo(adj)}); (2) no descriptor commutativity ({fm(dcomm)}, and {zo(dcomm)} after "
+        f"ZoomOut); (3) WKS computed from the 30 fmap eigenpairs instead of 128 ({fm(wks30)}), the one change whose "
+        f"flips ZoomOut keeps ({zo(wks30)} after it, {above(wks30)} pairs above 15 against {above(none)}); (4) raw "
+        f"instead of unit-area bases ({fm(raw)})",
+        f"(the FAUST_r test shapes' areas range from {lo} to {hi}); after ZoomOut the raw bases read {zo(raw)}, no "
+        "worse than the unit-area ones",
+        f"(the former pipeline's line) give {fm(former)} and {zo(former)}, with {above(former)} pairs above 15",
+        f"helps the fitted map a little ({fm(none)} against {fm(free)}), not the map after ZoomOut ({zo(none)} against "
+        f"{zo(free)})",
+        f"pyFM's pipeline reads {fm(pyfm)} / {zo(pyfm)} on the same pairs, with {['no', 'one', 'two'][int(above(pyfm))]} "
+        f"pair above 15 where ours has {['no', 'one', 'two'][int(above(none))]}.")
+    assert float(zo(raw)) <= float(zo(none)) and float(fm(free)) > float(fm(none)) and float(zo(free)) < float(zo(none))
+    from geofmap.pipeline import WKSPipeline
+
+    doc = " ".join(WKSPipeline.__doc__.split())  # the parameters' notes quote the same lines
+    assert (f"WKS from 30 eigenpairs raised the fitted map's error by {round(100 * (float(fm(wks30)) / float(fm(none)) - 1))} % "
+            "and doubled the error after ZoomOut") in doc and round(float(zo(wks30)) / float(zo(none))) == 2
+    assert "the adjoint conversion of it was three times less accurate on FAUST_r" in doc
+    assert round(float(fm(adj)) / float(fm(none))) == 3
+    small = [next(x for x in t if x.startswith(k)) for k in ("resolvent Laplacian mask", "WKS from 100 instead")]
+    assert all(above(k) == above(none) for k in small)
+    d_fm, d_zo = (max(abs(float(f(k)) - float(f(none))) for k in small) for f in (fm, zo))
+    has("BENCHMARKS", f"move the fitted map's mean by at most {d_fm:.2f} and the ZoomOut one by at most {d_zo:.2f}, with "
+        "as many pairs above 15.")
+
+
 # --- docs/evaluation.md, README.md, docs/conventions.md: files and code -----------------------
 
 
@@ -388,6 +443,7 @@ def test_benchmarks_md_geodesic_prose_and_evaluation_md_are_the_quoted_bench_geo
 # --- tests of the tests: each fails on a page with one of its numbers changed --------------------
 
 MUTATIONS = [
+    (test_benchmarks_md_ablation_prose_is_baseline_ablation, "BENCHMARKS", "(12.13, and 5.46 after", "(12.13, and 5.45 after"),
     (test_benchmarks_md_eigenbases_slice_size_is_tune_slices, "BENCHMARKS", "raised from 56 to 100", "raised from 64 to 100"),
     (test_benchmarks_md_zoomout_third_run_is_bench_zoomout_1000_1thread, "BENCHMARKS",
      "1.540 against 1.542 at", "1.540 against 1.543 at"),
