@@ -360,8 +360,9 @@ class _CoverGoal:
 
 
 def _diag_scale(A) -> float:
-    """Typical size of ``A``'s diagonal: the median, so that a few sliver triangles (whose
-    cotan weights reach 1e8 and more) do not push the bottom shift far below zero."""
+    """Typical size of ``A``'s diagonal: the median, so that a few sliver triangles or
+    vertices of tiny area (whose entries ``L_ii / M_ii`` reach 1e8 and more) do not push the
+    bottom shift far below zero."""
     return float(np.median(np.abs(A.diagonal())))
 
 

@@ -359,6 +359,21 @@ def test_readme_and_conventions_numbers_are_the_code():
     has("CONVENTIONS", f"``ValueError: {err.value}``")
 
 
+def test_conventions_md_sliver_lion_entries_are_the_mesh():
+    """"up to 3.4e8 on the SMAL_r lion ..., whose median entry is 2.9e4": the diagonal of
+    ``M^-1/2 L M^-1/2`` (``L_ii / M_ii``, lumped mass) of that mesh; 1e8 and more is its largest."""
+    from geofmap.io import load_mesh
+    from geofmap.laplacian import cotan_laplacian, mass_matrix
+    from tests.conftest import data_path
+
+    name = "450-122410176-lions-natural-habitat"
+    m = load_mesh(data_path("SMAL_r", "shapes_train", f"{name}.off"))
+    d = cotan_laplacian(m.vertices, m.faces).diagonal() / mass_matrix(m.vertices, m.faces).diagonal()
+    assert d.max() >= 1e8
+    has("CONVENTIONS", f"of 1e8 and more (up to {d.max():.1e} on the SMAL_r lion `{name}`, whose median entry is "
+        f"{np.median(d):.1e})".replace("e+0", "e"))
+
+
 # --- docs/benchmarks.md and docs/evaluation.md against the outputs the page quotes (no file) ----
 
 
@@ -443,6 +458,7 @@ def test_benchmarks_md_geodesic_prose_and_evaluation_md_are_the_quoted_bench_geo
 # --- tests of the tests: each fails on a page with one of its numbers changed --------------------
 
 MUTATIONS = [
+    (test_conventions_md_sliver_lion_entries_are_the_mesh, "CONVENTIONS", "up to 3.4e8 on", "up to 3.5e8 on"),
     (test_benchmarks_md_ablation_prose_is_baseline_ablation, "BENCHMARKS", "(12.13, and 5.46 after", "(12.13, and 5.45 after"),
     (test_benchmarks_md_eigenbases_slice_size_is_tune_slices, "BENCHMARKS", "raised from 56 to 100", "raised from 64 to 100"),
     (test_benchmarks_md_zoomout_third_run_is_bench_zoomout_1000_1thread, "BENCHMARKS",
