@@ -57,7 +57,8 @@ TABLES = [
       "smal_unsup_dgcnn_ours_commute",
       "smal_sup_deltaconv_vanilla", "smal_sup_deltaconv_ours", "smal_unsup_deltaconv_vanilla",
       "smal_unsup_deltaconv_ours", "smal_sup_deltaconv_vanilla_6k",
-      "smal_sup_deltaconv_ours_6k", "smal_sup_deltaconv_ours_9k_decay"]),
+      "smal_sup_deltaconv_ours_6k", "smal_sup_deltaconv_ours_9k_decay",
+      "smal_sup_deltaconv_vanilla_9k_decay"]),
     ("SMAL_r turned onto one heading (a protocol of our own, not the paper's: every shape, test shapes "
      "included, turned about the vertical onto cow2's heading by the yaw measured from the ground truth, "
      "an oracle; no yaw augmentation)",

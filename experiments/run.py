@@ -262,6 +262,12 @@ ROWS["smal_sup_deltaconv_ours_9k_decay"] = (
     "DeltaConv - Ours, 9000 iterations, lr 2.5e-4 after 6000",
     {**ROWS["smal_sup_deltaconv_ours"][1], "lr_decay_every": 3000,
      "warm_start": str(PARKED / "smal_sup_deltaconv_ours_6k.pt")}, 9000, ROWS["smal_sup_deltaconv_ours"][3])
+# and its control at the same budget: the vanilla row continued the same way from its parked
+# 6000-iteration model (the modified 9000 row reads 5.51 / 5.53, the vanilla 6000 one 7.72 / 29.40)
+ROWS["smal_sup_deltaconv_vanilla_9k_decay"] = (
+    "DeltaConv, 9000 iterations, lr 2.5e-4 after 6000",
+    {**ROWS["smal_sup_deltaconv_vanilla"][1], "lr_decay_every": 3000,
+     "warm_start": str(PARKED / "smal_sup_deltaconv_vanilla_6k.pt")}, 9000, ROWS["smal_sup_deltaconv_vanilla"][3])
 
 # the heading-aligned (oracle) DeltaConv rows continued from their parked 3000-iteration models to
 # 6000, weights only and a fresh Adam at lr 1e-3, as the supervised 6k rows: the vanilla row's loss
