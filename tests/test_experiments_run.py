@@ -2113,6 +2113,73 @@ def test_results_md_smal_sup_deltaconv_ours_6k_paragraph_is_the_rows_results():
             "with NN within 10 % of FM") in learn
 
 
+def test_results_md_smal_sup_deltaconv_ours_9k_decay_paragraph_is_the_rows_results():
+    """The paragraph on the supervised modified SMAL_r DeltaConv continued from 6000 to 9000
+    iterations at lr 2.5e-4: its training (the 6000 model's weights, the decay, the new hours), its
+    result against the 6000 model's, the paper's and every SMAL_r row of the page, its NN share,
+    its hippo groups, its heading split, its completeness and its loss windows, from the files."""
+    import glob
+
+    import report
+
+    flat = " ".join((REPO / "docs" / "results.md").read_text().split())
+    row, base = "smal_sup_deltaconv_ours_9k_decay", "smal_sup_deltaconv_ours_6k"
+    res = _deltaconv_row(row, flat, steps=9000, n_pairs=136, loss="supervised", properness="feature", hours=5.3,
+                         threads=1)
+    first = json.loads((runpy_mod.RESULTS / f"{base}.json").read_text())
+    cfg = res["meta"]["config"]
+    assert res["meta"]["warm_start_step"] == 6000 == first["meta"]["step"] and cfg["warm_start"] == f"{base}.pt"
+    assert cfg["lr"] * cfg["lr_decay"] ** (6000 // cfg["lr_decay_every"]) == 2.5e-4 and cfg["lr_decay_every"] == 3000
+    new_hours = (res["meta"]["train_seconds"] - first["meta"]["train_seconds"]) / 3600
+    assert f"the 3000 new iterations took {new_hours:.1f} h on one thread over two sessions, parked at " in flat
+    m, pairs, paper = res["mean"], res["pairs"], res["meta"]["paper_fm_nn"]
+    f0 = first["mean"]
+    lower = [sum(p[k] < q[k] for p, q in zip(pairs, first["pairs"])) for k in ("fm_error", "nn_error")]
+    assert [p["shape1"] for p in pairs] == [q["shape1"] for q in first["pairs"]]
+    assert (f"Against its 6000-iteration model ({f0['fm_error']:.2f} / {f0['nn_error']:.2f}) both columns fall again "
+            f"(FM lower on {lower[0]} pairs, NN on {lower[1]}), NN the more") in flat
+    assert f0["nn_error"] - m["nn_error"] > f0["fm_error"] - m["fm_error"] > 0
+    within = sum(p["nn_error"] <= 1.1 * p["fm_error"] for p in pairs)
+    below = sum(p["nn_error"] <= p["fm_error"] for p in pairs)
+    assert (f"NN is now {100 * (m['nn_error'] / m['fm_error'] - 1):.1f} % above FM and within 10 % of it on {within} "
+            f"of the 136 pairs (at or below it on {below}); the largest FM is {max(p['fm_error'] for p in pairs):.2f}, "
+            f"the largest NN {max(p['nn_error'] for p in pairs):.2f}") in flat
+    smal = {}
+    for f in glob.glob(str(runpy_mod.RESULTS / "*.json")):
+        r = json.loads(Path(f).read_text())
+        if r.get("meta", {}).get("config", {}).get("dataset") == "SMAL_r" and "mean" in r:
+            smal[Path(f).stem] = r["mean"]
+    assert min(smal, key=lambda r: smal[r]["nn_error"]) == row
+    under = sorted((r for r in smal if smal[r]["fm_error"] < m["fm_error"]), key=lambda r: smal[r]["fm_error"])
+    assert under == ["smal_sup_dfn_vanilla", "smal_unsup_dfn_wks_feature_pw1_suphippo"]
+    assert (f"(`{under[0]}`, {smal[under[0]]['fm_error']:.2f}, whose NN is {smal[under[0]]['nn_error']:.2f}, and "
+            f"`{under[1]}`, {smal[under[1]]['fm_error']:.2f})") in flat
+    assert (f"FM by {round(100 * (m['fm_error'] / paper[0] - 1))} % and NN by "
+            f"{round(100 * (m['nn_error'] / paper[1] - 1))} %: the paper has NN below FM here") in flat
+    assert paper[1] < paper[0]
+    groups, n_one = _hippo_split_quote(row)
+    assert f"The {n_one} pairs with one test hippo are again the worst {groups}" in flat
+    assert _heading_split_quote(row) in flat
+    assert f"completeness stays at {m['completeness1']:.3f}" in flat
+    assert round(m["completeness1"], 2) == round(f0["completeness1"], 2)
+    windows = report.loss_windows(row)
+    assert windows[0]["end"] == 6250 and windows[3]["end"] == 7000 and windows[-1]["end"] == 9000
+    mid = [w["mean_loss"] for w in windows if 7000 < w["end"] <= 8500]
+    assert (f"(the 250-step windows' means {windows[0]['mean_loss']:.2f} over steps 6000-6250, "
+            f"{windows[3]['mean_loss']:.2f} at 7000), stayed between {min(mid):.2f} and {max(mid):.2f} up to 8500, and "
+            f"read {windows[-2]['mean_loss']:.2f} and {windows[-1]['mean_loss']:.2f} in the last two windows") in flat
+    assert windows[-1]["mean_loss"] < windows[-2]["mean_loss"] < min(mid)
+    assert "`smal_sup_deltaconv_vanilla_9k_decay`), is not run yet" not in flat or not (
+        runpy_mod.RESULTS / "smal_sup_deltaconv_vanilla_9k_decay.json").exists()
+    learn = " ".join((REPO / "docs" / "learn.md").read_text().split())
+    assert cfg["lr_decay"] ** 2 == 0.25  # "at a quarter of the learning rate"
+    assert (f"and on to 9000 at a quarter of the learning rate FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f} "
+            f"(`{row}`)") in learn
+    from results_page import last_park  # last: it skips in a clone without the parking history
+
+    assert f"over two sessions, parked at {last_park(row)}, beside other jobs" in flat
+
+
 def test_results_md_vanilla_deltaconv_6k_paragraphs_are_the_rows_results():
     """The paragraphs on the two supervised vanilla DeltaConv rows continued to 6000 iterations
     (SMAL_r, the control of the modified 6000-iteration row, and FAUST_r) quote their results
