@@ -2491,6 +2491,61 @@ def test_results_md_smal_heading_deltaconv_ours_paragraph_is_the_rows_results():
             f"experiments/report.py --losses {row}`)") in flat
 
 
+
+def test_results_md_smal_heading_deltaconv_vanilla_6k_paragraph_is_the_rows_results():
+    """The paragraph on the heading-aligned vanilla DeltaConv continued to 6000 iterations: its
+    training (the 3000 model's weights, a fresh Adam, the new hours), its result against its 3000
+    model's pair by pair, its NN gap and completeness, its heading split, the heading rows' FM and
+    the modified 3000 row's NN, and its loss windows, from the committed files."""
+    import glob
+
+    import report
+
+    row, base = "smal_heading_unsup_deltaconv_vanilla_6k", "smal_heading_unsup_deltaconv_vanilla"
+    res, flat = _heading_row(row, extractor="deltaconv", properness="none", hours=3.2, threads=1, steps=6000)
+    first = json.loads((runpy_mod.RESULTS / f"{base}.json").read_text())
+    cfg = res["meta"]["config"]
+    assert res["meta"]["warm_start_step"] == 3000 == first["meta"]["step"] and cfg["warm_start"] == f"{base}.pt"
+    assert cfg["lr"] == 1e-3 and cfg["lr_decay_every"] == 0
+    new_hours = (res["meta"]["train_seconds"] - first["meta"]["train_seconds"]) / 3600
+    assert f"the 3000 new iterations took {new_hours:.1f} h on one thread beside other jobs, and the table's 3.2 h" in flat
+    m, pairs, f0 = res["mean"], res["pairs"], first["mean"]
+    assert [(p["shape1"], p["shape2"]) for p in pairs] == [(p["shape1"], p["shape2"]) for p in first["pairs"]]
+    lower = [sum(a[k] < b[k] for a, b in zip(pairs, first["pairs"])) for k in ("fm_error", "nn_error")]
+    assert (f"Against its 3000-iteration model ({f0['fm_error']:.2f} / {f0['nn_error']:.2f}) both columns fall (FM "
+            f"lower on {lower[0]} pairs, NN on {lower[1]})") in flat
+    below = sum(p["nn_error"] <= p["fm_error"] for p in pairs)
+    above = [sum(p[k] > 20 for p in pairs) for k in ("nn_error", "fm_error")]
+    assert above[1] == 0 and below == 1
+    assert (f"NN is {round(100 * (m['nn_error'] / m['fm_error'] - 1))} % above FM and at or below it on 1 pair, "
+            f"{above[0]} pairs are above 20 with NN and none with FM, and completeness falls from "
+            f"{f0['completeness1']:.3f} to {m['completeness1']:.3f}") in flat
+    far, alike = _heading_groups(row)
+    assert (f"those facing alike still read alike ({_mean(far, 'fm_error'):.2f} / {_mean(far, 'nn_error'):.2f} and "
+            f"{_mean(alike, 'fm_error'):.2f} / {_mean(alike, 'nn_error'):.2f})") in flat
+    assert abs(_mean(far, "fm_error") - _mean(alike, "fm_error")) < 0.1 * m["fm_error"]
+    heading = {Path(f).stem: json.loads(Path(f).read_text())["mean"]
+               for f in glob.glob(str(runpy_mod.RESULTS / "smal_heading_unsup_*.json"))}
+    assert min(heading, key=lambda r: heading[r]["fm_error"]) == row  # "the lowest of the heading rows"
+    ours = json.loads((runpy_mod.RESULTS / "smal_heading_unsup_deltaconv_ours.json").read_text())
+    assert ours["meta"]["step"] == 3000 and ours["mean"]["nn_error"] < m["nn_error"]
+    ours_lower = sum(a["nn_error"] < b["nn_error"] for a, b in zip(ours["pairs"], pairs))
+    assert (f"its NN stays above the modified 3000-iteration row's {ours['mean']['nn_error']:.2f} (which is lower on "
+            f"{ours_lower} of the 136 pairs)") in flat
+    if (runpy_mod.RESULTS / "smal_heading_unsup_deltaconv_ours_6k.json").exists():
+        assert "`smal_heading_unsup_deltaconv_ours_6k`, not run yet" not in flat
+    w = report.loss_windows(row)
+    assert w[0]["end"] == 3250 and w[-1]["end"] == 6000 and [x["mean_loss"] for x in w[-3:]] == sorted(
+        (x["mean_loss"] for x in w[-3:]), reverse=True)  # "still falling at 6000"
+    assert (f"(the 250-step windows' means {w[0]['mean_loss']:.2f} over steps 3000-3250, where the fresh Adam "
+            f"restarted it, then down to {w[-2]['mean_loss']:.2f} and {w[-1]['mean_loss']:.2f} in the last two "
+            "windows") in flat
+    assert max(x["mean_loss"] for x in w) == w[0]["mean_loss"]
+    learn = " ".join((REPO / "docs" / "learn.md").read_text().split())
+    assert (f"and the vanilla one continued to 6000 iterations FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f} "
+            f"(`{row}`)") in learn
+
+
 def _result_in_history(commit, row):
     """``experiments/results/ROW.json`` as committed at ``commit`` (the page quotes some results
     that a later run overwrote); skips where the clone lacks that history."""
@@ -2534,17 +2589,17 @@ def test_results_md_overwritten_results_are_the_git_history():
             f"file is in the git history before commit 125d7a8") in flat
 
 
-def _heading_row(row, *, extractor, properness, hours, threads):
+def _heading_row(row, *, extractor, properness, hours, threads, steps=3000):
     """A row of the heading-aligned SMAL_r protocol: its committed result, checked against the
-    training its paragraph states (3000 iterations, unsupervised, turned onto ``cow2`` with no yaw
-    augmentation, the properness and smoothing of its kind, the hours and threads), and its
+    training its paragraph states (``steps`` iterations, unsupervised, turned onto ``cow2`` with no
+    yaw augmentation, the properness and smoothing of its kind, the hours and threads), and its
     paragraph's bold line (the means and medians; the protocol has no paper numbers)."""
     import statistics
 
     flat = " ".join((REPO / "docs" / "results.md").read_text().split())
     res = json.loads((runpy_mod.RESULTS / f"{row}.json").read_text())
     m, pairs, cfg = res["mean"], res["pairs"], res["meta"]["config"]
-    assert res["meta"]["step"] == 3000 and len(pairs) == 136 and res["meta"]["paper_fm_nn"] == [None, None]
+    assert res["meta"]["step"] == steps and len(pairs) == 136 and res["meta"]["paper_fm_nn"] == [None, None]
     assert cfg["align_to"] == "cow2" and cfg["rotate"] == "none" and cfg["extractor"] == extractor
     assert cfg["loss"] == "unsupervised" and cfg["properness"] == properness
     assert cfg["smooth"] == (properness != "none")
