@@ -1947,21 +1947,30 @@ def _falling_loss_quote(row):
     return f"the 250-step windows' means {windows[-3]:.2f}, {windows[-2]:.2f}, {windows[-1]:.2f} over the last 750"
 
 
-def _deltaconv_row(row, flat, *, n_pairs, loss, properness, hours, threads, steps=3000):
-    """A DeltaConv row's committed result, checked against the training its paragraph states
-    (``steps`` iterations, the loss, properness and smoothing of its kind, the hours and threads)
-    and against its paragraph's bold line (the means, the medians, the paper's numbers)."""
+def _trained_row(row, *, steps, n_pairs, extractor, loss, properness, hours, threads):
+    """A row's committed result, checked against the training its paragraph states (``steps``
+    iterations on ``n_pairs`` test pairs, the extractor, the loss, the properness and the smoothing
+    that goes with it, the hours and threads); returns it and its bold line as the paragraphs print
+    it (``**FM a / NN b** (median c / d)``)."""
     import statistics
 
     res = json.loads((runpy_mod.RESULTS / f"{row}.json").read_text())
     m, pairs, cfg = res["mean"], res["pairs"], res["meta"]["config"]
-    assert res["meta"]["step"] == steps and len(pairs) == n_pairs and cfg["extractor"] == "deltaconv"
+    assert res["meta"]["step"] == steps and len(pairs) == n_pairs and cfg["extractor"] == extractor
     assert cfg["loss"] == loss and cfg["properness"] == properness and cfg["smooth"] == (properness != "none")
     assert round(res["meta"]["train_seconds"] / 3600, 1) == hours and cfg["threads"] == threads
-    paper = res["meta"]["paper_fm_nn"]
     med = [statistics.median(p[k] for p in pairs) for k in ("fm_error", "nn_error")]
-    assert (f"**FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f}** (median {med[0]:.2f} / {med[1]:.2f}) against the "
-            f"paper's {paper[0]} / {paper[1]}") in flat
+    return res, f"**FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f}** (median {med[0]:.2f} / {med[1]:.2f})"
+
+
+def _deltaconv_row(row, flat, *, n_pairs, loss, properness, hours, threads, steps=3000):
+    """A DeltaConv row's committed result, checked against the training its paragraph states
+    (``steps`` iterations, the loss, properness and smoothing of its kind, the hours and threads)
+    and against its paragraph's bold line (the means, the medians, the paper's numbers)."""
+    res, bold = _trained_row(row, steps=steps, n_pairs=n_pairs, extractor="deltaconv", loss=loss,
+                             properness=properness, hours=hours, threads=threads)
+    paper = res["meta"]["paper_fm_nn"]
+    assert f"{bold} against the paper's {paper[0]} / {paper[1]}" in flat
     return res
 
 
@@ -2594,18 +2603,12 @@ def _heading_row(row, *, extractor, properness, hours, threads, steps=3000):
     training its paragraph states (``steps`` iterations, unsupervised, turned onto ``cow2`` with no
     yaw augmentation, the properness and smoothing of its kind, the hours and threads), and its
     paragraph's bold line (the means and medians; the protocol has no paper numbers)."""
-    import statistics
-
     flat = " ".join((REPO / "docs" / "results.md").read_text().split())
-    res = json.loads((runpy_mod.RESULTS / f"{row}.json").read_text())
-    m, pairs, cfg = res["mean"], res["pairs"], res["meta"]["config"]
-    assert res["meta"]["step"] == steps and len(pairs) == 136 and res["meta"]["paper_fm_nn"] == [None, None]
-    assert cfg["align_to"] == "cow2" and cfg["rotate"] == "none" and cfg["extractor"] == extractor
-    assert cfg["loss"] == "unsupervised" and cfg["properness"] == properness
-    assert cfg["smooth"] == (properness != "none")
-    assert round(res["meta"]["train_seconds"] / 3600, 1) == hours and cfg["threads"] == threads
-    med = [statistics.median(p[k] for p in pairs) for k in ("fm_error", "nn_error")]
-    assert f"**FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f}** (median {med[0]:.2f} / {med[1]:.2f})" in flat
+    res, bold = _trained_row(row, steps=steps, n_pairs=136, extractor=extractor, loss="unsupervised",
+                             properness=properness, hours=hours, threads=threads)
+    cfg = res["meta"]["config"]
+    assert res["meta"]["paper_fm_nn"] == [None, None] and cfg["align_to"] == "cow2" and cfg["rotate"] == "none"
+    assert bold in flat
     return res, flat
 
 
