@@ -85,8 +85,10 @@ def main(argv=None):
     ratio = dj[keep] / exact[keep]
     table = cm.markdown_table(["method", "seconds", "peak traced MiB", "mean error x100"], rows)
     lines = [
-        f"# Geodesic evaluation, FAUST_r {a} -> {b} ({m1.n_vertices} vertices, {gt.size} template points)",
-        f"# {cm.thread_summary()}; {cm.loadavg()}",
+        "# bench_geodesic", "",
+        "command: python benchmarks/bench_geodesic.py " + " ".join(sys.argv[1:] if argv is None else argv),
+        cm.versions("numpy", "scipy"), f"{cm.thread_summary()}; at end: {cm.loadavg()}", "",
+        f"Geodesic evaluation, FAUST_r {a} -> {b} ({m1.n_vertices} vertices, {gt.size} template points)",
         "",
         table,
         "",

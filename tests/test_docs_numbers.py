@@ -10,9 +10,10 @@ and defaults, the code. The fenced ``# bench_*`` blocks are checked verbatim by
 ``tests/test_docs_verbatim.py`` and not repeated here.
 
 Some tables of docs/benchmarks.md (``bench_spectral``, ``bench_nn``, the two full ``bench_zoomout``
-runs, ``bench_geodesic``) have no committed output. For them the last group of tests only checks
-that the summary and the prose agree with the output the page itself quotes (and that
-docs/evaluation.md quotes the same ``bench_geodesic`` run); that is not a check against a file.
+runs) have no committed output. For them the last group of tests only checks that the summary
+and the prose agree with the output the page itself quotes; that is not a check against a file.
+The ``bench_geodesic`` output the page quotes is ``benchmarks/results/bench_geodesic.md`` (checked
+verbatim), and the same group checks docs/evaluation.md against it.
 
 The pages are read through the module globals :data:`BENCHMARKS`, :data:`EVALUATION`,
 :data:`CONVENTIONS` and :data:`README` at call time, so the tests of the tests at the end point
@@ -435,12 +436,14 @@ def test_benchmarks_md_summary_is_the_tables_it_quotes():
 def test_benchmarks_md_geodesic_prose_and_evaluation_md_are_the_quoted_bench_geodesic():
     """"Geodesic evaluation of one pair": the paragraph after the two-map table, and docs/evaluation.md's
     methods table and prose, against the ``bench_geodesic`` output quoted in docs/benchmarks.md
-    (no committed file holds it)."""
+    (benchmarks/results/bench_geodesic.md, verbatim: tests/test_docs_verbatim.py)."""
     _, _, geo, pairs = _page_tables()
     d, h, p = (next(r for r in geo if m in r["method"]) for m in ("(dijkstra)", "(heat)", "pyFM"))
     ratio = [r["ratio to its reference row"] for r in pairs]
-    has("BENCHMARKS", f"(two swapped maps: {ratio[5]}); with one right map the swapped one sends every source to it anyway "
-        f"({ratio[1]})", f"as most of a good model's points are ({ratio[3]})", f"so there it changes nothing ({ratio[7]})")
+    has("BENCHMARKS", f"(two swapped maps: {ratio[5]}), less with one right map, whose swapped partner sends every source "
+        f"to it anyway ({ratio[1]})", f"as most of a good model's points are ({ratio[3]})",
+        f"so there it gains nothing ({ratio[7]};")
+    assert float(ratio[5]) < float(ratio[1]) < 1 and float(ratio[7]) >= 0.95  # "pays most", "less", "gains nothing"
     has("EVALUATION", f"| {d['seconds']} s, {d['peak traced MiB']} MiB (pyFM's dense 5,000^2 matrix: {p['seconds']} s, "
         f"{p['peak traced MiB']} MiB) |", f"| {float(h['seconds']):.0f} s |",
         f"took {ratio[3]} of the time of a full search", f"two swapped maps gain nothing: {ratio[7]}",
