@@ -1,7 +1,8 @@
 """The benchmark outputs quoted in the docs are the files the scripts wrote, verbatim.
 
 A page quotes a benchmark as a fenced block whose first line is the script's header
-(``# bench_NAME`` or ``# baseline_NAME``, ``--out`` writes the same text to ``benchmarks/results/*.md``). Each such
+(``# bench_NAME``, ``# baseline_NAME`` or ``# tune_NAME``, ``--out`` writes the same text to
+``benchmarks/results/*.md``). Each such
 block must equal one of those files, so that a number on a page is one a reader can find in
 the committed output of the command printed in the block (and rerun).
 """
@@ -14,12 +15,12 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
 PAGES = sorted((ROOT / "docs").glob("*.md")) + [ROOT / "README.md"]
-BLOCK = re.compile(r"^```[a-z]*\n(# ((?:bench|baseline)_\w+)\n.*?)^```", re.S | re.M)
+BLOCK = re.compile(r"^```[a-z]*\n(# ((?:bench|baseline|tune)_\w+)\n.*?)^```", re.S | re.M)
 
 
 def quoted_blocks(text: str):
     """``(line, script, block)`` of every fenced block that opens with a ``# bench_NAME`` or
-    ``# baseline_NAME`` header."""
+    ``# baseline_NAME`` or ``# tune_NAME`` header."""
     return [(text[:m.start()].count("\n") + 1, m.group(2), m.group(1)) for m in BLOCK.finditer(text)]
 
 
@@ -49,4 +50,4 @@ def test_quoted_benchmark_outputs_are_committed_files_verbatim(page):
 def test_the_docs_quote_benchmark_outputs():
     """The check above is not vacuous: the pages quote several benchmark outputs."""
     quoted = [name for page in PAGES for _, name, _ in quoted_blocks(page.read_text())]
-    assert {"bench_pretrained", "bench_learn", "bench_evaluate", "baseline_ablation"} <= set(quoted)
+    assert {"bench_pretrained", "bench_learn", "bench_evaluate", "baseline_ablation", "tune_wks", "bench_geodesic"} <= set(quoted)
