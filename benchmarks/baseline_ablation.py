@@ -22,13 +22,13 @@ prints the range of the areas of the 20 test shapes (which the unit-area bases r
 from __future__ import annotations
 
 import argparse
-import csv
 import sys
 import time
 from pathlib import Path
 
 import _common as cm
 import numpy as np
+from baseline_table import _pyfm_pair, _read_rows
 
 # (label, WKSPipeline keywords changed from the defaults)
 VARIANTS = [
@@ -45,14 +45,6 @@ VARIANTS = [
      "adjoint)", {"k_descr": None, "descr_comm_weight": 0.0, "lap_weight": 30.0, "unit_area": False,
                   "p2p_method": "adjoint"}),
 ]
-
-
-def _baseline_rows(path: Path) -> dict:
-    """The pairs of baseline_table.py's CSV file that have both pipelines' errors."""
-    if not path.is_file():
-        return {}
-    with path.open() as fh:
-        return {(r["name1"], r["name2"]): r for r in csv.DictReader(fh) if r["pyfm_zoomout_x100"] != ""}
 
 
 def main(argv=None):
@@ -87,7 +79,7 @@ def main(argv=None):
             res = WKSPipeline(k=30, k_final=100, **over).run(meshes[a], meshes[b], bases[a], bases[b])
             errors[label].append((100 * evaluation.pair_errors(ds, a, b, res.p2p_21_init).mean(),
                                   100 * evaluation.pair_errors(ds, a, b, res.p2p_21).mean()))
-    known = _baseline_rows(Path(args.baseline_csv))
+    known = {pair: r for pair, r in _read_rows(Path(args.baseline_csv)).items() if r["pyfm_zoomout_x100"] != ""}
     pyfm, source, check = [], "baseline_table.py's FAUST_r.csv", []
     for (a, b), (g_fmap, g_zo) in zip(pairs, errors[VARIANTS[0][0]]):
         if (a, b) in known:
@@ -95,8 +87,6 @@ def main(argv=None):
             pyfm.append((float(r["pyfm_fmap_x100"]), float(r["pyfm_zoomout_x100"])))
             check.append(max(abs(g_fmap - float(r["geofmap_fmap_x100"])), abs(g_zo - float(r["geofmap_zoomout_x100"]))))
         else:
-            from baseline_table import _pyfm_pair
-
             p_fmap, p_zo, _ = _pyfm_pair(meshes[a], meshes[b])
             pyfm.append((100 * evaluation.pair_errors(ds, a, b, p_fmap).mean(),
                          100 * evaluation.pair_errors(ds, a, b, p_zo).mean()))
