@@ -58,7 +58,7 @@ TABLES = [
       "smal_sup_deltaconv_vanilla", "smal_sup_deltaconv_ours", "smal_unsup_deltaconv_vanilla",
       "smal_unsup_deltaconv_ours", "smal_sup_deltaconv_vanilla_6k",
       "smal_sup_deltaconv_ours_6k", "smal_sup_deltaconv_ours_9k_decay",
-      "smal_sup_deltaconv_vanilla_9k_decay"]),
+      "smal_sup_deltaconv_vanilla_9k_decay", "smal_sup_deltaconv_ours_12k_decay"]),
     ("SMAL_r turned onto one heading (a protocol of our own, not the paper's: every shape, test shapes "
      "included, turned about the vertical onto cow2's heading by the yaw measured from the ground truth, "
      "an oracle; no yaw augmentation)",

@@ -262,6 +262,13 @@ ROWS["smal_sup_deltaconv_ours_9k_decay"] = (
     "DeltaConv - Ours, 9000 iterations, lr 2.5e-4 after 6000",
     {**ROWS["smal_sup_deltaconv_ours"][1], "lr_decay_every": 3000,
      "warm_start": str(PARKED / "smal_sup_deltaconv_ours_6k.pt")}, 9000, ROWS["smal_sup_deltaconv_ours"][3])
+# and once more, from its parked 9000-iteration model to 12000 (lr 1.25e-4 over steps 9000-11999):
+# at 9000 it read 5.51 / 5.53, FM 17 % and NN 32 % above the paper's, its loss still falling
+# (250-step means 4.70 and 4.58 over the last 500 steps)
+ROWS["smal_sup_deltaconv_ours_12k_decay"] = (
+    "DeltaConv - Ours, 12000 iterations, lr 1.25e-4 after 9000",
+    {**ROWS["smal_sup_deltaconv_ours"][1], "lr_decay_every": 3000,
+     "warm_start": str(PARKED / "smal_sup_deltaconv_ours_9k_decay.pt")}, 12000, ROWS["smal_sup_deltaconv_ours"][3])
 # and its control at the same budget: the vanilla row continued the same way from its parked
 # 6000-iteration model (the modified 9000 row reads 5.51 / 5.53, the vanilla 6000 one 7.72 / 29.40)
 ROWS["smal_sup_deltaconv_vanilla_9k_decay"] = (

@@ -2733,3 +2733,26 @@ def test_results_md_sup_deltaconv_ours_paragraph_is_the_rows_results():
     last = [w["mean_loss"] for w in report.loss_windows(row) if w["end"] > 2000]
     assert len(last) == 4 and max(last) - min(last) < 0.06 * min(last)  # "barely moved"
     assert "the 250-step windows' means " + ", ".join(f"{x:.2f}" for x in last) + ";" in flat
+
+
+def test_smal_sup_deltaconv_ours_12k_decay_continues_the_9k_row_at_the_lr_its_comment_says():
+    """The 12000-iteration row: from the parked 9000-iteration model (step 9000), lr 1.25e-4 over
+    steps 9000-11999, and the 9000 row's last two 250-step loss means as its comment quotes them."""
+    import inspect
+
+    import report
+
+    cfg = runpy_mod.config_for("smal_sup_deltaconv_ours_12k_decay")
+    base = runpy_mod.config_for("smal_sup_deltaconv_ours_9k_decay")
+    assert cfg.iterations == 12000 and cfg.warm_start == str(runpy_mod.PARKED / "smal_sup_deltaconv_ours_9k_decay.pt")
+    assert {cfg.lr_at(s) for s in range(9000, 12000)} == {1.25e-4}
+    for key in ("dataset", "split", "loss", "properness", "smooth", "input", "extractor", "seed"):
+        assert getattr(cfg, key) == getattr(base, key), key
+    src = inspect.getsource(runpy_mod)
+    assert "at 9000 it read 5.51 / 5.53" in src and "(250-step means 4.70 and 4.58 over the last 500 steps)" in src
+    res = json.loads((runpy_mod.RESULTS / "smal_sup_deltaconv_ours_9k_decay.json").read_text())
+    assert f"{res['mean']['fm_error']:.2f} / {res['mean']['nn_error']:.2f}" == "5.51 / 5.53"
+    if (runpy_mod.RESULTS / "smal_sup_deltaconv_ours_9k_decay.metrics.csv").is_file():
+        last = report.loss_windows("smal_sup_deltaconv_ours_9k_decay")[-2:]
+        assert [w["end"] for w in last] == [8750, 9000]
+        assert [f"{w['mean_loss']:.2f}" for w in last] == ["4.70", "4.58"]
