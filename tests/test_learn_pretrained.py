@@ -156,3 +156,35 @@ def test_cli_spells_the_pretrained_prefix_as_the_package():
     from geofmap import cli
 
     assert cli.PRETRAINED_PREFIX == pretrained.PREFIX
+
+
+def test_docs_note_on_the_smal_deltaconv_model_is_its_metadata():
+    """learn.md's bullet on ``smal_sup_deltaconv_ours_9k_decay``: its errors, iterations and
+    per-pair NN-within-10 % count from its record, the paper's numbers of its row, and "the best
+    SMAL_r model" (lowest FM and NN of the SMAL_r models shipped) and "the largest model shipped"."""
+    import sys
+    from pathlib import Path
+
+    repo = Path(__file__).resolve().parents[1]
+    sys.path.insert(0, str(repo / "experiments"))
+    import run
+
+    name = "smal_sup_deltaconv_ours_9k_decay"
+    meta = pretrained.load(name).metadata
+    flat = " ".join((repo / "docs" / "learn.md").read_text().split())
+    within = sum(p[3] <= 1.1 * p[2] for p in meta["pairs"])
+    paper = run.ROWS[meta["row"]][3]
+    assert (f"`{name}` is the best SMAL_r model: DeltaConv on xyz with feature-based properness and smoothing, "
+            f"trained on the ground truth (eq. 7) for {meta['iterations']} iterations") in flat
+    assert (f"FM {meta['fm_error']:.2f} / NN {meta['nn_error']:.2f} against the paper's {paper[0]} / {paper[1]}, NN "
+            f"within 10 % of FM on {within} of the {meta['n_pairs']} test pairs") in flat
+    assert (meta["extractor"], meta["properness"], meta["smooth"], meta["loss"]) == (
+        "deltaconv", "feature", True, "supervised")
+    assert meta["config"]["lr_decay_every"] == 3000 and meta["config"]["input"] == "xyz"
+    smal = [pretrained.load(n).metadata for n in pretrained.available() if n.startswith("smal_")]
+    assert min(m["fm_error"] for m in smal) == meta["fm_error"] and min(m["nn_error"] for m in smal) == meta["nn_error"]
+    sizes = {n: (pretrained.MODEL_DIR / f"{n}.pt").stat().st_size for n in pretrained.available()}
+    assert max(sizes, key=sizes.get) == name
+    assert f"At {sizes[name] / 1e6:.1f} MB it is the largest model shipped." in flat
+    results = " ".join((repo / "docs" / "results.md").read_text().split())
+    assert f"This model is shipped as `pretrained:{name}`, the best SMAL_r model shipped" in results
