@@ -2323,10 +2323,11 @@ def test_results_md_targets_paragraph_quotes_the_next_closest_smal_rows():
     """The targets paragraph's next closest SMAL_r rows: each one's FM and NN above the paper's
     (in %) and its NN / FM ratio, from the committed results."""
     flat = " ".join((REPO / "docs" / "results.md").read_text().split())
-    for row, extra in (("smal_sup_deltaconv_ours_6k", ", after 6000 iterations"), ("smal_sup_dgcnn_ours", "")):
+    for row, extra, step in (("smal_sup_deltaconv_ours_9k_decay", ", after 9000 iterations", 9000),
+                             ("smal_sup_dgcnn_ours", "", 3000)):
         res = json.loads((runpy_mod.RESULTS / f"{row}.json").read_text())
         m, (pfm, pnn) = res["mean"], res["meta"]["paper_fm_nn"]
-        assert res["meta"]["step"] == (6000 if extra else 3000)
+        assert res["meta"]["step"] == step
         assert (f"`{row}` (FM +{round(100 * (m['fm_error'] / pfm - 1))} %, NN +{round(100 * (m['nn_error'] / pnn - 1))} "
                 f"%, NN {m['nn_error'] / m['fm_error']:.2f}x FM{extra})") in flat
 
