@@ -139,6 +139,8 @@ def check_p2p(p2p, n_source: int, *, name: str, n_target: int | None = None) -> 
 def check_fmap(fmap, k2: int | None, k1: int | None, *, name: str = "fmap_12") -> np.ndarray:
     """Check a ``(k2, k1)`` float functional map; ``None`` leaves a dimension free."""
     c = check_array(fmap, name, ndim=2)
+    if 0 in c.shape:
+        raise ValueError(f"`{name}` must have at least one row and one column, got shape {_shape_str(c.shape)}")
     want = (k2, k1)
     for axis, (got, exp) in enumerate(zip(c.shape, want)):
         if exp is not None and got > exp:

@@ -64,10 +64,11 @@ def nearest_neighbors(reference, query, *, block_size: int | None = None) -> np.
 
     Exact search: a k-d tree in dimension <= 8; above, blocked brute force through BLAS
     in single precision, with every row whose winner is not certain under a rigorous
-    rounding-error bound re-decided in double precision. The result equals a float64
-    brute-force argmin: above 8 dimensions exact ties go to the lowest index; the k-d
-    tree may return any of several exactly tied rows. Memory stays
-    ``O(block_size * n_ref)``, never ``n_query x n_ref``.
+    rounding-error bound re-decided in double precision, both on the data centred on the
+    reference mean (the distances are the same; an offset far larger than the points' spread
+    costs no precision). The result equals a float64 brute-force argmin: above 8 dimensions
+    exact ties go to the lowest index; the k-d tree may return any of several exactly tied
+    rows. Memory stays ``O(block_size * n_ref)``, never ``n_query x n_ref``.
 
     Parameters
     ----------
@@ -94,12 +95,18 @@ def nearest_neighbors(reference, query, *, block_size: int | None = None) -> np.
         )
     if ref.shape[0] == 0:
         raise ValueError("`reference` must have at least one row")
+    if ref.shape[1] == 0:
+        raise ValueError(f"`reference` and `query` must have at least one column, got {ref.shape} and {qry.shape}")
     d = ref.shape[1]
     if d <= _KDTREE_MAX_DIM:
         return cKDTree(ref).query(qry, k=1)[1].astype(np.intp)
     if block_size is None:
         block_size = max(1, _BLOCK_ENTRIES // ref.shape[0])
     block_size = check_positive_int(block_size, "block_size")
+    # distances do not change under a translation: centred on the reference mean, the expansion
+    # below does not cancel for points far from the origin against their spread
+    mu = ref.mean(axis=0)
+    ref = ref - mu
     # score_j(q) = |r_j|^2 / 2 - q . r_j = x . y_j with x = [q, 1], y_j = [-r_j, |r_j|^2 / 2]
     half_sq = 0.5 * np.einsum("ij,ij->i", ref, ref)
     y64 = np.hstack([-ref, half_sq[:, None]])
@@ -109,7 +116,7 @@ def nearest_neighbors(reference, query, *, block_size: int | None = None) -> np.
     gamma = (d + 3) * u / (1 - (d + 3) * u) + 2 * u  # dot-product bound plus rounding the inputs
 
     def solve_block(start):
-        q = qry[start:start + block_size]
+        q = qry[start:start + block_size] - mu
         x64 = np.hstack([q, np.ones((q.shape[0], 1))])
         scores = x64.astype(np.float32) @ y32
         best = scores.argmin(axis=1)
@@ -262,8 +269,13 @@ def features_to_p2p(features1, features2) -> np.ndarray:
     return nearest_neighbors(f1, f2)
 
 
-def _softmax_block(scores):
+def _softmax_block(scores, temperature):
+    """Row-wise ``softmax(scores / temperature)`` in place. The row maximum goes first, so that
+    no quotient overflows to ``+inf`` however small the temperature: the quotients are <= 0,
+    and one that overflows to ``-inf`` is a weight of exactly 0."""
     scores -= scores.max(axis=1, keepdims=True)
+    with np.errstate(over="ignore"):
+        scores /= temperature
     np.exp(scores, out=scores)
     scores /= scores.sum(axis=1, keepdims=True)
     return scores
@@ -286,8 +298,7 @@ def _soft_blocks(emb1, emb2, temperature, similarity, block_size):
         if half_sq is not None:
             # -|g2 - g1|^2 / 2 = <g2, g1> - |g1|^2 / 2 - |g2|^2 / 2; the last term cancels row-wise
             scores -= half_sq[None, :]
-        scores /= temperature
-        yield start, _softmax_block(scores)
+        yield start, _softmax_block(scores, temperature)
 
 
 def soft_p2p(emb1, emb2, *, temperature: float = 0.07, similarity: str = "dot") -> np.ndarray:
@@ -415,8 +426,13 @@ def _progress(iterable, total, progress, desc):
     return tqdm(iterable, total=total, desc=desc, leave=False)
 
 
-def _zoomout_sizes(k_start: int, k_final: int, step: int) -> list:
-    """The basis sizes of the ZoomOut iterations: ``k_start + step, ...``, ending at ``k_final``."""
+def _zoomout_sizes(k1: int, k2: int, k_final: int, step: int) -> list:
+    """The basis sizes of the ZoomOut iterations from a ``(k2, k1)`` map: ``max(k1, k2) + step,
+    ...``, ending at ``k_final``; a non-square map already at ``max(k1, k2) == k_final`` gets one
+    iteration at ``k_final`` (the result is always ``(k_final, k_final)``)."""
+    k_start = max(k1, k2)
+    if k_start == k_final and k1 != k2:
+        return [k_final]
     return list(range(k_start + step, k_final, step)) + ([k_final] if k_start < k_final else [])
 
 
@@ -482,7 +498,7 @@ def zoomout(fmap_12, basis1: SpectralBasis, basis2: SpectralBasis, *, k_final: i
         sub1, sub2 = full1[s1], full2[s2]
     elif k_full is not None:
         raise ValueError("`k_full` only applies with `samples1` and `samples2`")
-    sizes = _zoomout_sizes(max(k1, k2), k_final, step)
+    sizes = _zoomout_sizes(k1, k2, k_final, step)
     for k in _progress(sizes, len(sizes), progress, "zoomout"):
         use_samples = sampled and k <= k_switch
         phi1, phi2 = (sub1, sub2) if use_samples else (full1, full2)
@@ -561,7 +577,7 @@ def zoomout_bijective(fmap_12, fmap_21, basis1: SpectralBasis, basis2: SpectralB
     sw = float(np.sqrt(bijectivity_weight))
     k2, k1 = c12.shape
     phi1, phi2 = basis1.evecs[:, :k_final], basis2.evecs[:, :k_final]
-    sizes = _zoomout_sizes(max(k1, k2), k_final, step)
+    sizes = _zoomout_sizes(k1, k2, k_final, step)
     for k in _progress(sizes, len(sizes), progress, "zoomout_bijective"):
         a1, a2 = phi1[:, :k1], phi2[:, :k2]
         pull1, pull2 = a1 @ c12.T, a2 @ c21.T  # Phi1 C12^T (n1, k2), Phi2 C21^T (n2, k1)

@@ -135,7 +135,9 @@ def bijectivity(fmap_12, fmap_21) -> float:
 
 
 def orthogonality(fmap_12) -> float:
-    """``||C^T C - I||_F^2`` (zero for the map of an area-preserving bijection).
+    """``||C^T C - I||_F^2`` (zero for the map of an area-preserving bijection in the complete
+    basis; in a truncated one, near zero for a near-isometry whose eigenspaces the truncation
+    keeps whole, and not in general).
 
     Parameters
     ----------
@@ -237,7 +239,7 @@ class DiagnosticReport:
             ("fmap size (k2 x k1)", f"{self.k2} x {self.k1}", ""),
             ("properness ||C - C_proper||^2", self.properness, "lower is better, 0 = proper"),
             ("basis alignment ||Phi2 C - Pi Phi1||", self.basis_alignment, "lower is better"),
-            ("orthogonality ||C^T C - I||^2", self.orthogonality, "0 for area-preserving maps"),
+            ("orthogonality ||C^T C - I||^2", self.orthogonality, "near 0 for near-isometries"),
             ("Laplacian commutativity (relative)", self.laplacian_commutativity, "0 for isometries"),
             ("coverage of shape 1 by p2p_21", self.coverage, "1 = surjective"),
             ("bijectivity ||C21 C12 - I||^2", self.bijectivity, "needs fmap_21"),

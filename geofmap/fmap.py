@@ -379,7 +379,9 @@ def fit(
         Divide each weight by the typical size of its term, so that weights are relative
         to the descriptor term and do not depend on the descriptors' or the eigenvalues'
         scale: ``||A2||^2`` for descriptors, ``sum(mask) / k1`` for the (resolvent)
-        Laplacian masks (their value for a random orthogonal map), and
+        Laplacian masks (their expected value for a random map with orthonormal rows, which
+        a ``(k2, k1)`` map with ``k2 <= k1`` can be; with ``k2 > k1`` that value is
+        ``sum(mask) / k2``, so there the masks weigh ``k1 / k2`` of their nominal weight), and
         ``sum_j (||O1_j||^2 + ||O2_j||^2) / 2`` for each operator family. ``False`` uses the
         raw energy of the module docstring. The scales are those of ``weight_norm='sizes'``.
     weight_norm : {'sizes', 'expected'}, default='sizes'

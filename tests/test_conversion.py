@@ -405,3 +405,74 @@ def test_zoomout_bijective_bad_input(pair):
         conversion.zoomout_bijective(C, np.eye(70), b1, b2, k_final=60)
     with pytest.raises(TypeError, match="basis2"):
         conversion.zoomout_bijective(C, C, b1, "b2", k_final=20)
+
+
+def test_nearest_neighbors_far_from_origin_against_brute_force(rng):
+    """Points offset far beyond their spread (1e7 against 1): the BLAS path centres on the
+    reference mean, where expanding ``|q - r|^2`` at the raw coordinates cancels (183 of 500
+    rows were wrong before it did)."""
+    ref = rng.standard_normal((2000, 16)) + 1e7
+    qry = rng.standard_normal((500, 16)) + 1e7
+    np.testing.assert_array_equal(nearest_neighbors(ref, qry), _brute_nn(ref, qry))
+    np.testing.assert_array_equal(nearest_neighbors(ref, qry, block_size=33), _brute_nn(ref, qry))
+
+
+def test_nearest_neighbors_rejects_zero_columns():
+    for d in (0,):
+        with pytest.raises(ValueError, match="reference.*query.*at least one column"):
+            nearest_neighbors(np.zeros((3, d)), np.zeros((2, d)))
+
+
+def test_soft_map_stays_finite_at_a_tiny_temperature(bent_pair, rng):
+    """``scores / tau`` would overflow at tau = 1e-310 (inf - inf = NaN rows): the row maximum
+    goes first, so the map is the hard map, every row summing to 1."""
+    _, _, gt, b1, b2 = bent_pair
+    g1, g2 = adjoint_embeddings(p2p_to_fmap(gt, b1.truncate(20), b2.truncate(20)), b1, b2)
+    for similarity, hard in (("dot", np.argmax(g2 @ g1.T, axis=1)), ("euclidean", nearest_neighbors(g1, g2))):
+        pi = soft_p2p(g1, g2, temperature=1e-310, similarity=similarity)
+        assert np.all(np.isfinite(pi)), similarity
+        np.testing.assert_allclose(pi.sum(axis=1), 1.0, rtol=1e-12)
+        np.testing.assert_array_equal(np.argmax(pi, axis=1), hard)
+        vals = rng.standard_normal((b1.n_vertices, 2))
+        np.testing.assert_allclose(soft_transfer(vals, g1, g2, temperature=1e-310, similarity=similarity),
+                                   pi @ vals, rtol=1e-12)
+
+
+def test_zoomout_of_a_non_square_map_already_at_k_final_is_square(bent_pair):
+    """A (20, 10) map with k_final = 20 gets one iteration at 20 (it came back (20, 10) before):
+    the result is the reference loop's single step, and zoomout_bijective likewise."""
+    from geofmap.conversion import zoomout_bijective
+
+    _, _, gt, b1, b2 = bent_pair
+    C0 = p2p_to_fmap(gt, b1.truncate(10), b2.truncate(20))
+    assert C0.shape == (20, 10)
+    M2 = b2.mass.toarray()
+    p2p = _brute_nn(b1.evecs[:, :10] @ C0.T, b2.evecs[:, :20])
+    ref = b2.evecs[:, :20].T @ M2 @ b1.evecs[p2p, :20]
+    got = zoomout(C0, b1, b2, k_final=20)
+    assert got.shape == (20, 20)
+    np.testing.assert_allclose(got, ref, atol=1e-10)
+    c12, c21 = zoomout_bijective(C0, C0.T, b1, b2, k_final=20)
+    assert c12.shape == c21.shape == (20, 20)
+    # square and already at k_final: nothing to do, the map comes back as given
+    np.testing.assert_array_equal(zoomout(got, b1, b2, k_final=20), got)
+
+
+@pytest.mark.parametrize("shape", [(0, 5), (5, 0), (0, 0)])
+def test_empty_fmaps_are_refused_by_name(pair, shape):
+    from geofmap import diagnostics
+    from geofmap.conversion import zoomout_bijective
+
+    _, _, _, b1, b2 = pair
+    c = np.zeros(shape)
+    msg = "must have at least one row and one column"
+    with pytest.raises(ValueError, match=f"`fmap_12` {msg}"):
+        fmap_to_p2p(c, b1, b2)
+    with pytest.raises(ValueError, match=f"`fmap_12` {msg}"):
+        zoomout(c, b1, b2, k_final=10)
+    with pytest.raises(ValueError, match=f"`fmap_12` {msg}"):
+        zoomout_bijective(c, c.T, b1, b2, k_final=10)
+    with pytest.raises(ValueError, match=f"`fmap_12` {msg}"):
+        diagnostics.properness(c, b1, b2)
+    with pytest.raises(ValueError, match=f"`fmap_12` {msg}"):
+        diagnostics.orthogonality(c)
