@@ -436,8 +436,9 @@ def fit(
     max_iter = check_positive_int(max_iter, "max_iter")
     if weight_norm not in _WEIGHT_NORMS:
         raise ValueError(f"`weight_norm` must be one of {_WEIGHT_NORMS}, got {weight_norm!r}")
-    if not isinstance(fix_constant, (bool, np.bool_)):
-        raise TypeError(f"`fix_constant` must be a bool, got {type(fix_constant).__name__}")
+    for flag, value in (("fix_constant", fix_constant), ("normalize_weights", normalize_weights)):
+        if not isinstance(value, (bool, np.bool_)):
+            raise TypeError(f"`{flag}` must be a bool, got {type(value).__name__}")
     if w_o > 0:
         if mesh1 is None or mesh2 is None:
             raise ValueError("`orient_weight` > 0 needs `mesh1` and `mesh2`")

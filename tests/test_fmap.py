@@ -738,3 +738,5 @@ def test_fix_constant_and_weight_norm_bad_input(noisy_problem):
         fmap.fit(F1, F2, b1, b2, weight_norm="pyfm")
     with pytest.raises(TypeError, match="`fix_constant` must be a bool"):
         fmap.fit(F1, F2, b1, b2, fix_constant="yes")
+    with pytest.raises(TypeError, match="`normalize_weights` must be a bool"):
+        fmap.fit(F1, F2, b1, b2, normalize_weights="False")  # a non-empty string would read as True
