@@ -448,6 +448,9 @@ def fit(
                                 f"got {type(mesh).__name__}")
             if mesh.n_vertices != basis.n_vertices:
                 raise ValueError(f"`{name}` has {mesh.n_vertices} vertices but `{bname}` has {basis.n_vertices}")
+    if normalize_weights and weight_norm == "expected" and basis2.k < 2:
+        raise ValueError("`weight_norm='expected'` leaves out the constant function, so `basis2` must hold at "
+                         f"least 2 functions, got {basis2.k}")
     A1, A2 = basis1.project(d1), basis2.project(d2)
     ev1, ev2 = basis1.evals, basis2.evals
     k1 = A1.shape[0]

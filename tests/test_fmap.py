@@ -740,3 +740,6 @@ def test_fix_constant_and_weight_norm_bad_input(noisy_problem):
         fmap.fit(F1, F2, b1, b2, fix_constant="yes")
     with pytest.raises(TypeError, match="`normalize_weights` must be a bool"):
         fmap.fit(F1, F2, b1, b2, normalize_weights="False")  # a non-empty string would read as True
+    with pytest.raises(ValueError, match="`basis2` must hold at least 2 functions, got 1"):
+        fmap.fit(F1, F2, b1, b2.truncate(1), weight_norm="expected")  # no non-constant coefficient to scale by
+    fmap.fit(F1, F2, b1, b2.truncate(1), weight_norm="expected", normalize_weights=False)  # no scale: fine
