@@ -636,7 +636,8 @@ def _eye_like(c, n):
 
 
 def bijectivity_loss(fmap_12, fmap_21, *, reduction: str = "mean"):
-    """``||C12 C21 - I||^2 + ||C21 C12 - I||^2`` (first line of eq. 8), mean over the batch."""
+    """``||C12 C21 - I||^2 + ||C21 C12 - I||^2`` (first line of eq. 8), reduced over the batch
+    (``reduction``: 'mean', 'sum' or 'none', as :func:`properness_loss`)."""
     _check_fmap_t(fmap_12, "fmap_12")
     _check_fmap_t(fmap_21, "fmap_21")
     k2, k1 = fmap_12.shape[-2:]
@@ -648,7 +649,8 @@ def bijectivity_loss(fmap_12, fmap_21, *, reduction: str = "mean"):
 
 
 def orthogonality_loss(fmap_12, fmap_21=None, *, reduction: str = "mean"):
-    """``||C12^T C12 - I||^2 (+ ||C21^T C21 - I||^2)`` (second line of eq. 8), mean over the batch."""
+    """``||C12^T C12 - I||^2 (+ ||C21^T C21 - I||^2)`` (second line of eq. 8), reduced over the
+    batch (``reduction`` as :func:`bijectivity_loss`)."""
     _check_fmap_t(fmap_12, "fmap_12")
     k1 = fmap_12.shape[-1]
     loss = _sq_frob(fmap_12.transpose(-1, -2) @ fmap_12 - _eye_like(fmap_12, k1), reduction)
@@ -660,7 +662,8 @@ def orthogonality_loss(fmap_12, fmap_21=None, *, reduction: str = "mean"):
 
 def unsupervised_loss(fmap_12, fmap_21, *, bijectivity_weight: float = 1.0, orthogonality_weight: float = 1.0,
                       reduction: str = "mean"):
-    """Eq. 8: ``w_b (bijectivity) + w_o (orthogonality of both maps)``, mean over the batch."""
+    """Eq. 8: ``w_b (bijectivity) + w_o (orthogonality of both maps)``, reduced over the
+    batch (``reduction`` as :func:`bijectivity_loss`)."""
     w_b = check_nonneg(bijectivity_weight, "bijectivity_weight")
     w_o = check_nonneg(orthogonality_weight, "orthogonality_weight")
     return (w_b * bijectivity_loss(fmap_12, fmap_21, reduction=reduction)
@@ -668,7 +671,7 @@ def unsupervised_loss(fmap_12, fmap_21, *, bijectivity_weight: float = 1.0, orth
 
 
 def laplacian_commutativity_loss(fmap_12, evals1, evals2, *, normalize: bool = True, reduction: str = "mean"):
-    """``||C12 L1 - L2 C12||^2``, mean over the batch.
+    """``||C12 L1 - L2 C12||^2``, reduced over the batch (``reduction`` as :func:`bijectivity_loss`).
 
     ``normalize`` divides the eigenvalues by the largest of both shapes (scale-free).
     """
