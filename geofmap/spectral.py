@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import hashlib
 import warnings
+import zipfile
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -200,6 +201,16 @@ def _check_operators(L, M, k):
             raise ValueError(f"`{name}` contains NaN or inf entries")
     if np.any(M.diagonal() <= 0):
         raise ValueError("`M` must have a positive diagonal (a mass matrix); got entries <= 0")
+    diag = L.diagonal()
+    if np.any(diag < 0):
+        raise ValueError(f"`L` must be positive semi-definite, but {int(np.sum(diag < 0))} of its diagonal entries "
+                         "are negative (libigl's cotmatrix is -L: pass its negation)")
+    for name, A in (("L", L), ("M", M)):
+        scale = abs(A).max()
+        asym = abs(A - A.T).max() if A.nnz else 0.0
+        if asym > 1e-8 * scale:
+            raise ValueError(f"`{name}` must be symmetric, got max |{name} - {name}^T| = {asym:.3g} against "
+                             f"max |{name}| = {scale:.3g}")
     return n, k
 
 
@@ -340,13 +351,15 @@ def _load_cached(path: Path, key: str, n: int, k: int):
                 return None
             evals, evecs = z["evals"], z["evecs"]
             mass = sp.csr_matrix((z["mass_data"], z["mass_indices"], z["mass_indptr"]), shape=(n, n))
-    except (OSError, KeyError, ValueError) as err:
+        if evals.shape != (k,) or evecs.shape != (n, k):
+            warnings.warn(f"ignoring cache file {path} with unexpected shapes; recomputing", RuntimeWarning,
+                          stacklevel=3)
+            return None
+        return SpectralBasis(evals, evecs, mass)  # checks the arrays (a NaN in a damaged file)
+    # a truncated or damaged .npz (a killed copy, a full disk) is a BadZipFile or an EOFError
+    except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as err:
         warnings.warn(f"ignoring unreadable cache file {path} ({err}); recomputing", RuntimeWarning, stacklevel=3)
         return None
-    if evals.shape != (k,) or evecs.shape != (n, k):
-        warnings.warn(f"ignoring cache file {path} with unexpected shapes; recomputing", RuntimeWarning, stacklevel=3)
-        return None
-    return SpectralBasis(evals, evecs, mass)
 
 
 def _save_cached(path: Path, key: str, basis: SpectralBasis) -> None:
@@ -541,9 +554,22 @@ def _wks_weights(basis, energies, n_energies, sigma):
     if energies is None:
         n_energies = check_positive_int(n_energies, "n_energies")
         e_min, e_max = log_ev[0], log_ev[-1]
-        if sigma is None:
+        default_sigma = sigma is None
+        if default_sigma:
             sigma = 7.0 * (e_max - e_min) / n_energies
-        energies = np.linspace(e_min + 2 * sigma, e_max - 2 * sigma, n_energies)
+        lo, hi = e_min + 2 * sigma, e_max - 2 * sigma
+        if e_max > e_min and (lo > hi or (hi - lo <= 1e-9 * (e_max - e_min) and n_energies > 1)):
+            # the 2-sigma insets from both ends would cross: energies reversed, or all alike
+            if default_sigma:
+                raise ValueError(
+                    f"`n_energies` = {n_energies} is too few for the default sigma = 7 (log lambda_max - "
+                    "log lambda_min) / n_energies: the energies, inset by 2 sigma from each end of the log "
+                    "spectrum, would cross; use n_energies > 28, or give `sigma` or `energies`")
+            raise ValueError(
+                f"`sigma` = {sigma} is too large for the log spectrum [{e_min:.4g}, {e_max:.4g}]: the energies, "
+                f"inset by 2 sigma from each end, would cross; use sigma < {(e_max - e_min) / 4:.4g}, "
+                "or give `energies`")
+        energies = np.linspace(lo, hi, n_energies)
     energies = _check_scales(energies, "energies")
     if sigma is None:
         span = energies.max() - energies.min()
@@ -569,7 +595,9 @@ def wks(basis: SpectralBasis, energies=None, *, n_energies: int = 100, sigma: fl
     basis : SpectralBasis
     energies : (p,) float array, optional
         Log-energies. By default ``n_energies`` values evenly spaced in
-        ``[log lambda_min + 2 sigma, log lambda_max - 2 sigma]``.
+        ``[log lambda_min + 2 sigma, log lambda_max - 2 sigma]`` (pyFM's range); an
+        interval that this inset would empty or reverse is refused (with the default sigma:
+        ``n_energies <= 28``).
     n_energies : int, default=100
     sigma : float, optional
         Gaussian width; by default ``7 (log lambda_max - log lambda_min) / n_energies``.

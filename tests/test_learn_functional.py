@@ -50,8 +50,8 @@ def pair():
     rng = np.random.default_rng(7)
     m1, m2 = bumpy_shape(2, seed=0), bumpy_shape(2, seed=1)
     B1, B2 = laplacian_basis(m1, 40), laplacian_basis(m2, 40)
-    d1 = np.hstack([wks(B1, n_energies=16), rng.standard_normal((m1.n_vertices, 16))])
-    d2 = np.hstack([wks(B2, n_energies=16), rng.standard_normal((m2.n_vertices, 16))])
+    d1 = np.hstack([wks(B1, n_energies=32), rng.standard_normal((m1.n_vertices, 16))])
+    d2 = np.hstack([wks(B2, n_energies=32), rng.standard_normal((m2.n_vertices, 16))])
     return {"b1": B1.truncate(12), "b2": B2.truncate(10), "B1": B1, "B2": B2, "d1": d1, "d2": d2}
 
 

@@ -69,8 +69,8 @@ def test_diffusionnet_and_dgcnn_output_shapes(ico_ops):
         out = model(x, ico_ops)
         assert out.shape == (162, 128) and out.dtype == torch.float32
         assert torch.isfinite(out).all()
-    model = DiffusionNet(in_channels=16, out_channels=5, width=8, n_blocks=1)
-    assert model(input_features(ico_ops, "wks", n_descr=16), ico_ops).shape == (162, 5)
+    model = DiffusionNet(in_channels=32, out_channels=5, width=8, n_blocks=1)
+    assert model(input_features(ico_ops, "wks", n_descr=32), ico_ops).shape == (162, 5)
 
 
 def test_input_features(ico_ops):
@@ -78,8 +78,8 @@ def test_input_features(ico_ops):
     v = torch.zeros(162, 3)
     assert input_features(ico_ops, "xyz", vertices=v) is v
     for kind in ("hks", "wks"):
-        d = input_features(ico_ops, kind, n_descr=12)
-        assert d.shape == (162, 12) and d.dtype == ico_ops.evecs.dtype and torch.isfinite(d).all()
+        d = input_features(ico_ops, kind, n_descr=32)  # WKS needs more than 28 (spectral.wks)
+        assert d.shape == (162, 32) and d.dtype == ico_ops.evecs.dtype and torch.isfinite(d).all()
     with pytest.raises(ValueError, match="`kind`"):
         input_features(ico_ops, "normals")
 
@@ -87,9 +87,9 @@ def test_input_features(ico_ops):
 @pytest.mark.parametrize("kind", ["wks", "hks"])
 def test_diffusionnet_rotation_invariant_with_intrinsic_input(bumpy_ops, kind):
     ops, ops_moved = bumpy_ops
-    x, x_moved = input_features(ops, kind, n_descr=16), input_features(ops_moved, kind, n_descr=16)
+    x, x_moved = input_features(ops, kind, n_descr=32), input_features(ops_moved, kind, n_descr=32)
     torch.testing.assert_close(x, x_moved, atol=1e-10, rtol=1e-8)
-    model = _small_dnet(16).double().eval()
+    model = _small_dnet(32).double().eval()
     with torch.no_grad():
         out, out_moved = model(x, ops), model(x_moved, ops_moved)
     torch.testing.assert_close(out, out_moved, atol=1e-9, rtol=1e-8)

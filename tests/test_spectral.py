@@ -157,6 +157,27 @@ def test_corrupt_cache_is_recomputed(tmp_path, bumpy):
     assert [p.name for p in tmp_path.iterdir()] == [path.name]
 
 
+@pytest.mark.parametrize("damage", ["truncated", "byte_flipped", "empty"])
+def test_damaged_cache_is_recomputed(tmp_path, bumpy, damage):
+    """A half-copied or bit-rotted cache file (zipfile.BadZipFile, EOFError: not the ValueError
+    of a file that is no npz at all) is recomputed too, not an error on every later call."""
+    a = laplacian_basis(bumpy, 8, cache_dir=tmp_path)
+    (path,) = tmp_path.iterdir()
+    raw = path.read_bytes()
+    if damage == "truncated":
+        raw = raw[: len(raw) // 2]
+    elif damage == "byte_flipped":  # inside the evecs array: a CRC error on reading it
+        i = raw.index(b"evecs.npy") + 400
+        raw = raw[:i] + bytes([raw[i] ^ 0xFF]) + raw[i + 1:]
+    else:
+        raw = b""
+    path.write_bytes(raw)
+    with pytest.warns(RuntimeWarning, match="unreadable cache"):
+        b = laplacian_basis(bumpy, 8, cache_dir=tmp_path)
+    np.testing.assert_array_equal(a.evecs, b.evecs)
+    np.testing.assert_array_equal(laplacian_basis(bumpy, 8, cache_dir=tmp_path).evecs, a.evecs)  # rewritten
+
+
 def test_spectral_basis_is_frozen_and_read_only(bumpy):
     basis = laplacian_basis(bumpy, 10)
     with pytest.raises(ValueError):
@@ -223,6 +244,18 @@ def test_eigenpairs_bad_input(bumpy):
         eigenpairs(bad, M, 3)
     with pytest.raises(ValueError, match="`M` must have a positive diagonal"):
         eigenpairs(L, sp.csr_matrix((n, n)), 3)
+    # libigl's sign (-L) and a non-symmetric L went through silently, each solver returning
+    # another wrong spectrum
+    with pytest.raises(ValueError, match="`L` must be positive semi-definite.*negation"):
+        eigenpairs(-L, M, 3)
+    skew = sp.csr_matrix(L + sp.triu(L, 1) * 0.1)
+    with pytest.raises(ValueError, match=r"`L` must be symmetric, got max \|L - L\^T\|"):
+        eigenpairs(skew, M, 3)
+    with pytest.raises(ValueError, match="`M` must be symmetric"):
+        eigenpairs(L, sp.csr_matrix(mass_matrix(bumpy.vertices, bumpy.faces, kind="full") + sp.triu(M, 1)
+                                    + sp.diags(np.full(n, 1e-3), 1, shape=(n, n))), 3)
+    # round-off asymmetry far below the tolerance is accepted
+    eigenpairs(sp.csr_matrix(L + sp.triu(L, 1) * 1e-12), M, 3)
     with pytest.raises(ValueError, match=f"`k` must be <= {n - 1}"):
         laplacian_basis(bumpy, n)
     with pytest.raises(TypeError, match="mesh"):
@@ -287,12 +320,12 @@ def test_descriptors_are_permutation_equivariant(exact_pair):
     b1, b2 = laplacian_basis(mesh1, 30), laplacian_basis(mesh2, 30)
     # HKS and WKS only use phi^2 and eigenvalues: invariant to signs and rotations in eigenspaces
     # only when eigenspaces are complete; 30 ends inside no cluster for this shape
-    np.testing.assert_allclose(spectral.wks(b2, n_energies=20), spectral.wks(b1, n_energies=20)[p2p_21], rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(spectral.wks(b2, n_energies=32), spectral.wks(b1, n_energies=32)[p2p_21], rtol=1e-6, atol=1e-9)
     np.testing.assert_allclose(spectral.hks(b2, n_times=5), spectral.hks(b1, n_times=5)[p2p_21], rtol=1e-6, atol=1e-9)
 
 
 def test_normalize_descriptors(basis30):
-    d = spectral.normalize_descriptors(spectral.wks(basis30, n_energies=10), basis30)
+    d = spectral.normalize_descriptors(spectral.wks(basis30, n_energies=32), basis30)
     np.testing.assert_allclose(np.einsum("ij,ij->j", d, basis30.mass @ d), 1.0)
     with pytest.raises(ValueError, match="all-zero column"):
         spectral.normalize_descriptors(np.zeros((basis30.n_vertices, 2)), basis30)
@@ -317,6 +350,27 @@ def test_descriptor_bad_input(basis30):
         spectral.wks(basis30.truncate(2))
     with pytest.raises(ValueError, match="n_energies"):
         spectral.wks(basis30, n_energies=0)
+
+
+def test_wks_default_energies_never_cross(basis30):
+    """pyFM's range ``[log l_min + 2 sigma, log l_max - 2 sigma]`` with sigma = 7 span / n
+    empties at n = 28 and reverses below: refused by name, where the energies came back
+    identical (n = 28) or running backwards beyond the spectrum (n < 28) before."""
+    log_ev = np.log(basis30.evals[basis30.evals > 1e-8 * basis30.evals.max()])
+    span = log_ev[-1] - log_ev[0]
+    for n in (1, 8, 16, 28):
+        with pytest.raises(ValueError, match=f"`n_energies` = {n} is too few.*n_energies > 28"):
+            spectral.wks(basis30, n_energies=n)
+        with pytest.raises(ValueError, match="`n_energies`.*too few"):
+            spectral.wks_landmarks(basis30, [0, 5], n_energies=n)
+    d = spectral.wks(basis30, n_energies=29)  # the first that holds: 29 distinct, ascending energies
+    assert d.shape == (basis30.n_vertices, 29) and np.linalg.matrix_rank(d) > 1
+    # an explicit sigma: the same inset, refused past span / 4 with the bound in the message
+    with pytest.raises(ValueError, match=f"`sigma` = .* too large.*sigma < {span / 4:.4g}"):
+        spectral.wks(basis30, n_energies=8, sigma=span / 4 * 1.01)
+    assert spectral.wks(basis30, n_energies=8, sigma=span / 5).shape == (basis30.n_vertices, 8)
+    # the explicit-energies path is left as given
+    assert spectral.wks(basis30, [1.0, 1.5], sigma=10.0).shape == (basis30.n_vertices, 2)
 
 
 @pytest.mark.parametrize("solver", ["slicing", "arpack", "dense"])
