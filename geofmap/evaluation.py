@@ -360,7 +360,9 @@ class EvaluationResult:
     summary : dict
         Means over pairs, the pair count and the settings.
     curve : (t, 2) float array
-        Thresholds and the fraction of all evaluated points under each (pooled over pairs).
+        Thresholds and, under each, the mean over pairs of each pair's fraction of points
+        (every pair counts alike: the same as pooling all points when every pair has the
+        same number of ground-truth points, as in every built-in dataset).
     """
 
     records: list

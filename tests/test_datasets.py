@@ -28,6 +28,7 @@ def test_real_layouts(name, n_shapes, splits, n_unordered, n_file, n_template):
     if n_file is not None:
         pairs = d.pairs("test", "file")
         assert len(pairs) == n_file and all(a in d.shape_paths and b in d.shape_paths for a, b in pairs)
+        assert all(a != b for a, b in d.pairs("test", "ordered"))  # no self pairs (docs/evaluation.md)
     a, b = d.pairs("test", "file" if n_file else "unordered")[0]
     v1, v2 = d.ground_truth(a, b)
     assert v1.shape == v2.shape
@@ -294,3 +295,15 @@ def test_smal_r_turned_onto_one_heading_faces_one_way():
     pts = {n: al.mesh(n).vertices[al.vts(n)] for n in al.names}
     worst = max(abs(datasets.yaw_onto(pts[a], pts[b])) for a in al.names for b in al.names)
     assert worst < 20.0
+
+
+def test_evaluation_md_ordered_note_is_faust_r():
+    """docs/evaluation.md: FAUST_r's test split counted with self pairs is 400 ordered pairs,
+    ours 380."""
+    from pathlib import Path
+
+    d = datasets.load_dataset("FAUST_r", data_path("FAUST_r"))
+    n = len(d.splits["test"])
+    flat = " ".join((Path(__file__).resolve().parents[1] / "docs" / "evaluation.md").read_text().split())
+    assert (f'"{n * n} ordered pairs" on FAUST_r\'s {n} test shapes against our '
+            f'{len(d.pairs("test", "ordered"))}') in flat
