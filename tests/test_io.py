@@ -79,3 +79,97 @@ def test_atomic_write_file_mode(tmp_path):
     old.chmod(0o640)
     atomic_write(old, lambda fh: fh.write(b"b"))
     assert stat.S_IMODE(old.stat().st_mode) == 0o640 and old.read_bytes() == b"b"
+
+
+# ---- the OFF and OBJ readers (trimesh 5.2.5 misread every case marked "was") ----------------
+
+_SQUARE = np.array([[0.0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [2, 0, 0]])
+
+
+def _load_text(tmp_path, name, text):
+    path = tmp_path / name
+    path.write_text(text)
+    return load_mesh(path)
+
+
+@pytest.mark.parametrize("text", [
+    # was: a point cloud (a full-line comment before the faces)
+    "OFF\n5 3 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n2 0 0\n# faces\n3 0 1 2\n3 0 2 3\n3 1 4 2\n",
+    # was: wrong coordinates and a point cloud (comments after values)
+    "OFF # header\n5 3 0\n0 0 0 # v0\n1 0 0\n1 1 0\n0 1 0\n2 0 0\n3 0 1 2 # f0\n3 0 2 3\n3 1 4 2\n",
+    # was: a misleading error (a comment before the vertices)
+    "# made by hand\nOFF\n5 3 0\n# vertices\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n2 0 0\n3 0 1 2\n3 0 2 3\n3 1 4 2\n",
+    "OFF 5 3 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n2 0 0\n3 0 1 2\n3 0 2 3\n3 1 4 2\n",  # counts on the header line
+    "5 3 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n2 0 0\n3 0 1 2\n3 0 2 3\n3 1 4 2\n",  # no header keyword
+    "off\r\n5 3 0\r\n\r\n0 0 0\r\n1 0 0\r\n1 1 0\r\n0 1 0\r\n2 0 0\r\n3 0 1 2\r\n3 0 2 3\r\n3 1 4 2\r\n",
+    # colours, normals, face colours: ignored
+    "COFF\n5 3 0\n0 0 0 255 0 0 255\n1 0 0 1 1 1 1\n1 1 0 0 0 0 1\n0 1 0 0 0 0 1\n2 0 0 0 0 0 1\n"
+    "3 0 1 2 1 0 0\n3 0 2 3\n3 1 4 2 0.5 0.5 0.5\n",
+    "NOFF\n5 3 0\n0 0 0 0 0 1\n1 0 0 0 0 1\n1 1 0 0 0 1\n0 1 0 0 0 1\n2 0 0 0 0 1\n3 0 1 2\n3 0 2 3\n3 1 4 2\n",
+    # was: area x4 (the homogeneous coordinate ignored)
+    "4OFF\n5 3 0\n0 0 0 2\n2 0 0 2\n2 2 0 2\n0 2 0 2\n4 0 0 2\n3 0 1 2\n3 0 2 3\n3 1 4 2\n",
+    "nOFF\n3\n5 3 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n2 0 0\n3 0 1 2\n3 0 2 3\n3 1 4 2\n",
+    # was: faces reordered (triangles first, then split quads); a quad fans from its first vertex
+    "OFF\n5 2 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n2 0 0\n4 0 1 2 3\n3 1 4 2\n",
+])
+def test_off_variants_read_as_the_same_mesh(tmp_path, text):
+    m = _load_text(tmp_path, "m.off", text)
+    np.testing.assert_array_equal(m.vertices, _SQUARE)
+    np.testing.assert_array_equal(m.faces, [[0, 1, 2], [0, 2, 3], [1, 4, 2]])
+
+
+@pytest.mark.parametrize("text", [
+    "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 2 0 0\nf 1 2 3\nf 1 3 4\nf 2 5 3\n",
+    "# obj\nv 0 0 0 1\nv 1 0 0\nv 1 1 0 # corner\nv 0 1 0\nv 2 0 0\nvt 0 0\nvn 0 0 1\n"
+    "usemtl a\nf 1/1/1 2/1/1 3/1/1\nusemtl b\ng part\nf 1//1 3//1 4//1\ns off\nf 2/1 5/1 3/1\n",  # was: "a scene of 2"
+    # was: wrong faces (negative indices counted from the end of the file, not from the last vertex read)
+    "v 0 0 0\nv 1 0 0\nv 1 1 0\nf -3 -2 -1\nv 0 1 0\nf -4 -2 -1\nv 2 0 0\nf 2 -1 3\n",
+    "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 2 0 0\nf 1 2 3 4\nf 2 5 3\n",  # a quad, fanned in place
+])
+def test_obj_variants_read_as_the_same_mesh(tmp_path, text):
+    m = _load_text(tmp_path, "m.obj", text)
+    np.testing.assert_array_equal(m.vertices, _SQUARE)
+    np.testing.assert_array_equal(m.faces, [[0, 1, 2], [0, 2, 3], [1, 4, 2]])
+
+
+@pytest.mark.parametrize("name, text, match", [
+    ("a.off", "OFF\n5 3 0\n0 0 0\n1 0 0\n", r"line 4\): the file ends after 2 of the 5 vertex and 3 face lines"),
+    ("b.off", "OFF\n3 1 0\n0 0 0\n1 x 0\n0 1 0\n3 0 1 2\n", r"line 4\): vertex 1 is not numeric"),
+    ("c.off", "OFF\n3 1 0\n0 0 0\n1 0\n0 1 0\n3 0 1 2\n", r"line 4\): vertex 1 has 2 values, expected at least 3"),
+    ("d.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1\n", r"line 6\): face 0 must list at least 3 vertex indices"),
+    ("e.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 1.5\n", r"line 6\): face 0 is not a list of integer"),
+    ("f.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 3\n", r"face indices in \[0, 3\] for 3 vertices"),
+    ("g.off", "OFF BINARY\n", "binary OFF is not supported"),
+    ("h.off", "XOFF\n3 1 0\n", "unknown OFF header 'XOFF'"),
+    ("i.off", "OFF\n", "the header ends before the vertex and face counts"),
+    ("j.off", "OFF\nthree 1 0\n", r"line 2\): expected the vertex and face counts"),
+    ("k.off", "nOFF\n2\n3 1 0\n0 0\n1 0\n0 1\n3 0 1 2\n", "3-D vertices, got dimension 2"),
+    ("l.off", "# only a comment\n", "holds no vertices"),
+    ("m.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 0 1 2\n", r"line 4\): OBJ indices start at 1"),
+    ("n.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 x\n", r"line 4\): face index 'x' is not an integer"),
+    ("o.obj", "v 0 0\n", r"line 1\): a vertex needs 3 coordinates"),
+    ("p.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2\n", r"line 4\): a face needs at least 3 vertices"),
+    ("q.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 -4\n", r"face indices in \[-1, 1\] for 3 vertices"),
+    ("r.obj", "vt 0 0\n", "holds no vertices"),
+])
+def test_bad_off_and_obj_files_name_the_path_and_line(tmp_path, name, text, match):
+    path = tmp_path / name
+    path.write_text(text)
+    with pytest.raises(ValueError, match=f"`path`.*{match}"):
+        load_mesh(path)
+
+
+def test_off_reader_matches_trimesh_on_the_benchmark_shapes():
+    """On the benchmark files (plain triangle OFF, no comments) the reader gives trimesh's
+    arrays, bit for bit: a few shapes of each dataset."""
+    import trimesh
+
+    from tests.conftest import data_path
+
+    for name in ("FAUST_r", "SMAL_r", "TOSCA_r", "SCAPE"):
+        files = sorted(data_path(name).rglob("*.off"))[:3]
+        assert files, name
+        for f in files:
+            m, t = load_mesh(f), trimesh.load(f, process=False, maintain_order=True)
+            np.testing.assert_array_equal(m.vertices, np.asarray(t.vertices))
+            np.testing.assert_array_equal(m.faces, np.asarray(t.faces))
