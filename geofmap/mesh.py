@@ -152,7 +152,8 @@ def farthest_point_sampling(points, n_samples: int, *, start: int = 0) -> np.nda
     Returns
     -------
     samples : (n_samples,) int array
-        Distinct indices; each is the point farthest from those before it.
+        Distinct indices; each is the point farthest from those before it (once only
+        duplicates of samples are left, the lowest unpicked index).
 
     Examples
     --------
@@ -168,7 +169,9 @@ def farthest_point_sampling(points, n_samples: int, *, start: int = 0) -> np.nda
     out = np.empty(n_samples, dtype=np.intp)
     out[0] = start
     dist = np.sum((pts - pts[start]) ** 2, axis=1)
+    dist[start] = -np.inf  # a sample is never picked again, even where duplicates leave only 0s
     for i in range(1, n_samples):
         out[i] = int(dist.argmax())
         np.minimum(dist, np.sum((pts - pts[out[i]]) ** 2, axis=1), out=dist)
+        dist[out[i]] = -np.inf
     return out

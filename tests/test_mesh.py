@@ -89,3 +89,12 @@ def test_farthest_point_sampling_against_brute_force(rng):
         farthest_point_sampling(pts, 201)
     with pytest.raises(ValueError, match="start"):
         farthest_point_sampling(pts, 3, start=200)
+
+
+def test_farthest_point_sampling_is_distinct_with_duplicate_points():
+    """Duplicated vertices (a Mesh allows them) leave only zero distances at the end: the
+    samples stay distinct (they repeated the first before), the lowest unpicked index first."""
+    assert farthest_point_sampling(np.array([[0.0, 0, 0], [0, 0, 0], [1, 0, 0]]), 3).tolist() == [0, 2, 1]
+    assert farthest_point_sampling(np.array([[0.0, 0, 0], [1, 0, 0], [1, 0, 0], [2, 0, 0]]), 4).tolist() == [0, 3, 1, 2]
+    same = np.zeros((6, 3))
+    assert sorted(farthest_point_sampling(same, 6, start=4).tolist()) == list(range(6))
