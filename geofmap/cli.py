@@ -47,6 +47,25 @@ def _load_array(path, name):
         raise SystemExit(f"error: cannot read {name} from {path}: {err}") from None
 
 
+def _check_outputs(outputs: dict, inputs=()) -> None:
+    """Refuse, before any work, an output path that is a folder, a suffix its writer refuses,
+    one of the inputs, or the same path as another output (``outputs``: option -> path or None;
+    a ``.png`` option name ends in ``render``)."""
+    seen = {Path(p).resolve(): f"the input {p}" for p in inputs}
+    for option, path in outputs.items():
+        if not path:
+            continue
+        path = Path(path)
+        if path.is_dir():
+            raise SystemExit(f"error: {option} {path} is a folder, not a file")
+        if option == "--render" and path.suffix.lower() != ".png":
+            raise SystemExit(f"error: {option} must end in .png, got {path.name!r}")
+        key = path.resolve()
+        if key in seen:
+            raise SystemExit(f"error: {option} {path} is {seen[key]}: it would be overwritten")
+        seen[key] = f"the path of {option} too"
+
+
 def _cmd_demo(args) -> int:
     from geofmap import diagnostics, evaluation, pipeline
     from geofmap.shapes import demo_pair
@@ -92,10 +111,22 @@ def _cmd_demo(args) -> int:
 def _cmd_match(args) -> int:
     from geofmap import io, pipeline
 
+    _check_outputs({"-o": args.output, "--fmap-out": args.fmap_out, "--render": args.render},
+                   inputs=(args.source, args.target))
+    if args.features:
+        given = [opt for opt, value in (("--k", args.k), ("--k-final", args.k_final),
+                                        ("--laplacian", args.laplacian)) if value is not None]
+        if given:
+            raise SystemExit(f"error: {', '.join(given)} do not apply with --features (the network's own basis "
+                             "and map are used)")
+    elif args.method is not None:
+        raise SystemExit("error: --method applies only with --features (the WKS pipeline has one map)")
     mesh1, mesh2 = io.load_mesh(args.source), io.load_mesh(args.target)
     if args.features:
         return _match_learned(args, mesh1, mesh2)
-    _, _, res = pipeline.match(mesh1, mesh2, k=args.k, k_final=max(args.k, args.k_final), laplacian=args.laplacian,
+    k = 30 if args.k is None else args.k
+    k_final = 100 if args.k_final is None else args.k_final
+    _, _, res = pipeline.match(mesh1, mesh2, k=k, k_final=k_final, laplacian=args.laplacian or "cotan",
                                cache_dir=args.cache_dir, progress=not args.quiet)
     _save_array(args.output, res.p2p_21.astype(np.int64))
     if args.fmap_out:
@@ -124,7 +155,8 @@ def _match_learned(args, mesh1, mesh2) -> int:
         net = pretrained.load(args.features[len(prefix):])
     except ValueError as exc:
         raise SystemExit(f"error: --features: {exc}") from None
-    p2p_21, fmap_12 = pretrained.match(net, mesh1, mesh2, method=args.method, cache_dir=args.cache_dir)
+    method = args.method or "fm"
+    p2p_21, fmap_12 = pretrained.match(net, mesh1, mesh2, method=method, cache_dir=args.cache_dir)
     _save_array(args.output, p2p_21.astype(np.int64))
     if args.fmap_out:
         _save_array(args.fmap_out, fmap_12)
@@ -133,22 +165,25 @@ def _match_learned(args, mesh1, mesh2) -> int:
 
         viz.render_correspondence(mesh1, mesh2, p2p_21, args.render)
     if not args.quiet:
-        print(f"wrote p2p_21 ({args.method.upper()} map of {net.name}; {mesh2.n_vertices} lines: for each vertex of "
+        print(f"wrote p2p_21 ({method.upper()} map of {net.name}; {mesh2.n_vertices} lines: for each vertex of "
               f"{args.target}, a 0-based vertex of {args.source}) to {args.output}")
     return 0
 
 
 def _cmd_diagnose(args) -> int:
     from geofmap import diagnostics, io, spectral
+    from geofmap._validation import check_fmap
 
-    fmap_12 = _load_array(args.fmap, "fmap")
+    if (args.features1 is None) != (args.features2 is None):
+        raise SystemExit("error: --features1 and --features2 go together")
+    _check_outputs({"--json": args.json}, inputs=[p for p in (args.shape1, args.shape2, args.fmap, args.features1,
+                                                               args.features2) if p])
+    fmap_12 = check_fmap(_load_array(args.fmap, "fmap"), None, None, name="fmap")
     mesh1, mesh2 = io.load_mesh(args.shape1), io.load_mesh(args.shape2)
     k2, k1 = fmap_12.shape
     b1 = spectral.laplacian_basis(mesh1, k1, laplacian=args.laplacian, cache_dir=args.cache_dir)
     b2 = spectral.laplacian_basis(mesh2, k2, laplacian=args.laplacian, cache_dir=args.cache_dir)
     feats = {}
-    if (args.features1 is None) != (args.features2 is None):
-        raise SystemExit("error: --features1 and --features2 go together")
     if args.features1:
         feats = dict(features1=_load_array(args.features1, "features1"),
                      features2=_load_array(args.features2, "features2"))
@@ -169,10 +204,18 @@ def _default_cache_dir() -> Path:
 def _cmd_evaluate(args) -> int:
     from geofmap import datasets, evaluation
 
+    if args.limit < 0:
+        raise SystemExit(f"error: --limit must be >= 0 (0: all pairs), got {args.limit}")
+    if args.no_cache and args.cache_dir:
+        raise SystemExit("error: --no-cache and --cache-dir contradict each other: give one")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise SystemExit(f"error: -o/--out {out} is a file, not a folder")
     ds = datasets.load_dataset(args.dataset, args.root)
     pairs = ds.pairs(args.split, args.pairs)
     if args.limit:
         pairs = pairs[: args.limit]
+    out.mkdir(parents=True, exist_ok=True)  # before hours of matching, not after
     features = None
     if args.features_dir:
         fdir = Path(args.features_dir)
@@ -185,7 +228,6 @@ def _cmd_evaluate(args) -> int:
                                     cache_dir=cache, method=args.geodesic, symmetric=args.symmetric, n_jobs=args.jobs,
                                     progress=not args.quiet, protocol=f"{args.split}/{args.pairs}")
     print(res.table())
-    out = Path(args.out)
     _write_text(out / "pairs.csv", res.to_csv())
     _write_text(out / "summary.json", json.dumps(res.summary, indent=2))
     _save_array(out / "curve.txt", res.curve)
@@ -221,15 +263,15 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("target", help="shape 2 (.off/.obj/.ply)")
     m.add_argument("-o", "--output", required=True, help="p2p_21: one 0-based index of SOURCE per TARGET vertex")
     m.add_argument("--fmap-out", help="also write fmap_12 (k2 x k1), .npy or text")
-    m.add_argument("--k", type=int, default=30)
-    m.add_argument("--k-final", type=int, default=100, help="ZoomOut target size (= --k to skip)")
-    m.add_argument("--laplacian", choices=("cotan", "robust"), default="cotan")
+    m.add_argument("--k", type=int, default=None, help="size of the fitted fmap (default 30)")
+    m.add_argument("--k-final", type=int, default=None, help="ZoomOut target size (default 100; = --k to skip)")
+    m.add_argument("--laplacian", choices=("cotan", "robust"), default=None, help="default cotan")
     m.add_argument("--cache-dir", help="eigenbasis cache folder")
     m.add_argument("--render", help="PNG of the correspondence (colours of SOURCE carried to TARGET)")
     m.add_argument("--features", help="pretrained:NAME: match with a shipped geofmap_learn network "
                    "(see geofmap_learn.pretrained.available()) instead of WKS")
-    m.add_argument("--method", choices=("fm", "nn"), default="fm",
-                   help="with --features: the fmap's adjoint map (fm) or feature nearest neighbours (nn)")
+    m.add_argument("--method", choices=("fm", "nn"), default=None,
+                   help="with --features: the fmap's adjoint map (fm, the default) or feature nearest neighbours (nn)")
     m.add_argument("--quiet", action="store_true")
     m.set_defaults(func=_cmd_match)
 
@@ -270,7 +312,7 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (ValueError, TypeError, FileNotFoundError) as err:
+    except (ValueError, TypeError, OSError) as err:  # OSError: a folder for a file, no permission, ...
         print(f"error: {err}", file=sys.stderr)
         return 2
 

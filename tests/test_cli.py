@@ -94,3 +94,69 @@ def test_evaluate_on_faust(tmp_path, capsys):
     assert main(args) == 0  # a rerun reuses the cache and gives the same number
     assert json.loads((out / "summary.json").read_text())["mean_x100"] == first
     assert "mean geodesic error x100" in capsys.readouterr().out
+
+
+def test_match_checks_every_output_before_writing_any(tmp_path, mesh_files):
+    """A bad --render or --fmap-out used to fail after -o was overwritten; -o onto an input
+    replaced the mesh. Now nothing is computed or written."""
+    a, b, _ = mesh_files
+    out = tmp_path / "map.txt"
+    out.write_text("OLD")
+    (tmp_path / "adir").mkdir()
+    cases = [(["--render", str(tmp_path / "pic.jpg")], "--render must end in .png, got 'pic.jpg'"),
+             (["--fmap-out", str(tmp_path / "adir")], "--fmap-out .*adir is a folder"),
+             (["--fmap-out", str(out)], "--fmap-out .*map.txt is the path of -o too")]
+    for extra, match in cases:
+        with pytest.raises(SystemExit, match=match):
+            main(["match", str(a), str(b), "-o", str(out), "--quiet", *extra])
+        assert out.read_text() == "OLD"
+    before = a.read_bytes()
+    with pytest.raises(SystemExit, match="-o .*a.off is the input"):
+        main(["match", str(a), str(b), "-o", str(a), "--quiet"])
+    assert a.read_bytes() == before
+
+
+def test_match_refuses_options_that_do_not_apply(tmp_path, mesh_files):
+    a, b, _ = mesh_files
+    out = tmp_path / "m.txt"
+    with pytest.raises(SystemExit, match="--method applies only with --features"):
+        main(["match", str(a), str(b), "-o", str(out), "--method", "nn", "--quiet"])
+    with pytest.raises(SystemExit, match="--k, --laplacian do not apply with --features"):
+        main(["match", str(a), str(b), "-o", str(out), "--features", "pretrained:x", "--k", "20",
+              "--laplacian", "robust", "--quiet"])
+    # --k-final below --k is an error, as in demo (it was clamped to --k, ZoomOut silently skipped)
+    assert main(["match", str(a), str(b), "-o", str(out), "--k", "20", "--k-final", "10", "--quiet"]) == 2
+    assert not out.exists()
+
+
+def test_diagnose_names_a_malformed_fmap(tmp_path, mesh_files, capsys):
+    a, b, _ = mesh_files
+    np.save(tmp_path / "f1.npy", np.zeros(5))
+    np.save(tmp_path / "f3.npy", np.zeros((2, 2, 2)))
+    for f in ("f1.npy", "f3.npy"):
+        assert main(["diagnose", str(a), str(b), str(tmp_path / f)]) == 2
+        assert "`fmap` must be 2-D" in capsys.readouterr().err
+    with pytest.raises(SystemExit, match="--features1 and --features2 go together"):
+        main(["diagnose", str(a), str(b), str(tmp_path / "f1.npy"), "--features1", "x.npy"])
+
+
+def test_evaluate_refuses_inconsistent_options_before_any_work(tmp_path):
+    args = ["evaluate", "--dataset", "FAUST_r", "--root", str(tmp_path / "nowhere"), "--quiet"]
+    with pytest.raises(SystemExit, match="--limit must be >= 0"):
+        main([*args, "--limit", "-1"])
+    with pytest.raises(SystemExit, match="--no-cache and --cache-dir contradict"):
+        main([*args, "--no-cache", "--cache-dir", str(tmp_path / "c")])
+    (tmp_path / "afile").write_text("x")
+    with pytest.raises(SystemExit, match="-o/--out .*afile is a file, not a folder"):
+        main([*args, "-o", str(tmp_path / "afile")])
+
+
+def test_os_errors_are_reported_not_raised(tmp_path, monkeypatch, capsys):
+    from geofmap import cli
+
+    def denied(args):
+        raise PermissionError(13, "Permission denied", "x.txt")
+
+    monkeypatch.setattr(cli, "_cmd_demo", denied)
+    assert main(["demo", "--quiet"]) == 2
+    assert "Permission denied" in capsys.readouterr().err
