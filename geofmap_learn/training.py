@@ -13,6 +13,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+import os
 import time
 from pathlib import Path
 
@@ -241,9 +242,31 @@ def validate(model: DeepFmapNet, store: ShapeStore, pairs) -> dict:
     return {"val_fm": mean["fm_error"], "val_nn": mean["nn_error"], "val_properness": mean["properness"]}
 
 
+#: A new best model waits here until the checkpoint that records it is written, then becomes
+#: ``best.pt``: a crash between the two leaves ``best.pt`` and the checkpoint agreeing.
+_BEST_PENDING = "best.pending.pt"
+
+
+def _settle_pending_best(out_dir: Path, best_step: int) -> None:
+    """On resume, a leftover pending best becomes ``best.pt`` if the checkpoint records its
+    step (the crash came after the checkpoint), else it is dropped (the resume replays it)."""
+    pending = out_dir / _BEST_PENDING
+    if not pending.is_file():
+        return
+    try:
+        step = int(load_checkpoint(pending)["step"])
+    except Exception:  # a half-written pending file: never recorded, so never needed
+        step = -1
+    if best_step and step == best_step:
+        os.replace(pending, out_dir / "best.pt")
+    else:
+        pending.unlink()
+
+
 def _check_best(path: Path, best_step: int) -> None:
     """A resumed run's ``best.pt`` must be the one its checkpoint records (step ``best_step``;
     none if 0): anything else is from another run or from steps the resume will replay."""
+    _settle_pending_best(path.parent, best_step)
     if not path.is_file():
         if best_step:
             raise FileNotFoundError(f"--resume: the checkpoint records a best model at step {best_step}, "
@@ -613,7 +636,7 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True, stor
             val = validate(model, store, val_pairs)
             if val["val_fm"] < vstate["best_val_fm"]:
                 vstate.update(best_val_fm=val["val_fm"], best_val_step=step, bad_validations=0)
-                save_checkpoint(out_dir / "best.pt", model, None, cfg, step, None,
+                save_checkpoint(out_dir / _BEST_PENDING, model, None, cfg, step, None,
                                 metrics={**last, **extra, **val, "elapsed": elapsed0 + time.perf_counter() - t0})
             else:
                 vstate["bad_validations"] += 1
@@ -631,6 +654,8 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True, stor
             _write_metrics(metrics_path, rows)
             save_checkpoint(ckpt_path, model, optimizer, cfg, step, generator,
                             metrics={**last, **extra, **vmetrics, "elapsed": elapsed0 + time.perf_counter() - t0})
+            if (out_dir / _BEST_PENDING).is_file():  # the checkpoint now records it
+                os.replace(out_dir / _BEST_PENDING, out_dir / "best.pt")
         if cfg.snapshot_every and step % cfg.snapshot_every == 0:
             save_checkpoint(out_dir / "snapshots" / f"step_{step:06d}.pt", model, None, cfg, step, None,
                             metrics={**last, **extra, "elapsed": elapsed0 + time.perf_counter() - t0})

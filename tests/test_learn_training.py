@@ -1375,6 +1375,48 @@ def test_resume_refuses_a_best_pt_that_is_not_the_runs(four_ds, tmp_path, monkey
     assert run(cfg.replace(iterations=4), resume=True)[0]["best_step"] == 4
 
 
+@pytest.mark.parametrize("fail_at", ["checkpoint", "rename"])
+def test_a_crash_between_a_new_best_and_its_checkpoint_resumes(four_ds, tmp_path, monkeypatch, fail_at):
+    """A new best model is written as best.pending.pt and becomes best.pt only once the checkpoint
+    that records it is written. A crash writing that checkpoint (the resume drops the pending
+    file and replays the step) or just after it (the resume completes the rename) used to leave
+    best.pt ahead of the checkpoint, a run no resume would take either way."""
+    import os
+
+    import geofmap_learn.training as T
+
+    cfg = tiny_cfg(four_ds, tmp_path, iterations=3, checkpoint_every=1, val_shapes=2, val_every=1)
+    scripted_validation(monkeypatch, [5.0, 4.0, 3.0])
+    real_save, real_replace = T.save_checkpoint, os.replace
+    calls = []
+
+    def save(path, *args, **kw):
+        calls.append(Path(path).name)
+        if fail_at == "checkpoint" and calls.count("checkpoint.pt") == 2:  # the checkpoint of step 2
+            raise OSError("disk full")
+        return real_save(path, *args, **kw)
+
+    def replace(src, dst):
+        if fail_at == "rename" and Path(src).name == T._BEST_PENDING and Path(src).exists() and \
+                int(load_checkpoint(src)["step"]) == 2:
+            raise OSError("killed")
+        return real_replace(src, dst)
+
+    monkeypatch.setattr(T, "save_checkpoint", save)
+    monkeypatch.setattr(T.os, "replace", replace)
+    with pytest.raises(OSError):
+        run(cfg)
+    monkeypatch.setattr(T, "save_checkpoint", real_save)
+    monkeypatch.setattr(T.os, "replace", real_replace)
+    ckpt = load_checkpoint(tmp_path / "checkpoint.pt")
+    assert (tmp_path / T._BEST_PENDING).is_file() and load_checkpoint(tmp_path / "best.pt")["step"] == 1
+    assert (int(ckpt["step"]), ckpt["metrics"]["best_val_step"]) == ((1, 1) if fail_at == "checkpoint" else (2, 2))
+    scripted_validation(monkeypatch, [4.0, 3.0] if fail_at == "checkpoint" else [3.0])
+    res, _ = run(cfg, resume=True)
+    assert res["best_step"] == 3 and load_checkpoint(tmp_path / "best.pt")["step"] == 3
+    assert not (tmp_path / T._BEST_PENDING).exists()
+
+
 def test_validation_errors_name_the_option(tiny_ds, four_ds, tmp_path, monkeypatch):
     with pytest.raises(ValueError, match=r"`val_shapes` \(2\) leaves 1 of the 3 shapes for training"):
         train(tiny_cfg(tiny_ds, tmp_path, val_shapes=2), progress=False)
