@@ -5,7 +5,10 @@ training pairs, augmentation, the fmap layer, the losses of Attaiki & Ovsjanikov
 Metrics go to ``<out_dir>/metrics.csv``; checkpoints (model, optimiser, config, step and
 every random state) are written atomically to ``<out_dir>/checkpoint.pt`` and loaded with
 ``torch.load(..., weights_only=True)``; ``resume=True`` continues exactly where the last
-checkpoint stopped (a resumed run gives the same weights as an uninterrupted one).
+checkpoint stopped: a resumed run gives the same weights as an uninterrupted one on the same
+number of threads (torch's reductions round differently on another count, so a resume with
+other ``threads``, or with ``threads = 0`` on a machine with another core count, continues the
+same run but not bit for bit).
 """
 
 from __future__ import annotations
@@ -471,7 +474,8 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True, stor
     resume : bool, default=False
         Continue from ``<out_dir>/checkpoint.pt`` (its config must equal ``cfg`` except for
         ``iterations``, ``checkpoint_every``, ``log_every``, ``threads``, ``snapshot_every``,
-        ``val_every`` and ``patience``).
+        ``val_every`` and ``patience``). Bit-exact against an uninterrupted run on the same
+        thread count only (module docstring).
     progress : bool, default=True
         A tqdm bar with the running loss.
     store : ShapeStore, optional
