@@ -289,8 +289,10 @@ def _serialize(obj) -> bytes:
 
 
 def save_checkpoint(path, model, optimizer, cfg: TrainConfig, step: int, generator: torch.Generator,
-                    metrics: dict | None = None) -> Path:
-    """Write a checkpoint atomically (a crash mid-write leaves the previous one intact)."""
+                    metrics: dict | None = None, train_shapes=None) -> Path:
+    """Write a checkpoint atomically (a crash mid-write leaves the previous one intact).
+    ``train_shapes``: the names the weights were trained on (a later warm start checks its
+    held-out shapes against them)."""
     state = {
         "format": CHECKPOINT_FORMAT,
         "config": cfg.to_dict(),
@@ -301,6 +303,8 @@ def save_checkpoint(path, model, optimizer, cfg: TrainConfig, step: int, generat
         "torch_rng": torch.get_rng_state(),
         "metrics": dict(metrics or {}),
     }
+    if train_shapes is not None:
+        state["train_shapes"] = [str(n) for n in train_shapes]
     data = _serialize(state)
     return atomic_write(path, lambda fh: fh.write(data))
 
@@ -516,7 +520,9 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True, stor
             raise ValueError(f"config `warm_start` is at step {int(warm['step'])}, which already reaches "
                              f"`iterations` ({cfg.iterations}); raise `iterations` (the total step count)")
         src = dict(warm["config"])
-        if (cfg.val_shapes and src.get("dataset") == cfg.dataset and src.get("split") == cfg.split
+        # a checkpoint without its shape names (older, or shipped): judged by its split alone
+        if (cfg.val_shapes and warm.get("train_shapes") is None and src.get("dataset") == cfg.dataset
+                and src.get("split") == cfg.split
                 and int(src.get("val_shapes", 0)) < cfg.val_shapes):
             raise ValueError(f"config `warm_start`: its weights were trained on {cfg.dataset} {cfg.split!r} with "
                              f"`val_shapes` {int(src.get('val_shapes', 0))}, so some of the {cfg.val_shapes} "
@@ -538,6 +544,14 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True, stor
         left = " once `exclude_shapes` are left out" if cfg.excluded_shapes else ""
         raise ValueError(f"training needs at least 2 shapes, the split {cfg.split!r} has {len(names)}{left}")
     names, val_names = split_validation(names, cfg)
+    # the shapes these weights have seen: a warm start's own, then this run's
+    trained_on = sorted(set(names) | set((warm or state or {}).get("train_shapes") or ()))
+    if warm is not None and val_names and warm.get("train_shapes") is not None:
+        seen = sorted(set(val_names) & set(warm["train_shapes"]))
+        if seen:
+            raise ValueError(f"config `warm_start`: its weights were trained on {len(seen)} of this run's "
+                             f"held-out shapes (`val_shapes`, `max_shapes`, `exclude_shapes`): {seen}; "
+                             "validation would be biased")
     supervised = cfg.supervised_shapes_set
     if supervised - set(names):
         raise ValueError(f"config `supervised_shapes` names shapes that are not training shapes: "
@@ -641,7 +655,8 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True, stor
             if val["val_fm"] < vstate["best_val_fm"]:
                 vstate.update(best_val_fm=val["val_fm"], best_val_step=step, bad_validations=0)
                 save_checkpoint(out_dir / _BEST_PENDING, model, None, cfg, step, None,
-                                metrics={**last, **extra, **val, "elapsed": elapsed0 + time.perf_counter() - t0})
+                                metrics={**last, **extra, **val, "elapsed": elapsed0 + time.perf_counter() - t0},
+                                train_shapes=trained_on)
             else:
                 vstate["bad_validations"] += 1
             val_rows.append({"step": step, **{k: f"{v:.6g}" for k, v in val.items()},
@@ -657,12 +672,14 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True, stor
         if step % cfg.checkpoint_every == 0 or step == cfg.iterations or stopped or validated:
             _write_metrics(metrics_path, rows)
             save_checkpoint(ckpt_path, model, optimizer, cfg, step, generator,
-                            metrics={**last, **extra, **vmetrics, "elapsed": elapsed0 + time.perf_counter() - t0})
+                            metrics={**last, **extra, **vmetrics, "elapsed": elapsed0 + time.perf_counter() - t0},
+                                train_shapes=trained_on)
             if (out_dir / _BEST_PENDING).is_file():  # the checkpoint now records it
                 os.replace(out_dir / _BEST_PENDING, out_dir / "best.pt")
         if cfg.snapshot_every and step % cfg.snapshot_every == 0:
             save_checkpoint(out_dir / "snapshots" / f"step_{step:06d}.pt", model, None, cfg, step, None,
-                            metrics={**last, **extra, "elapsed": elapsed0 + time.perf_counter() - t0})
+                            metrics={**last, **extra, "elapsed": elapsed0 + time.perf_counter() - t0},
+                                train_shapes=trained_on)
     if bar is not None:
         bar.close()
     model.eval()

@@ -1438,14 +1438,39 @@ def test_validation_against_a_warm_start_or_a_changed_split_is_refused(four_ds, 
     run(src)
     cfg = tiny_cfg(four_ds, tmp_path / "b", iterations=4, val_shapes=2, val_every=2,
                    warm_start=str(tmp_path / "src" / "checkpoint.pt"))
-    with pytest.raises(ValueError, match=r"`warm_start`: .*`val_shapes` 0, so some of the 2 held-out shapes "
-                                         r"\(`val_shapes`\) were trained on"):
+    assert load_checkpoint(tmp_path / "src" / "checkpoint.pt")["train_shapes"] == ["a", "b", "c", "d"]
+    with pytest.raises(ValueError, match=r"`warm_start`: its weights were trained on 2 of this run's held-out "
+                                         r"shapes .*\['c', 'd'\]; validation would be biased"):
         run(cfg)
     assert not (tmp_path / "b" / "checkpoint.pt").exists()
+    # a checkpoint without its shape names (an older one, a shipped model): judged by its split
+    legacy = load_checkpoint(tmp_path / "src" / "checkpoint.pt")
+    del legacy["train_shapes"]
+    torch.save(legacy, tmp_path / "legacy.pt")
+    with pytest.raises(ValueError, match=r"`warm_start`: .*`val_shapes` 0, so some of the 2 held-out shapes "
+                                         r"\(`val_shapes`\) were trained on"):
+        run(cfg.replace(warm_start=str(tmp_path / "legacy.pt")))
     held = tiny_cfg(four_ds, tmp_path / "held", iterations=2, val_shapes=2)  # the same shapes held out
     run(held)
+    assert load_checkpoint(tmp_path / "held" / "checkpoint.pt")["train_shapes"] == ["a", "b"]
     res, _ = run(cfg.replace(warm_start=str(tmp_path / "held" / "checkpoint.pt")))
     assert res["step"] == 4 and res["best_step"] == 4  # the warm run's only validation
+    assert load_checkpoint(tmp_path / "b" / "checkpoint.pt")["train_shapes"] == ["a", "b"]
+    # the same val_shapes over fewer shapes (max_shapes) holds out a shape the source trained on,
+    # which the split-only guard let through: five shapes a-e (e a copy of d), the source trained
+    # on a, b, c (d, e held out), this run on a, b (c, d held out)
+    import shutil
+
+    five = tmp_path / "five"
+    shutil.copytree(four_ds / "shapes", five / "shapes")
+    shutil.copytree(four_ds / "corres", five / "corres")
+    shutil.copy(five / "shapes" / "d.off", five / "shapes" / "e.off")
+    shutil.copy(five / "corres" / "d.vts", five / "corres" / "e.vts")
+    run(tiny_cfg(five, tmp_path / "src5", iterations=2, val_shapes=2))
+    assert load_checkpoint(tmp_path / "src5" / "checkpoint.pt")["train_shapes"] == ["a", "b", "c"]
+    with pytest.raises(ValueError, match=r"trained on 1 of this run's held-out shapes .*\['c'\]"):
+        run(tiny_cfg(five, tmp_path / "c", iterations=4, val_shapes=2, val_every=2, max_shapes=4,
+                     warm_start=str(tmp_path / "src5" / "checkpoint.pt")))
     with pytest.raises(ValueError, match=r"config differs from the checkpoint's in: val_shapes \(2 vs 0\)"):
         run(held.replace(iterations=3, val_shapes=0), resume=True)
 
