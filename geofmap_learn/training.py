@@ -673,13 +673,13 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True, stor
             _write_metrics(metrics_path, rows)
             save_checkpoint(ckpt_path, model, optimizer, cfg, step, generator,
                             metrics={**last, **extra, **vmetrics, "elapsed": elapsed0 + time.perf_counter() - t0},
-                                train_shapes=trained_on)
+                            train_shapes=trained_on)
             if (out_dir / _BEST_PENDING).is_file():  # the checkpoint now records it
                 os.replace(out_dir / _BEST_PENDING, out_dir / "best.pt")
         if cfg.snapshot_every and step % cfg.snapshot_every == 0:
             save_checkpoint(out_dir / "snapshots" / f"step_{step:06d}.pt", model, None, cfg, step, None,
                             metrics={**last, **extra, "elapsed": elapsed0 + time.perf_counter() - t0},
-                                train_shapes=trained_on)
+                            train_shapes=trained_on)
     if bar is not None:
         bar.close()
     model.eval()
