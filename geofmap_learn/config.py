@@ -245,6 +245,10 @@ class TrainConfig:
                              f"got {self.scale_min}, {self.scale_max}")
         if self.k > self.n_eig:
             raise ValueError(f"config `k` ({self.k}) must be <= `n_eig` ({self.n_eig})")
+        if self.out_channels < self.k and self.lap_weight == 0 and self.resolvent_weight == 0:
+            raise ValueError(f"config `out_channels` ({self.out_channels}) < `k` ({self.k}) with no regulariser "
+                             "(`lap_weight` and `resolvent_weight` 0): the fmap layer's least squares would be "
+                             "rank-deficient; raise `out_channels` or set a regulariser weight")
         for key in ("exclude_shapes", "supervised_shapes"):
             names = _shape_names(getattr(self, key))
             if any(not n for n in names):

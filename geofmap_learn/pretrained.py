@@ -119,9 +119,21 @@ def table() -> str:
 
 
 def load(name: str) -> Pretrained:
-    """Load a shipped model by name (see :func:`available`)."""
-    model, cfg = load_model(weights_path(name))
-    return Pretrained(name, model, cfg, metadata(name))
+    """Load a shipped model by name (see :func:`available`). A record that names its weights'
+    SHA-256 (every :func:`export` since it wrote it) must match them: weights and metadata
+    from two different exports are refused."""
+    path = weights_path(name)
+    meta = metadata(name)
+    want = meta.get("weights_sha256")
+    if want is not None:
+        import hashlib
+
+        got = hashlib.sha256(path.read_bytes()).hexdigest()
+        if got != want:
+            raise ValueError(f"pretrained model {name!r}: {path.name} is not the weights its {name}.json records "
+                             f"(SHA-256 {got[:12]}... against {want[:12]}...): export it again")
+    model, cfg = load_model(path)
+    return Pretrained(name, model, cfg, meta)
 
 
 def portable_config(config: dict) -> dict:
@@ -157,8 +169,14 @@ def export(checkpoint, name: str, metadata: dict, *, directory=None) -> Path:
 
     buf = io.BytesIO()
     torch.save(slim, buf)
+    import hashlib
+
+    metadata["weights_sha256"] = hashlib.sha256(buf.getvalue()).hexdigest()
+    # the weights first, the metadata last: a failed weights write leaves the old pair as it
+    # was, and a failed metadata write leaves new weights that load() refuses by their hash
+    out = atomic_write(directory / f"{name}.pt", lambda fh: fh.write(buf.getvalue()))
     atomic_write(directory / f"{name}.json", lambda fh: fh.write(json.dumps(metadata, indent=2)), mode="w")
-    return atomic_write(directory / f"{name}.pt", lambda fh: fh.write(buf.getvalue()))
+    return out
 
 
 def match(net: Pretrained, mesh1: Mesh, mesh2: Mesh, *, method: str = "fm", cache_dir=None):

@@ -62,6 +62,9 @@ def operators_for(mesh, cfg: TrainConfig, *, cache_dir=None):
     """The operators a config's network needs for one mesh: ``n_eig`` eigenpairs of the
     config's Laplacian (the robust one for a point cloud) and, for DiffusionNet and
     DeltaConv, gradients."""
+    if cfg.n_eig >= mesh.n_vertices:
+        raise ValueError(f"config `n_eig` ({cfg.n_eig}) must be below the number of vertices of every shape; "
+                         f"one has {mesh.n_vertices}")
     return compute_operators(mesh, k=cfg.n_eig, laplacian=cfg.laplacian if mesh.n_faces else "robust",
                              gradients=cfg.extractor in ("diffusionnet", "deltaconv"), cache_dir=cache_dir)
 
@@ -74,8 +77,11 @@ class ShapeStore:
     dataset : geofmap.datasets.ShapeCollection
     names : sequence of str
     cfg : TrainConfig
-        Reads ``n_eig``, ``laplacian``, ``input``, ``extractor`` and ``cache_dir``.
+        Reads ``n_eig``, ``laplacian``, ``input`` and ``extractor`` (not ``cache_dir``: pass
+        ``cache_dir``, as :func:`train` does with the config's).
     progress : bool
+    cache_dir : path, optional
+        Where the operators are cached (default: not cached).
     """
 
     def __init__(self, dataset, names, cfg: TrainConfig, *, progress: bool = False, cache_dir=None):

@@ -188,3 +188,37 @@ def test_docs_note_on_the_smal_deltaconv_model_is_its_metadata():
     assert f"At {sizes[name] / 1e6:.1f} MB it is the largest model shipped." in flat
     results = " ".join((repo / "docs" / "results.md").read_text().split())
     assert f"This model is shipped as `pretrained:{name}`, the best SMAL_r model shipped" in results
+
+
+def test_export_writes_weights_then_metadata_and_load_refuses_a_mixed_pair(tmp_path, monkeypatch):
+    """A failed weights write leaves the old pair (the metadata used to be written first, new
+    beside old weights); weights from another export than the record's are refused by hash."""
+    from geofmap_learn import pretrained as P
+
+    models, _ = _tiny_model_dir(tmp_path)
+    monkeypatch.setattr(P, "MODEL_DIR", models)
+    old_json, old_pt = (models / "tiny.json").read_text(), (models / "tiny.pt").read_bytes()
+    assert len(json.loads(old_json)["weights_sha256"]) == 64
+    P.load("tiny")
+    real = P.atomic_write
+
+    def failing(path, fn, **kw):
+        if str(path).endswith(".pt"):
+            raise OSError("disk full")
+        return real(path, fn, **kw)
+
+    monkeypatch.setattr(P, "atomic_write", failing)
+    with pytest.raises(OSError, match="disk full"):
+        P.export(tmp_path / "ckpt.pt", "tiny", {"fm_error": 9.0, "iterations": 7}, directory=models)
+    assert (models / "tiny.json").read_text() == old_json and (models / "tiny.pt").read_bytes() == old_pt
+    monkeypatch.setattr(P, "atomic_write", real)
+    # weights of another training beside this record
+    cfg = TrainConfig(**{k: v for k, v in json.loads(old_json)["config"].items() if k in TrainConfig().to_dict()})
+    torch.manual_seed(1)
+    other = save_checkpoint(tmp_path / "other.pt", build_model(cfg), None, cfg, 7, None)
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    P.export(other, "tiny", {"iterations": 7}, directory=elsewhere)
+    (models / "tiny.pt").write_bytes((elsewhere / "tiny.pt").read_bytes())
+    with pytest.raises(ValueError, match=r"'tiny': tiny.pt is not the weights its tiny.json records"):
+        P.load("tiny")

@@ -206,6 +206,20 @@ def test_config_invalid_values_raise_naming_the_key(key, value, exc, pattern):
         TrainConfig().replace(**{key: value})
 
 
+def test_config_refuses_fewer_features_than_k_without_a_regulariser():
+    """4 features for a 10 x 10 fmap and no regulariser: a rank-deficient system that trained on
+    with a loss of 4.7e10 before; with a regulariser the system is well posed and allowed."""
+    with pytest.raises(ValueError, match=r"`out_channels` \(4\) < `k` \(10\) with no regulariser"):
+        TrainConfig(out_channels=4, k=10, lap_weight=0.0, resolvent_weight=0.0)
+    assert TrainConfig(out_channels=4, k=10).resolvent_weight > 0  # the default regularises
+
+
+def test_n_eig_above_a_shapes_vertex_count_names_n_eig(tiny_ds, tmp_path):
+    with pytest.raises(ValueError, match=r"config `n_eig` \(200\) must be below the number of vertices of every "
+                                         r"shape; one has 162"):
+        train(tiny_cfg(tiny_ds, tmp_path, n_eig=200), progress=False)
+
+
 def test_config_from_dict_accepts_ints_for_floats():
     cfg = TrainConfig.from_dict({"lr": 1, "noise": 0, "proper_weight": 2, "scale_min": 1, "scale_max": 1})
     assert isinstance(cfg.lr, float) and cfg.lr == 1.0 and isinstance(cfg.proper_weight, float)
