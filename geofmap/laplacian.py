@@ -126,7 +126,8 @@ def mass_matrix(vertices, faces, *, kind: str = "lumped") -> sp.csr_matrix:
     Returns
     -------
     M : (n, n) scipy.sparse.csr_matrix, float64
-        Symmetric positive definite; ``M.sum()`` is the total area for both kinds.
+        Symmetric positive definite (semi-definite where a vertex is in no face: its row
+        is zero); ``M.sum()`` is the total area for both kinds.
 
     See Also
     --------
@@ -159,7 +160,7 @@ def mass_matrix(vertices, faces, *, kind: str = "lumped") -> sp.csr_matrix:
     return M
 
 
-def robust_laplacian(vertices, faces=None, *, mollify_factor: float = 1e-5, n_neighbors: int = 30):
+def robust_laplacian(vertices, faces=None, *, mollify_factor: float = 1e-5, n_neighbors: int | None = None):
     """Robust intrinsic-Delaunay Laplacian (Sharp & Crane 2020) for meshes or point clouds.
 
     A thin wrapper over the optional ``robust-laplacian`` package, with the same sign
@@ -172,8 +173,9 @@ def robust_laplacian(vertices, faces=None, *, mollify_factor: float = 1e-5, n_ne
         ``None`` or an empty array builds the point-cloud Laplacian.
     mollify_factor : float, default=1e-5
         Intrinsic mollification, relative to the mean edge length.
-    n_neighbors : int, default=30
-        Neighbourhood size of the point-cloud variant (ignored for meshes).
+    n_neighbors : int, optional
+        Neighbourhood size of the point-cloud variant (ignored for meshes); default 30, or
+        ``n - 1`` for a cloud of 30 points or fewer.
 
     Returns
     -------
@@ -197,6 +199,8 @@ def robust_laplacian(vertices, faces=None, *, mollify_factor: float = 1e-5, n_ne
             "laplacian='robust' needs the robust-laplacian package: pip install 'geofmap[robust]'"
         ) from err
     if f.shape[0] == 0:
+        if n_neighbors is None:
+            n_neighbors = max(2, min(30, v.shape[0] - 1))
         n_neighbors = check_positive_int(n_neighbors, "n_neighbors", minimum=2, maximum=max(2, v.shape[0] - 1))
         L, M = rl.point_cloud_laplacian(v, mollify_factor=mollify_factor, n_neighbors=n_neighbors)
     else:

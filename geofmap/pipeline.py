@@ -266,7 +266,9 @@ def match(
         ZoomOut target; ``k_final == k`` skips ZoomOut.
     n_descr, lap_weight, orient_weight, k_descr, descr_comm_weight
         As in :class:`WKSPipeline`; ``k_descr`` is lowered to what a shape with few
-        vertices holds (``n - 1`` eigenpairs, at least ``k_final``).
+        vertices holds (``n - 1`` eigenpairs) and raised to ``k_final`` where it is below
+        (the bases hold ``k_final`` pairs anyway): here ``k_descr < k_final`` is not kept;
+        build a :class:`WKSPipeline` for that.
     laplacian : {'cotan', 'robust'}, default='cotan'
     cache_dir : path, optional
         Eigenbasis cache (see :func:`geofmap.spectral.laplacian_basis`).

@@ -126,3 +126,21 @@ def test_bad_input():
         mass_matrix(np.array([[np.nan, 0, 0], [1, 0, 0], [0, 1, 0]]), [[0, 1, 2]])
     with pytest.raises(ValueError, match="mollify_factor"):
         robust_laplacian(TRI, [[0, 1, 2]], mollify_factor=-1.0)
+
+
+def test_robust_laplacian_of_a_small_cloud_uses_every_other_point():
+    """A cloud of 30 points or fewer failed by default (30 neighbours asked of n - 1 < 30):
+    the default neighbourhood is now n - 1 there; an explicit one is still checked."""
+    pytest.importorskip("robust_laplacian")
+    pts = np.random.default_rng(0).standard_normal((20, 3))
+    L, M = robust_laplacian(pts)
+    assert L.shape == (20, 20) and np.all(M.diagonal() > 0)
+    np.testing.assert_allclose(L.sum(axis=1), 0.0, atol=1e-10)
+    L19, _ = robust_laplacian(pts, n_neighbors=19)
+    np.testing.assert_allclose(L.toarray(), L19.toarray())
+    with pytest.raises(ValueError, match="`n_neighbors` must be <= 19"):
+        robust_laplacian(pts, n_neighbors=30)
+    from geofmap.spectral import laplacian_basis
+
+    basis = laplacian_basis(Mesh(pts), 5, laplacian="robust")
+    assert basis.k == 5
