@@ -75,7 +75,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--symmetric", action="store_true",
                    help="also the symmetry-aware errors fm_error_sym / nn_error_sym (a left-right swap "
                         "forgiven; needs a .sym.vts beside every shape's .vts)")
-    p.add_argument("--cache-dir", help="operator cache (default: beside the checkpoint)")
+    p.add_argument("--cache-dir", help="operator cache (default: beside the checkpoint; for a shipped model "
+                   "~/.cache/geofmap/learn)")
     p.add_argument("-o", "--output", help="JSON with per-pair rows and means")
     p.add_argument("--csv", help="per-pair CSV")
     p.add_argument("--no-progress", action="store_true")
@@ -109,6 +110,7 @@ def _train(args) -> int:
 
 def _evaluate(args) -> int:
     from geofmap.io import atomic_write
+    from geofmap_learn import pretrained
     from geofmap_learn.evaluate import COLUMNS, SYMMETRIC_COLUMNS, evaluate_model
     from geofmap_learn.training import ShapeStore, load_checkpoint, load_model, open_dataset, resolve_checkpoint
 
@@ -141,7 +143,15 @@ def _evaluate(args) -> int:
     if not pairs:
         raise ValueError(f"no pairs to evaluate in split {args.split!r} of {cfg.dataset} (`--pairs` {args.pairs})")
     names = sorted({n for p in pairs for n in p})
-    cache = args.cache_dir or ckpt.parent / "cache"
+    if args.cache_dir:
+        cache = args.cache_dir
+    elif Path(ckpt).resolve().is_relative_to(pretrained.MODEL_DIR.resolve()):
+        # a shipped model: never write into the installed package, use the user cache of geofmap
+        from geofmap.cli import _default_cache_dir
+
+        cache = _default_cache_dir() / "learn"
+    else:
+        cache = ckpt.parent / "cache"
     store = ShapeStore(dataset, names, cfg, progress=not args.no_progress, cache_dir=cache)
     meta = {"checkpoint": str(args.checkpoint), "step": int(state["step"]), "dataset": cfg.dataset,
             "split": args.split, "protocol": args.pairs, "n_pairs": len(pairs), "config": cfg.to_dict(),

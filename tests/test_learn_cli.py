@@ -378,3 +378,21 @@ def test_train_with_validation_reports_the_best_model_and_evaluate_reads_it(four
                  "--resume"]) == 0
     text = capsys.readouterr().out
     assert ("stopped early (patience)" in text) == (load_checkpoint(out / "checkpoint.pt")["step"] < 8)
+
+
+def test_evaluate_a_shipped_model_caches_outside_the_package(trained, tiny_ds, tmp_path, monkeypatch, capsys):
+    """Without --cache-dir the operators went beside the checkpoint: for a shipped model,
+    inside the installed package. They go to the user cache of geofmap instead."""
+    from geofmap_learn import pretrained
+
+    models = tmp_path / "models"
+    models.mkdir()
+    pretrained.export(trained, "tiny", {"iterations": 3}, directory=models)
+    monkeypatch.setattr(pretrained, "MODEL_DIR", models)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    js = tmp_path / "eval.json"
+    assert main(["evaluate", "--checkpoint", "pretrained:tiny", "--root", str(tiny_ds / "shapes"), "--limit", "1",
+                 "--no-progress", "-o", str(js)]) == 0
+    assert json.loads(js.read_text())["meta"]["n_pairs"] == 1
+    assert sorted(p.name for p in models.iterdir()) == ["tiny.json", "tiny.pt"]  # nothing written beside them
+    assert any((tmp_path / "xdg" / "geofmap" / "learn").iterdir())
