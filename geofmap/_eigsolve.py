@@ -544,7 +544,10 @@ def fast_eigenpairs(L, M, k: int, *, seed: int = 0):
 
     lam, Y = _solve_slices(A, k, seed)
     # explicit residual check: catches a bad factorisation or a wrong count
-    lim = 1e-6 * max(abs(lam).max(), 1.0)
+    # relative to the largest eigenvalue sought, so the check does not weaken with the mesh's
+    # units (an absolute 1e-6 floor let residuals of 1e-2 lambda_k through on shapes whose
+    # eigenvalues are 1e-4..1e-2, e.g. in millimetres)
+    lim = 1e-6 * max(abs(lam).max(), np.finfo(float).tiny)
     rn = _residuals(A, lam, Y)
     if not np.all(rn <= lim):
         # Lanczos converges on the shift-inverted operator, so an error component of a

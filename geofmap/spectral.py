@@ -233,7 +233,10 @@ def eigenpairs(L, M, k: int, *, seed: int = 0, solver: str = "auto"):
     - ``'dense'``: ``scipy.linalg.eigh``; used automatically for small problems.
 
     If the slicing solver fails (it raises when its inertia counts do not reconcile), a
-    ``RuntimeWarning`` says so and ARPACK computes the result.
+    ``RuntimeWarning`` says so and ARPACK computes the result. An ARPACK result with repeated
+    eigenvalues is checked by an inertia count (single-vector Lanczos can skip copies of a
+    highly repeated eigenvalue, e.g. on a mesh of identical components): a miss is recomputed
+    densely with a ``RuntimeWarning`` up to 4000 vertices, an error above.
 
     Parameters
     ----------
@@ -257,7 +260,8 @@ def eigenpairs(L, M, k: int, *, seed: int = 0, solver: str = "auto"):
     Raises
     ------
     RuntimeError
-        If ARPACK does not converge; the message gives ``n``, ``k`` and the shift.
+        If ARPACK does not converge (the message gives ``n``, ``k`` and the shift), or skips
+        eigenpairs above 4000 vertices.
 
     See Also
     --------
@@ -288,6 +292,16 @@ def eigenpairs(L, M, k: int, *, seed: int = 0, solver: str = "auto"):
         evals, evecs = sla.eigh(L.toarray(), M.toarray(), subset_by_index=[0, k - 1])
     elif solver == "arpack":
         evals, evecs = _arpack(L, M, k, n, diag_mass, seed)
+        missed = _arpack_missed(L, M, evals)
+        if missed:
+            if n > _DENSE_FALLBACK_N:
+                raise RuntimeError(
+                    f"ARPACK skipped at least {missed} eigenpair(s) of a repeated eigenvalue below {evals.max():.6g} "
+                    f"(n={n}, k={k}; Sylvester's inertia count disagrees), as single-vector Lanczos can on "
+                    "meshes of identical components; use solver='slicing' (a lumped M) or 'dense'")
+            warnings.warn(f"ARPACK skipped at least {missed} eigenpair(s) of a repeated eigenvalue (n={n}, k={k}); "
+                          "using the dense solver instead", RuntimeWarning, stacklevel=2)
+            evals, evecs = sla.eigh(L.toarray(), M.toarray(), subset_by_index=[0, k - 1])
     order = np.argsort(evals, kind="stable")
     evals = _clamp_roundoff(np.ascontiguousarray(evals[order]))
     evecs = np.ascontiguousarray(evecs[:, order])
@@ -304,6 +318,33 @@ def _clamp_roundoff(evals: np.ndarray, rtol: float = 1e-10) -> np.ndarray:
         tol = rtol * float(np.abs(out).max())
         out[np.signbit(out) & (out >= -tol)] = 0.0  # signbit: -0.0 too
     return out
+
+
+#: Up to this size a result that ARPACK got wrong is recomputed densely; above, an error.
+_DENSE_FALLBACK_N = 4000
+
+
+def _arpack_missed(L, M, evals) -> int:
+    """How many eigenvalues below the top of ``evals`` ARPACK skipped: Sylvester's inertia of
+    ``L - x M`` counts the generalized eigenvalues below ``x``, just under the largest
+    returned. Only where the result has repeated eigenvalues (where single-vector Lanczos
+    can miss copies); 0 otherwise, at no cost."""
+    ev = np.sort(np.asarray(evals, dtype=np.float64))
+    top = float(ev[-1])
+    if ev.size < 2 or top <= 0 or not np.any(np.diff(ev) <= 1e-6 * top):
+        return 0
+    from geofmap._eigsolve import _ldl_superlu, _negative_pivots
+
+    x = top * (1.0 - 1e-6)
+    for attempt in range(4):  # SuperLU in symmetric mode may pivot: retry at nearby points
+        xx = x * (1.0 - 1e-9 * attempt)
+        lu = _ldl_superlu(sp.csc_matrix(L - xx * M))
+        if lu is not None:
+            try:
+                return max(0, _negative_pivots(lu) - int(np.count_nonzero(ev < xx)))
+            except RuntimeError:
+                continue
+    return 0  # no inertia to be had: the result stands as ARPACK gave it
 
 
 def _arpack(L, M, k, n, diag_mass, seed):

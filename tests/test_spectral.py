@@ -430,6 +430,53 @@ def test_solver_argument_is_checked(bumpy):
         eigenpairs(L, mass_matrix(bumpy.vertices, bumpy.faces, kind="full"), 3, solver="slicing")
 
 
+def test_arpack_misses_on_identical_components_are_caught_by_inertia():
+    """Three coincident copies of an icosphere, full mass (ARPACK's path): single-vector Lanczos
+    skipped copies of a repeated eigenvalue, and the basis was not the k smallest (two
+    eigenvalues off by up to 0.15). The inertia count sees it and the dense solver redoes it."""
+    from geofmap.laplacian import laplacian_and_mass
+    from geofmap.spectral import _arpack_missed
+
+    m = icosphere(3)
+    mesh = Mesh(np.vstack([m.vertices] * 3), np.vstack([m.faces + i * m.n_vertices for i in range(3)]))
+    L, M = laplacian_and_mass(mesh, mass="full")
+    ref = sla.eigh(L.toarray(), M.toarray(), eigvals_only=True, subset_by_index=[0, 99])
+    with pytest.warns(RuntimeWarning, match=r"ARPACK skipped at least 1 eigenpair.*using the dense solver"):
+        evals, evecs = eigenpairs(L, M, 100, solver="arpack")
+    np.testing.assert_allclose(evals, ref, atol=1e-9 * ref.max())
+    np.testing.assert_allclose(evecs.T @ (M @ evecs), np.eye(100), atol=1e-8)
+    # the count itself: a right result misses nothing, one with a copy dropped misses it
+    assert _arpack_missed(L, M, ref) == 0
+    top = ref[-1]
+    clipped = np.concatenate([ref[ref < top * 0.999][:-1], [top]])  # one eigenvalue below the top left out
+    assert _arpack_missed(L, M, clipped) >= 1
+    # a spectrum without repeats is not checked (no factorisation)
+    assert _arpack_missed(L, M, np.array([0.0, 1.0, 2.0])) == 0
+
+
+def test_slicing_residual_check_is_relative_to_the_eigenvalues(monkeypatch, bumpy2562):
+    """The final residual check scales with the spectrum: on a shape in other units
+    (eigenvalues x 1e-4) a wrong pair with residual 1e-4 lambda_i is refused; the old absolute
+    floor of 1e-6 let it through (1e-4 * lambda_k is about 1e-7 here)."""
+    import geofmap._eigsolve as fast
+
+    L = cotan_laplacian(bumpy2562.vertices * 100.0, bumpy2562.faces)  # lambda x 1e-4
+    M = mass_matrix(bumpy2562.vertices * 100.0, bumpy2562.faces)
+    lam, vec = fast.fast_eigenpairs(L, M, 40)
+    assert lam.max() < 1e-2
+    real = fast._solve_slices
+
+    def off(A, k, seed):  # each eigenvalue 1e-4 too large, the vectors right
+        lam, Y = real(A, k, seed)
+        return lam * (1 + 1e-4), Y
+
+    monkeypatch.setattr(fast, "_solve_slices", off)
+    monkeypatch.setattr(fast, "_refine", lambda A, Y, scale: (off_lam, Y))
+    off_lam = lam * (1 + 1e-4)
+    with pytest.raises(RuntimeError, match="has residual"):
+        fast.fast_eigenpairs(L, M, 40)
+
+
 def test_slicing_with_narrow_slices_cut_at_clusters(monkeypatch):
     import geofmap._eigsolve as fast
 
