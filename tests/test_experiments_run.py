@@ -2189,6 +2189,59 @@ def test_results_md_smal_sup_deltaconv_ours_9k_decay_paragraph_is_the_rows_resul
     assert f"over two sessions, parked at {last_park(row)}, beside other jobs" in flat
 
 
+def test_results_md_smal_sup_deltaconv_vanilla_9k_decay_paragraph_is_the_rows_results():
+    """The paragraph on the supervised vanilla SMAL_r DeltaConv continued from 6000 to 9000
+    iterations at lr 2.5e-4, the control of the modified 9000-iteration row: its training, its
+    result against its 6000 model's pair by pair, its NN gap, the modified row at the same budget,
+    the paper, its hippo groups and heading split, and its loss windows, from the files."""
+    import report
+
+    flat = " ".join((REPO / "docs" / "results.md").read_text().split())
+    row, base = "smal_sup_deltaconv_vanilla_9k_decay", "smal_sup_deltaconv_vanilla_6k"
+    res = _deltaconv_row(row, flat, steps=9000, n_pairs=136, loss="supervised", properness="none", hours=4.4,
+                         threads=1)
+    first = json.loads((runpy_mod.RESULTS / f"{base}.json").read_text())
+    ours = json.loads((runpy_mod.RESULTS / "smal_sup_deltaconv_ours_9k_decay.json").read_text())
+    cfg = res["meta"]["config"]
+    assert res["meta"]["warm_start_step"] == 6000 == first["meta"]["step"] and cfg["warm_start"] == f"{base}.pt"
+    assert cfg["lr"] * cfg["lr_decay"] ** (6000 // cfg["lr_decay_every"]) == 2.5e-4
+    assert {k: v for k, v in cfg.items() if k not in ("properness", "smooth", "warm_start", "out_dir", "threads")} == {
+        k: v for k, v in ours["meta"]["config"].items() if k not in ("properness", "smooth", "warm_start", "out_dir",
+                                                                      "threads")}  # "as the modified one was"
+    new_hours = (res["meta"]["train_seconds"] - first["meta"]["train_seconds"]) / 3600
+    assert f"the 3000 new iterations took {new_hours:.1f} h on one thread over two sessions, parked at " in flat
+    m, pairs, (pfm, pnn) = res["mean"], res["pairs"], res["meta"]["paper_fm_nn"]
+    f0, om = first["mean"], ours["mean"]
+    assert [(p["shape1"], p["shape2"]) for p in pairs] == [(p["shape1"], p["shape2"]) for p in first["pairs"]]
+    lower = [sum(p[k] < q[k] for p, q in zip(pairs, first["pairs"])) for k in ("fm_error", "nn_error")]
+    assert (f"Against its 6000-iteration model ({f0['fm_error']:.2f} / {f0['nn_error']:.2f}) both columns fall (FM "
+            f"lower on {lower[0]} pairs, NN on {lower[1]})") in flat
+    below = sum(p["nn_error"] <= p["fm_error"] for p in pairs)
+    over = [sum(p[k] > 20 for p in pairs) for k in ("nn_error", "fm_error")]
+    assert below == 0 and over[1] == 0
+    assert (f"NN is {m['nn_error'] / m['fm_error']:.2f}x FM (the paper's {pnn / pfm:.2f}x), at or below FM on no pair "
+            f"and above 20 on {over[0]} of the 136, while no pair is above 20 with FM") in flat
+    ours_lower = [sum(a[k] < b[k] for a, b in zip(ours["pairs"], pairs)) for k in ("fm_error", "nn_error")]
+    assert (f"at the same 9000 iterations ({om['fm_error']:.2f} / {om['nn_error']:.2f}) the modifications lower FM "
+            f"by {round(100 * (1 - om['fm_error'] / m['fm_error']))} % (on {ours_lower[0]} of the 136 pairs) and NN "
+            f"{m['nn_error'] / om['nn_error']:.1f}x (on all 136), with completeness rising from "
+            f"{m['completeness1']:.3f} to {om['completeness1']:.3f}") in flat
+    assert ours_lower[1] == 136
+    assert (f"FM by {round(100 * (m['fm_error'] / pfm - 1))} % and NN by {round(100 * (m['nn_error'] / pnn - 1))} "
+            "%") in flat
+    groups, n_one = _hippo_split_quote(row)
+    assert f"The {n_one} pairs with one test hippo are the worst {groups}" in flat
+    assert _heading_split_quote(row) in flat
+    w = report.loss_windows(row)
+    assert w[0]["end"] == 6250 and w[-1]["end"] == 9000
+    assert _falling_loss_quote(row) + f" iterations, from {w[0]['mean_loss']:.2f} over steps 6000-6250" in flat
+    learn = " ".join((REPO / "docs" / "learn.md").read_text().split())
+    assert f"on to 9000 FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f} (`{row}`)" in learn
+    from results_page import last_park  # last: it skips in a clone without the parking history
+
+    assert f"over two sessions, parked at {last_park(row)}, beside other jobs" in flat
+
+
 def test_results_md_vanilla_deltaconv_6k_paragraphs_are_the_rows_results():
     """The paragraphs on the two supervised vanilla DeltaConv rows continued to 6000 iterations
     (SMAL_r, the control of the modified 6000-iteration row, and FAUST_r) quote their results
