@@ -176,11 +176,16 @@ def render_scalar_fields(meshes, values, path, *, cmap: str = "viridis", shared_
         if not np.all(np.isfinite(v)):
             raise ValueError(f"`values[{i}]` contains NaN or inf")
         vals.append(v)
+    if isinstance(titles, str):
+        raise TypeError("`titles` must be a sequence of strings, one per mesh, not a string")
     if titles is not None and len(titles) != len(meshes):
         raise ValueError(f"`titles` must have {len(meshes)} entries, got {len(titles)}")
     lo, hi = min(v.min() for v in vals), max(v.max() for v in vals)
     plt = _pyplot()
-    colormap = plt.get_cmap(cmap)
+    try:
+        colormap = plt.get_cmap(cmap)
+    except ValueError as err:
+        raise ValueError(f"`cmap` must be a matplotlib colour map name, got {cmap!r}") from err
     pv = _pyvista()
     size = window_size or (400 * len(meshes), 500)
     plotter = pv.Plotter(off_screen=True, shape=(1, len(meshes)), window_size=tuple(size), border=False)
@@ -204,6 +209,34 @@ def render_scalar_fields(meshes, values, path, *, cmap: str = "viridis", shared_
         plotter.close()
 
 
+def _figure(figsize):
+    """A matplotlib figure that pyplot does not track, so that plotting in a loop leaves no
+    figure open (``plt.subplots`` kept every one until ``plt.close``)."""
+    _pyplot()  # the clear ImportError when matplotlib is missing
+    from matplotlib.figure import Figure
+
+    return Figure(figsize=figsize)
+
+
+def _curve_columns(curve, name):
+    """``(thresholds, fractions)`` of a curve given as that pair (a tuple or a list) or as a
+    ``(t, 2)`` array; checked: 1-D, equal lengths, finite, fractions in [0, 1]."""
+    if isinstance(curve, (tuple, list)):
+        if len(curve) != 2:
+            raise ValueError(f"`{name}` must be (thresholds, fractions), got a sequence of {len(curve)}")
+        t, f = (np.asarray(c, dtype=float) for c in curve)
+    else:
+        arr = np.asarray(curve, dtype=float)
+        if arr.ndim != 2 or arr.shape[1] != 2:
+            raise ValueError(f"`{name}` must be (thresholds, fractions) or a (t, 2) array, got shape {arr.shape}")
+        t, f = arr[:, 0], arr[:, 1]
+    if t.ndim != 1 or t.shape != f.shape or t.size == 0:
+        raise ValueError(f"`{name}` must hold two 1-D arrays of one length, got shapes {t.shape} and {f.shape}")
+    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(f))) or f.min() < 0 or f.max() > 1:
+        raise ValueError(f"`{name}` must hold finite thresholds and fractions in [0, 1]")
+    return t, f
+
+
 def plot_fmap(fmap_12, path=None, *, title: str | None = None):
     """A functional map as a heatmap (symmetric colour range around 0).
 
@@ -219,8 +252,8 @@ def plot_fmap(fmap_12, path=None, *, title: str | None = None):
     figure : matplotlib.figure.Figure
     """
     c = check_fmap(fmap_12, None, None)
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(5, 5 * c.shape[0] / max(c.shape[1], 1) + 0.5))
+    fig = _figure((5, 5 * c.shape[0] / max(c.shape[1], 1) + 0.5))
+    ax = fig.subplots()
     lim = float(np.abs(c).max()) or 1.0
     im = ax.imshow(c, cmap="RdBu_r", vmin=-lim, vmax=lim, interpolation="nearest")
     ax.set_xlabel("k1 (basis of shape 1)")
@@ -251,12 +284,11 @@ def plot_error_curves(curves: dict, path=None, *, title: str = "cumulative geode
     """
     if not isinstance(curves, dict) or not curves:
         raise ValueError("`curves` must be a non-empty dict of name -> (thresholds, fractions)")
-    plt = _pyplot()
+    lines = {name: _curve_columns(curve, f"curves[{name!r}]") for name, curve in curves.items()}
     many = len(curves) > 4  # then the legend goes right of the axes, where it hides no curve
-    fig, ax = plt.subplots(figsize=(9.5, 4) if many else (6, 4))
-    for name, curve in curves.items():
-        arr = np.asarray(curve, dtype=float)
-        t, f = (arr[:, 0], arr[:, 1]) if arr.ndim == 2 and arr.shape[1] == 2 else (arr[0], arr[1])
+    fig = _figure((9.5, 4) if many else (6, 4))
+    ax = fig.subplots()
+    for name, (t, f) in lines.items():
         ax.plot(t, f, label=str(name))
     ax.set_xlabel("geodesic error / sqrt(area)")
     ax.set_ylabel("fraction of points")

@@ -103,3 +103,48 @@ def test_render_scalar_fields(tmp_path, pair):
     with pytest.raises(TypeError, match=r"`meshes\[0\]`"):
         render_scalar_fields([None], [f1], tmp_path / "g.png")
     assert not (tmp_path / "g.png").exists()
+
+
+def test_plots_leave_no_pyplot_figure_open(rng):
+    """plot_fmap and plot_error_curves in a loop kept every figure open in pyplot (a warning
+    after 20, memory growing); their figures are now pyplot-free."""
+    import matplotlib.pyplot as plt
+
+    from geofmap.viz import plot_error_curves, plot_fmap
+
+    before = len(plt.get_fignums())
+    for _ in range(25):
+        plot_fmap(rng.standard_normal((5, 5)))
+        plot_error_curves({"a": error_curve(rng.uniform(0, 0.1, 50))})
+    assert len(plt.get_fignums()) == before
+
+
+def test_plot_error_curves_reads_and_checks_each_curve(rng):
+    from geofmap.viz import plot_error_curves
+
+    t, f = np.array([0.0, 0.1]), np.array([0.3, 1.0])
+    for curve in ((t, f), [t, f], np.stack([t, f], 1)):  # a pair of two thresholds was read as a (t, 2) array
+        x, y = plot_error_curves({"a": curve}).axes[0].lines[0].get_data()
+        np.testing.assert_array_equal(x, t)
+        np.testing.assert_array_equal(y, f)
+    bad = [(np.linspace(0, 1, 5), "must be \\(thresholds, fractions\\) or a \\(t, 2\\) array, got shape \\(5,\\)"),
+           (([0, 0.1, 0.2], [0.5, 1.0]), "must hold two 1-D arrays of one length, got shapes \\(3,\\) and \\(2,\\)"),
+           (([0, 0.1], [0.5, 1.5]), "must hold finite thresholds and fractions in \\[0, 1\\]"),
+           (([0, np.nan], [0.5, 1.0]), "must hold finite"),
+           (((0, 1), (0, 1), (0, 1)), "must be \\(thresholds, fractions\\), got a sequence of 3")]
+    for curve, match in bad:
+        with pytest.raises(ValueError, match="`curves\\['a'\\]` " + match):
+            plot_error_curves({"a": curve})
+
+
+def test_render_scalar_fields_names_a_bad_cmap_or_titles(tmp_path, pair):
+    pytest.importorskip("pyvista")
+    from geofmap.viz import render_scalar_fields
+
+    m1, _, _ = pair
+    f1 = m1.vertices[:, 1]
+    with pytest.raises(ValueError, match="`cmap` must be a matplotlib colour map name, got 'nope'"):
+        render_scalar_fields([m1], [f1], tmp_path / "g.png", cmap="nope")
+    with pytest.raises(TypeError, match="`titles` must be a sequence of strings"):
+        render_scalar_fields([m1, m1], [f1, f1], tmp_path / "g.png", titles="ab")
+    assert not (tmp_path / "g.png").exists()
