@@ -350,9 +350,11 @@ def test_features_errors_leave_an_existing_output_untouched(trained, tmp_path, c
     good = str(trained)
     for argv, fragments in (
         (["features", "--checkpoint", good, str(tmp_path / "missing.off"), "-o", str(out)], ["missing.off"]),
-        (["features", "--checkpoint", good, str(tiny), "-o", str(out)], ["`k` must be < the number of vertices"]),
-        # a malformed mesh: exit status 2 (the message is trimesh's, see geofmap.io.load_mesh)
-        (["features", "--checkpoint", good, str(broken), "-o", str(out)], []),
+        (["features", "--checkpoint", good, str(tiny), "-o", str(out)],
+         ["config `n_eig` (32) must be below the number of vertices of every shape; one has 12"]),
+        # a malformed mesh: exit status 2, the file and the line named (geofmap.io.load_mesh)
+        (["features", "--checkpoint", good, str(broken), "-o", str(out)],
+         ["broken.off, line 4", "the file ends after 2 of the 3 vertex and 1 face lines"]),
         (["features", "--checkpoint", str(tmp_path / "none.pt"), str(tiny), "-o", str(out)], ["checkpoint not found"]),
         (["features", "--checkpoint", str(corrupted), str(tiny), "-o", str(out)], ["corrupted"]),
     ):
