@@ -220,8 +220,11 @@ def load_mesh(path) -> Mesh:
 def atomic_write(path, write_fn, *, mode: str = "wb") -> Path:
     """Write a file atomically: ``write_fn(fileobj)`` writes to a temporary file beside
     ``path``, which then replaces ``path`` in one rename. On error nothing is left behind
-    and an existing ``path`` is untouched."""
+    and an existing ``path`` is untouched. A symbolic link is followed: its target is
+    replaced and the link kept (replacing the link itself would leave the target stale)."""
     path = Path(path)
+    if path.is_symlink():
+        path = path.resolve()
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:

@@ -173,3 +173,14 @@ def test_off_reader_matches_trimesh_on_the_benchmark_shapes():
             m, t = load_mesh(f), trimesh.load(f, process=False, maintain_order=True)
             np.testing.assert_array_equal(m.vertices, np.asarray(t.vertices))
             np.testing.assert_array_equal(m.faces, np.asarray(t.faces))
+
+
+def test_atomic_write_through_a_symlink_replaces_the_target_and_keeps_the_link(tmp_path):
+    target = tmp_path / "data" / "real.txt"
+    target.parent.mkdir()
+    target.write_text("old")
+    link = tmp_path / "link.txt"
+    link.symlink_to(target)
+    atomic_write(link, lambda fh: fh.write(b"new"))
+    assert link.is_symlink() and target.read_text() == "new" and link.read_text() == "new"
+    assert sorted(p.name for p in target.parent.iterdir()) == ["real.txt"]  # no temporary left
