@@ -16,7 +16,7 @@ import numpy as np
 
 from geofmap.mesh import Mesh
 
-__all__ = ["load_mesh", "save_mesh", "atomic_write"]
+__all__ = ["load_mesh", "save_mesh", "atomic_write", "current_umask"]
 
 _FORMATS = (".off", ".obj", ".ply")
 
@@ -217,6 +217,22 @@ def load_mesh(path) -> Mesh:
     return Mesh(vertices, faces)
 
 
+def current_umask() -> int:
+    """The process's umask, read without changing it where the system says it
+    (``/proc/self/status`` on Linux): setting it to read it back, the portable way, is a race
+    with other threads creating files meanwhile."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    umask = os.umask(0o022)
+    os.umask(umask)
+    return umask
+
+
 def atomic_write(path, write_fn, *, mode: str = "wb") -> Path:
     """Write a file atomically: ``write_fn(fileobj)`` writes to a temporary file beside
     ``path``, which then replaces ``path`` in one rename. On error nothing is left behind
@@ -232,9 +248,7 @@ def atomic_write(path, write_fn, *, mode: str = "wb") -> Path:
         try:
             mode_bits = path.stat().st_mode & 0o7777
         except FileNotFoundError:
-            umask = os.umask(0)
-            os.umask(umask)
-            mode_bits = 0o666 & ~umask
+            mode_bits = 0o666 & ~current_umask()
         os.chmod(tmp, mode_bits)
         with os.fdopen(fd, mode) as fh:
             write_fn(fh)

@@ -59,9 +59,9 @@ def _atomic_png(path, save):
     os.close(fd)
     try:
         save(tmp)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp's 0600 would make the picture private
+        from geofmap.io import current_umask
+
+        os.chmod(tmp, 0o666 & ~current_umask())  # mkstemp's 0600 would make the picture private
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):

@@ -184,3 +184,16 @@ def test_atomic_write_through_a_symlink_replaces_the_target_and_keeps_the_link(t
     atomic_write(link, lambda fh: fh.write(b"new"))
     assert link.is_symlink() and target.read_text() == "new" and link.read_text() == "new"
     assert sorted(p.name for p in target.parent.iterdir()) == ["real.txt"]  # no temporary left
+
+
+def test_current_umask_reads_without_changing_it():
+    import os
+
+    from geofmap.io import current_umask
+
+    old = os.umask(0o027)
+    try:
+        assert current_umask() == 0o027
+        assert os.umask(0o027) == 0o027  # unchanged by the read
+    finally:
+        os.umask(old)
