@@ -70,6 +70,9 @@ def _cmd_demo(args) -> int:
     from geofmap import diagnostics, evaluation, pipeline
     from geofmap.shapes import demo_pair
 
+    _check_outputs({"--json": args.json})
+    if args.render and Path(args.render).exists() and not Path(args.render).is_dir():
+        raise SystemExit(f"error: --render {args.render} is a file; it names a folder for the pictures")
     t0 = time.perf_counter()
     mesh1, mesh2, p2p_21_gt = demo_pair(args.subdivisions, bend=args.bend, seed=args.seed)
     print(f"demo pair: shape 2 is shape 1 bent by {args.bend} rad/unit, moved and shuffled")

@@ -160,3 +160,13 @@ def test_os_errors_are_reported_not_raised(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(cli, "_cmd_demo", denied)
     assert main(["demo", "--quiet"]) == 2
     assert "Permission denied" in capsys.readouterr().err
+
+
+def test_demo_checks_its_outputs_first(tmp_path):
+    (tmp_path / "adir").mkdir()
+    (tmp_path / "afile").write_text("x")
+    with pytest.raises(SystemExit, match="--json .*adir is a folder"):
+        main(["demo", "--json", str(tmp_path / "adir"), "--quiet"])
+    with pytest.raises(SystemExit, match="--render .*afile is a file; it names a folder"):
+        main(["demo", "--render", str(tmp_path / "afile"), "--quiet"])
+    assert (tmp_path / "afile").read_text() == "x"
