@@ -50,7 +50,7 @@ def _load_array(path, name):
 def _check_outputs(outputs: dict, inputs=()) -> None:
     """Refuse, before any work, an output path that is a folder, a suffix its writer refuses,
     one of the inputs, or the same path as another output (``outputs``: option -> path or None;
-    a ``.png`` option name ends in ``render``)."""
+    ``--render`` must end in ``.png``)."""
     seen = {Path(p).resolve(): f"the input {p}" for p in inputs}
     for option, path in outputs.items():
         if not path:
