@@ -2189,6 +2189,19 @@ def test_results_md_smal_sup_deltaconv_ours_9k_decay_paragraph_is_the_rows_resul
     assert f"over two sessions, parked at {last_park(row)}, beside other jobs" in flat
 
 
+def _fall_from_base(res, base, flat, base_steps):
+    """A row continued from ``base``: the same pairs in the same order, the hours of its new
+    iterations, and its "Against its N-iteration model (FM / NN) both columns fall (FM lower
+    on a pairs, NN on b)" quote checked; returns the base's result, the new hours and (a, b)."""
+    first = json.loads((runpy_mod.RESULTS / f"{base}.json").read_text())
+    pairs, f0 = res["pairs"], first["mean"]
+    assert [(p["shape1"], p["shape2"]) for p in pairs] == [(p["shape1"], p["shape2"]) for p in first["pairs"]]
+    lower = [sum(p[k] < q[k] for p, q in zip(pairs, first["pairs"])) for k in ("fm_error", "nn_error")]
+    assert (f"Against its {base_steps}-iteration model ({f0['fm_error']:.2f} / {f0['nn_error']:.2f}) both columns "
+            f"fall (FM lower on {lower[0]} pairs, NN on {lower[1]})") in flat
+    return first, (res["meta"]["train_seconds"] - first["meta"]["train_seconds"]) / 3600, lower
+
+
 def test_results_md_smal_sup_deltaconv_vanilla_9k_decay_paragraph_is_the_rows_results():
     """The paragraph on the supervised vanilla SMAL_r DeltaConv continued from 6000 to 9000
     iterations at lr 2.5e-4, the control of the modified 9000-iteration row: its training, its
@@ -2200,7 +2213,7 @@ def test_results_md_smal_sup_deltaconv_vanilla_9k_decay_paragraph_is_the_rows_re
     row, base = "smal_sup_deltaconv_vanilla_9k_decay", "smal_sup_deltaconv_vanilla_6k"
     res = _deltaconv_row(row, flat, steps=9000, n_pairs=136, loss="supervised", properness="none", hours=4.4,
                          threads=1)
-    first = json.loads((runpy_mod.RESULTS / f"{base}.json").read_text())
+    first, new_hours, lower = _fall_from_base(res, base, flat, 6000)
     ours = json.loads((runpy_mod.RESULTS / "smal_sup_deltaconv_ours_9k_decay.json").read_text())
     cfg = res["meta"]["config"]
     assert res["meta"]["warm_start_step"] == 6000 == first["meta"]["step"] and cfg["warm_start"] == f"{base}.pt"
@@ -2208,14 +2221,9 @@ def test_results_md_smal_sup_deltaconv_vanilla_9k_decay_paragraph_is_the_rows_re
     assert {k: v for k, v in cfg.items() if k not in ("properness", "smooth", "warm_start", "out_dir", "threads")} == {
         k: v for k, v in ours["meta"]["config"].items() if k not in ("properness", "smooth", "warm_start", "out_dir",
                                                                       "threads")}  # "as the modified one was"
-    new_hours = (res["meta"]["train_seconds"] - first["meta"]["train_seconds"]) / 3600
     assert f"the 3000 new iterations took {new_hours:.1f} h on one thread over two sessions, parked at " in flat
     m, pairs, (pfm, pnn) = res["mean"], res["pairs"], res["meta"]["paper_fm_nn"]
-    f0, om = first["mean"], ours["mean"]
-    assert [(p["shape1"], p["shape2"]) for p in pairs] == [(p["shape1"], p["shape2"]) for p in first["pairs"]]
-    lower = [sum(p[k] < q[k] for p, q in zip(pairs, first["pairs"])) for k in ("fm_error", "nn_error")]
-    assert (f"Against its 6000-iteration model ({f0['fm_error']:.2f} / {f0['nn_error']:.2f}) both columns fall (FM "
-            f"lower on {lower[0]} pairs, NN on {lower[1]})") in flat
+    om = ours["mean"]
     below = sum(p["nn_error"] <= p["fm_error"] for p in pairs)
     over = [sum(p[k] > 20 for p in pairs) for k in ("nn_error", "fm_error")]
     assert below == 0 and over[1] == 0
@@ -2566,17 +2574,12 @@ def test_results_md_smal_heading_deltaconv_vanilla_6k_paragraph_is_the_rows_resu
 
     row, base = "smal_heading_unsup_deltaconv_vanilla_6k", "smal_heading_unsup_deltaconv_vanilla"
     res, flat = _heading_row(row, extractor="deltaconv", properness="none", hours=3.2, threads=1, steps=6000)
-    first = json.loads((runpy_mod.RESULTS / f"{base}.json").read_text())
+    first, new_hours, _ = _fall_from_base(res, base, flat, 3000)
     cfg = res["meta"]["config"]
     assert res["meta"]["warm_start_step"] == 3000 == first["meta"]["step"] and cfg["warm_start"] == f"{base}.pt"
     assert cfg["lr"] == 1e-3 and cfg["lr_decay_every"] == 0
-    new_hours = (res["meta"]["train_seconds"] - first["meta"]["train_seconds"]) / 3600
     assert f"the 3000 new iterations took {new_hours:.1f} h on one thread beside other jobs, and the table's 3.2 h" in flat
     m, pairs, f0 = res["mean"], res["pairs"], first["mean"]
-    assert [(p["shape1"], p["shape2"]) for p in pairs] == [(p["shape1"], p["shape2"]) for p in first["pairs"]]
-    lower = [sum(a[k] < b[k] for a, b in zip(pairs, first["pairs"])) for k in ("fm_error", "nn_error")]
-    assert (f"Against its 3000-iteration model ({f0['fm_error']:.2f} / {f0['nn_error']:.2f}) both columns fall (FM "
-            f"lower on {lower[0]} pairs, NN on {lower[1]})") in flat
     below = sum(p["nn_error"] <= p["fm_error"] for p in pairs)
     above = [sum(p[k] > 20 for p in pairs) for k in ("nn_error", "fm_error")]
     assert above[1] == 0 and below == 1

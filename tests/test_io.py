@@ -92,42 +92,34 @@ def _load_text(tmp_path, name, text):
     return load_mesh(path)
 
 
-@pytest.mark.parametrize("text", [
+@pytest.mark.parametrize("name, text", [
     # was: a point cloud (a full-line comment before the faces)
-    "OFF\n5 3 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n2 0 0\n# faces\n3 0 1 2\n3 0 2 3\n3 1 4 2\n",
+    ("m.off", "OFF\n5 3 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n2 0 0\n# faces\n3 0 1 2\n3 0 2 3\n3 1 4 2\n"),
     # was: wrong coordinates and a point cloud (comments after values)
-    "OFF # header\n5 3 0\n0 0 0 # v0\n1 0 0\n1 1 0\n0 1 0\n2 0 0\n3 0 1 2 # f0\n3 0 2 3\n3 1 4 2\n",
+    ("m.off", "OFF # header\n5 3 0\n0 0 0 # v0\n1 0 0\n1 1 0\n0 1 0\n2 0 0\n3 0 1 2 # f0\n3 0 2 3\n3 1 4 2\n"),
     # was: a misleading error (a comment before the vertices)
-    "# made by hand\nOFF\n5 3 0\n# vertices\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n2 0 0\n3 0 1 2\n3 0 2 3\n3 1 4 2\n",
-    "OFF 5 3 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n2 0 0\n3 0 1 2\n3 0 2 3\n3 1 4 2\n",  # counts on the header line
-    "5 3 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n2 0 0\n3 0 1 2\n3 0 2 3\n3 1 4 2\n",  # no header keyword
-    "off\r\n5 3 0\r\n\r\n0 0 0\r\n1 0 0\r\n1 1 0\r\n0 1 0\r\n2 0 0\r\n3 0 1 2\r\n3 0 2 3\r\n3 1 4 2\r\n",
+    ("m.off", "# made by hand\nOFF\n5 3 0\n# vertices\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n2 0 0\n3 0 1 2\n3 0 2 3\n3 1 4 2\n"),
+    ("m.off", "OFF 5 3 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n2 0 0\n3 0 1 2\n3 0 2 3\n3 1 4 2\n"),  # counts on the header line
+    ("m.off", "5 3 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n2 0 0\n3 0 1 2\n3 0 2 3\n3 1 4 2\n"),  # no header keyword
+    ("m.off", "off\r\n5 3 0\r\n\r\n0 0 0\r\n1 0 0\r\n1 1 0\r\n0 1 0\r\n2 0 0\r\n3 0 1 2\r\n3 0 2 3\r\n3 1 4 2\r\n"),
     # colours, normals, face colours: ignored
-    "COFF\n5 3 0\n0 0 0 255 0 0 255\n1 0 0 1 1 1 1\n1 1 0 0 0 0 1\n0 1 0 0 0 0 1\n2 0 0 0 0 0 1\n"
-    "3 0 1 2 1 0 0\n3 0 2 3\n3 1 4 2 0.5 0.5 0.5\n",
-    "NOFF\n5 3 0\n0 0 0 0 0 1\n1 0 0 0 0 1\n1 1 0 0 0 1\n0 1 0 0 0 1\n2 0 0 0 0 1\n3 0 1 2\n3 0 2 3\n3 1 4 2\n",
+    ("m.off", "COFF\n5 3 0\n0 0 0 255 0 0 255\n1 0 0 1 1 1 1\n1 1 0 0 0 0 1\n0 1 0 0 0 0 1\n2 0 0 0 0 0 1\n"
+        "3 0 1 2 1 0 0\n3 0 2 3\n3 1 4 2 0.5 0.5 0.5\n"),
+    ("m.off", "NOFF\n5 3 0\n0 0 0 0 0 1\n1 0 0 0 0 1\n1 1 0 0 0 1\n0 1 0 0 0 1\n2 0 0 0 0 1\n3 0 1 2\n3 0 2 3\n3 1 4 2\n"),
     # was: area x4 (the homogeneous coordinate ignored)
-    "4OFF\n5 3 0\n0 0 0 2\n2 0 0 2\n2 2 0 2\n0 2 0 2\n4 0 0 2\n3 0 1 2\n3 0 2 3\n3 1 4 2\n",
-    "nOFF\n3\n5 3 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n2 0 0\n3 0 1 2\n3 0 2 3\n3 1 4 2\n",
+    ("m.off", "4OFF\n5 3 0\n0 0 0 2\n2 0 0 2\n2 2 0 2\n0 2 0 2\n4 0 0 2\n3 0 1 2\n3 0 2 3\n3 1 4 2\n"),
+    ("m.off", "nOFF\n3\n5 3 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n2 0 0\n3 0 1 2\n3 0 2 3\n3 1 4 2\n"),
     # was: faces reordered (triangles first, then split quads); a quad fans from its first vertex
-    "OFF\n5 2 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n2 0 0\n4 0 1 2 3\n3 1 4 2\n",
-])
-def test_off_variants_read_as_the_same_mesh(tmp_path, text):
-    m = _load_text(tmp_path, "m.off", text)
-    np.testing.assert_array_equal(m.vertices, _SQUARE)
-    np.testing.assert_array_equal(m.faces, [[0, 1, 2], [0, 2, 3], [1, 4, 2]])
-
-
-@pytest.mark.parametrize("text", [
-    "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 2 0 0\nf 1 2 3\nf 1 3 4\nf 2 5 3\n",
-    "# obj\nv 0 0 0 1\nv 1 0 0\nv 1 1 0 # corner\nv 0 1 0\nv 2 0 0\nvt 0 0\nvn 0 0 1\n"
-    "usemtl a\nf 1/1/1 2/1/1 3/1/1\nusemtl b\ng part\nf 1//1 3//1 4//1\ns off\nf 2/1 5/1 3/1\n",  # was: "a scene of 2"
+    ("m.off", "OFF\n5 2 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n2 0 0\n4 0 1 2 3\n3 1 4 2\n"),
+    ("m.obj", "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 2 0 0\nf 1 2 3\nf 1 3 4\nf 2 5 3\n"),
+    ("m.obj", "# obj\nv 0 0 0 1\nv 1 0 0\nv 1 1 0 # corner\nv 0 1 0\nv 2 0 0\nvt 0 0\nvn 0 0 1\n"
+        "usemtl a\nf 1/1/1 2/1/1 3/1/1\nusemtl b\ng part\nf 1//1 3//1 4//1\ns off\nf 2/1 5/1 3/1\n"),  # was: "a scene of 2"
     # was: wrong faces (negative indices counted from the end of the file, not from the last vertex read)
-    "v 0 0 0\nv 1 0 0\nv 1 1 0\nf -3 -2 -1\nv 0 1 0\nf -4 -2 -1\nv 2 0 0\nf 2 -1 3\n",
-    "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 2 0 0\nf 1 2 3 4\nf 2 5 3\n",  # a quad, fanned in place
+    ("m.obj", "v 0 0 0\nv 1 0 0\nv 1 1 0\nf -3 -2 -1\nv 0 1 0\nf -4 -2 -1\nv 2 0 0\nf 2 -1 3\n"),
+    ("m.obj", "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 2 0 0\nf 1 2 3 4\nf 2 5 3\n"),  # a quad, fanned in place
 ])
-def test_obj_variants_read_as_the_same_mesh(tmp_path, text):
-    m = _load_text(tmp_path, "m.obj", text)
+def test_off_and_obj_variants_read_as_the_same_mesh(tmp_path, name, text):
+    m = _load_text(tmp_path, name, text)
     np.testing.assert_array_equal(m.vertices, _SQUARE)
     np.testing.assert_array_equal(m.faces, [[0, 1, 2], [0, 2, 3], [1, 4, 2]])
 
