@@ -2813,3 +2813,25 @@ def test_smal_sup_deltaconv_ours_12k_decay_continues_the_9k_row_at_the_lr_its_co
         last = report.loss_windows("smal_sup_deltaconv_ours_9k_decay")[-2:]
         assert [w["end"] for w in last] == [8750, 9000]
         assert [f"{w['mean_loss']:.2f}" for w in last] == ["4.70", "4.58"]
+
+
+def test_results_md_completeness_column_note_is_the_files():
+    """The columns note: completeness is shape 1's, the last test shape of FAUST_r and SMAL_r is
+    never shape 1 of an unordered pair, and the mean over both shapes differs by at most 0.019."""
+    import glob
+
+    flat = " ".join((REPO / "docs" / "results.md").read_text().split())
+    assert "the last one (`tr_reg_099`, `wolf_alph3`) not at all" in flat
+    for row, last in (("faust_unsup_dgcnn_ours", "tr_reg_099"), ("smal_unsup_dgcnn_ours", "wolf_alph3")):
+        pairs = json.loads((runpy_mod.RESULTS / f"{row}.json").read_text())["pairs"]
+        names = {p[k] for p in pairs for k in ("shape1", "shape2")}
+        assert last in names and last not in {p["shape1"] for p in pairs} and max(names) == last
+    worst = 0.0
+    for f in glob.glob(str(runpy_mod.RESULTS / "*.json")):
+        pairs = json.loads(Path(f).read_text()).get("pairs") or []
+        if pairs and "completeness2" in pairs[0]:
+            one = sum(p["completeness1"] for p in pairs) / len(pairs)
+            both = sum(p["completeness1"] + p["completeness2"] for p in pairs) / (2 * len(pairs))
+            worst = max(worst, abs(one - both))
+    assert 0.01 < worst < 0.0195  # "at most 0.019"
+    assert "differs from it by at most 0.019 over the committed result files" in flat
