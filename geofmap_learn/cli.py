@@ -116,6 +116,12 @@ def _evaluate(args) -> int:
 
     if args.limit < 0:
         raise ValueError(f"`--limit` must be >= 0 (0: all pairs), got {args.limit}")
+    outs = [(flag, Path(p)) for flag, p in (("--output", args.output), ("--csv", args.csv)) if p]
+    for flag, p in outs:  # before the evaluation, not after it
+        if p.is_dir():
+            raise ValueError(f"`{flag}` {p} is a folder, not a file")
+    if len(outs) == 2 and outs[0][1].resolve() == outs[1][1].resolve():
+        raise ValueError(f"`--output` and `--csv` name the same file {outs[0][1]}")
     ckpt = resolve_checkpoint(args.checkpoint, "--checkpoint")
     state = load_checkpoint(ckpt)
     model, cfg = load_model(state)

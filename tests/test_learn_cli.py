@@ -398,3 +398,15 @@ def test_evaluate_a_shipped_model_caches_outside_the_package(trained, tiny_ds, t
     assert json.loads(js.read_text())["meta"]["n_pairs"] == 1
     assert sorted(p.name for p in models.iterdir()) == ["tiny.json", "tiny.pt"]  # nothing written beside them
     assert any((tmp_path / "xdg" / "geofmap" / "learn").iterdir())
+
+
+def test_evaluate_checks_its_outputs_before_evaluating(trained, tmp_path, capsys):
+    (tmp_path / "adir").mkdir()
+    run_error(capsys, ["evaluate", "--checkpoint", str(trained), "-o", str(tmp_path / "adir")],
+              "`--output`", "is a folder, not a file")
+    run_error(capsys, ["evaluate", "--checkpoint", str(trained), "--csv", str(tmp_path / "adir")],
+              "`--csv`", "is a folder, not a file")
+    same = str(tmp_path / "e.out")
+    run_error(capsys, ["evaluate", "--checkpoint", str(trained), "-o", same, "--csv", same],
+              "`--output` and `--csv` name the same file")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["adir"]
