@@ -98,8 +98,8 @@ def test_shipped_models_load_and_run(name, pair):
     net = pretrained.load(name)
     meta = net.metadata
     for key in ("dataset", "iterations", "fm_error", "nn_error", "config", "seed", "extractor", "properness",
-                "smooth", "loss", "training_data", "split", "n_pairs", "n_pairs_total"):
-        assert key in meta, key
+                "smooth", "loss", "training_data", "split", "n_pairs", "n_pairs_total", "weights_sha256"):
+        assert key in meta, key  # weights_sha256: load() has checked it against the weights
     assert len(meta["pairs"]) == meta["n_pairs"] <= meta["n_pairs_total"]
     assert meta["fm_error"] == pytest.approx(np.mean([p[2] for p in meta["pairs"]]))  # the record's own mean
     assert meta["nn_error"] == pytest.approx(np.mean([p[3] for p in meta["pairs"]]))
