@@ -2600,6 +2600,7 @@ def test_results_md_smal_heading_deltaconv_vanilla_6k_paragraph_is_the_rows_resu
             f"{ours_lower} of the 136 pairs)") in flat
     if (runpy_mod.RESULTS / "smal_heading_unsup_deltaconv_ours_6k.json").exists():
         assert "`smal_heading_unsup_deltaconv_ours_6k`, not run yet" not in flat
+        assert "budget is the next paragraph's (`smal_heading_unsup_deltaconv_ours_6k`)" in flat
     w = report.loss_windows(row)
     assert w[0]["end"] == 3250 and w[-1]["end"] == 6000 and [x["mean_loss"] for x in w[-3:]] == sorted(
         (x["mean_loss"] for x in w[-3:]), reverse=True)  # "still falling at 6000"
@@ -2608,7 +2609,7 @@ def test_results_md_smal_heading_deltaconv_vanilla_6k_paragraph_is_the_rows_resu
             "windows") in flat
     assert max(x["mean_loss"] for x in w) == w[0]["mean_loss"]
     learn = " ".join((REPO / "docs" / "learn.md").read_text().split())
-    assert (f"and the vanilla one continued to 6000 iterations FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f} "
+    assert (f"and continued to 6000 iterations FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f} "
             f"(`{row}`)") in learn
 
 
@@ -2835,3 +2836,56 @@ def test_results_md_completeness_column_note_is_the_files():
             worst = max(worst, abs(one - both))
     assert 0.01 < worst < 0.0195  # "at most 0.019"
     assert "differs from it by at most 0.019 over the committed result files" in flat
+
+
+def test_results_md_smal_heading_deltaconv_ours_6k_paragraph_is_the_rows_results():
+    """The paragraph on the heading-aligned modified DeltaConv continued to 6000 iterations: its
+    training, its result against its 3000 model's pair by pair (FM falls, NN does not), against the
+    vanilla row at the same budget, its NN share, properness and completeness, its heading split
+    and its loss windows, from the committed files."""
+    import report
+
+    row, base = "smal_heading_unsup_deltaconv_ours_6k", "smal_heading_unsup_deltaconv_ours"
+    res, flat = _heading_row(row, extractor="deltaconv", properness="feature", hours=4.7, threads=1, steps=6000)
+    first = json.loads((runpy_mod.RESULTS / f"{base}.json").read_text())
+    van = json.loads((runpy_mod.RESULTS / "smal_heading_unsup_deltaconv_vanilla_6k.json").read_text())
+    cfg = res["meta"]["config"]
+    assert res["meta"]["warm_start_step"] == 3000 == first["meta"]["step"] and cfg["warm_start"] == f"{base}.pt"
+    assert cfg["lr"] == 1e-3 and cfg["lr_decay_every"] == 0 and van["meta"]["step"] == 6000
+    new_hours = (res["meta"]["train_seconds"] - first["meta"]["train_seconds"]) / 3600
+    assert f"the 3000 new iterations took {new_hours:.1f} h on one thread over two sessions, parked at " in flat
+    m, pairs, f0, vm = res["mean"], res["pairs"], first["mean"], van["mean"]
+    for other in (first, van):
+        assert [(p["shape1"], p["shape2"]) for p in pairs] == [(p["shape1"], p["shape2"]) for p in other["pairs"]]
+    lower = [sum(a[k] < b[k] for a, b in zip(pairs, first["pairs"])) for k in ("fm_error", "nn_error")]
+    assert m["fm_error"] < f0["fm_error"] and m["nn_error"] > f0["nn_error"] and lower[1] < 68
+    assert (f"Against its 3000-iteration model ({f0['fm_error']:.2f} / {f0['nn_error']:.2f}) FM falls (lower on "
+            f"{lower[0]} pairs) and NN does not (lower on {lower[1]})") in flat
+    vlow = [sum(a[k] < b[k] for a, b in zip(pairs, van["pairs"])) for k in ("fm_error", "nn_error")]
+    assert (f"at the same 6000 iterations ({vm['fm_error']:.2f} / {vm['nn_error']:.2f}) the modifications lower NN "
+            f"by {round(100 * (1 - m['nn_error'] / vm['nn_error']))} % (on {vlow[1]} of the 136 pairs) and raise FM "
+            f"by {round(100 * (m['fm_error'] / vm['fm_error'] - 1))} % (lower on {vlow[0]})") in flat
+    below = sum(p["nn_error"] <= p["fm_error"] for p in pairs)
+    over = [sum(p[k] > 20 for p in pairs) for k in ("fm_error", "nn_error")]
+    assert over[0] == over[1]
+    assert (f"NN is {m['nn_error'] / m['fm_error']:.2f}x FM and at or below it on {below} pairs, and {over[0]} pairs "
+            "are above 20 with each map") in flat
+    assert (f"(properness {m['properness']:.2f} against the vanilla row's {vm['properness']:.2f}), and completeness "
+            f"falls from {f0['completeness1']:.3f} to {m['completeness1']:.3f}, just above the vanilla row's "
+            f"{vm['completeness1']:.3f}") in flat
+    assert vm["completeness1"] < m["completeness1"] < f0["completeness1"]
+    far, alike = _heading_groups(row)
+    assert (f"read alike ({_mean(far, 'fm_error'):.2f} / {_mean(far, 'nn_error'):.2f} and "
+            f"{_mean(alike, 'fm_error'):.2f} / {_mean(alike, 'nn_error'):.2f})") in flat
+    w = report.loss_windows(row)
+    assert w[0]["end"] == 3250 and w[-1]["end"] == 6000
+    rest = [x["mean_loss"] for x in w if x["end"] > 3750]
+    assert (f"(the 250-step windows' means {w[0]['mean_loss']:.2f} over steps 3000-3250, where the fresh Adam "
+            f"restarted it, then between {min(rest):.2f} and {max(rest):.2f}, and {w[-1]['mean_loss']:.2f} in the last "
+            "window") in flat
+    assert min(rest) < w[-1]["mean_loss"]  # "did not fall after 3750"
+    learn = " ".join((REPO / "docs" / "learn.md").read_text().split())
+    assert f"FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f} (`{row}`)" in learn
+    from results_page import last_park  # last: it skips in a clone without the parking history
+
+    assert f"over two sessions, parked at {last_park(row)}, beside other jobs" in flat
