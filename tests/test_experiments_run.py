@@ -2889,3 +2889,18 @@ def test_results_md_smal_heading_deltaconv_ours_6k_paragraph_is_the_rows_results
     from results_page import last_park  # last: it skips in a clone without the parking history
 
     assert f"over two sessions, parked at {last_park(row)}, beside other jobs" in flat
+
+
+def test_results_md_parked_12k_row_is_the_parked_checkpoint():
+    """The sentence on the parked 12000-iteration row: the step of its committed checkpoint, and
+    no result yet (once evaluated, the sentence must go)."""
+    from geofmap_learn.training import load_checkpoint
+
+    row = "smal_sup_deltaconv_ours_12k_decay"
+    flat = " ".join((REPO / "docs" / "results.md").read_text().split())
+    if (runpy_mod.RESULTS / f"{row}.json").exists():
+        assert "is parked at step" not in flat.split(f"(`{row}`")[1][:200]
+        return
+    step = int(load_checkpoint(runpy_mod.PARKED / f"{row}.pt")["step"])
+    assert f"is parked at step {step} of 12000 and not evaluated yet" in flat
+    assert runpy_mod.config_for(row).iterations == 12000
