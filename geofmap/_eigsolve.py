@@ -145,15 +145,18 @@ def _negative_pivots(lu) -> int:
     return int(np.count_nonzero(d < 0))
 
 
-def _count_below(A, x: float, scale: float) -> int:
-    """Number of eigenvalues of ``A`` below ``x`` (retrying at nearby points if SuperLU pivots)."""
+def _count_below(A, x: float, scale: float, M=None) -> int:
+    """Number of eigenvalues of ``A`` (of the pencil ``(A, M)`` with ``M`` SPD) below ``x``, by
+    Sylvester's inertia of ``A - x M`` (retrying at nearby points if SuperLU pivots)."""
     n = A.shape[0]
+    B = sp.identity(n, format="csc") if M is None else M
     for attempt in range(4):
         xx = x * (1.0 + 1e-12 * attempt) if attempt else x
-        lu = _ldl_superlu((A - xx * sp.identity(n, format="csc")).tocsc())
+        lu = _ldl_superlu(sp.csc_matrix(A - xx * B))
         if lu is not None:
             return _negative_pivots(lu)
-    raise RuntimeError(f"could not compute the inertia of A - {x:.6g} I (n={n}, scale={scale:.3g})")
+    raise RuntimeError(f"could not compute the inertia of A - {x:.6g} {'I' if M is None else 'M'} (n={n}, "
+                       f"scale={scale:.3g})")
 
 
 # --------------------------------------------------------------------------- block Lanczos

@@ -333,18 +333,14 @@ def _arpack_missed(L, M, evals) -> int:
     top = float(ev[-1])
     if ev.size < 2 or top <= 0 or not np.any(np.diff(ev) <= 1e-6 * top):
         return 0
-    from geofmap._eigsolve import _ldl_superlu, _negative_pivots
+    from geofmap._eigsolve import _count_below
 
     x = top * (1.0 - 1e-6)
-    for attempt in range(4):  # SuperLU in symmetric mode may pivot: retry at nearby points
-        xx = x * (1.0 - 1e-9 * attempt)
-        lu = _ldl_superlu(sp.csc_matrix(L - xx * M))
-        if lu is not None:
-            try:
-                return max(0, _negative_pivots(lu) - int(np.count_nonzero(ev < xx)))
-            except RuntimeError:
-                continue
-    return 0  # no inertia to be had: the result stands as ARPACK gave it
+    try:
+        below = _count_below(L, x, top, M=M)
+    except RuntimeError:  # no inertia to be had (SuperLU pivoted, a singular pivot): the result stands
+        return 0
+    return max(0, below - int(np.count_nonzero(ev < x)))
 
 
 def _arpack(L, M, k, n, diag_mass, seed):
