@@ -116,7 +116,7 @@ def _read_off(path: Path):
         try:
             table = np.array(split, dtype=np.intp).reshape(n_faces, 4)
             if np.all(table[:, 0] == 3):
-                return vertices, table[:, 1:].copy(), lines
+                return vertices, table[:, 1:].copy()
         except ValueError:
             pass  # the loop below names the line
     triangles = []
@@ -129,7 +129,7 @@ def _read_off(path: Path):
         if k < 3 or len(poly) != k:
             raise lines.error(num, f"face {i} must list at least 3 vertex indices (it says {k}, gives {len(poly)})")
         triangles += _polygon_triangles(poly)
-    return vertices, np.asarray(triangles, dtype=np.intp).reshape(-1, 3), lines
+    return vertices, np.asarray(triangles, dtype=np.intp).reshape(-1, 3)
 
 
 def _read_obj(path: Path):
@@ -160,7 +160,7 @@ def _read_obj(path: Path):
         # vt, vn, vp, usemtl, mtllib, g, o, s, l, p: nothing a mesh here keeps
     if not vertices:
         raise ValueError(f"`path` holds no vertices: {path}")
-    return np.asarray(vertices, dtype=np.float64), np.asarray(triangles, dtype=np.intp).reshape(-1, 3), lines
+    return np.asarray(vertices, dtype=np.float64), np.asarray(triangles, dtype=np.intp).reshape(-1, 3)
 
 
 def _check_indices(faces, n_vertices, path):
@@ -198,7 +198,7 @@ def load_mesh(path) -> Mesh:
     if not path.is_file():
         raise FileNotFoundError(f"`path` does not exist: {path}")
     if suffix in (".off", ".obj"):
-        vertices, faces, _ = (_read_off if suffix == ".off" else _read_obj)(path)
+        vertices, faces = (_read_off if suffix == ".off" else _read_obj)(path)
         if vertices.shape[0] == 0:
             raise ValueError(f"`path` holds no vertices: {path}")
         _check_indices(faces, vertices.shape[0], path)

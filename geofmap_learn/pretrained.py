@@ -14,6 +14,7 @@ and the FM / NN errors measured on the test pairs by ``experiments/run.py``;
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 from dataclasses import dataclass
@@ -126,8 +127,6 @@ def load(name: str) -> Pretrained:
     meta = metadata(name)
     want = meta.get("weights_sha256")
     if want is not None:
-        import hashlib
-
         got = hashlib.sha256(path.read_bytes()).hexdigest()
         if got != want:
             raise ValueError(f"pretrained model {name!r}: {path.name} is not the weights its {name}.json records "
@@ -169,8 +168,6 @@ def export(checkpoint, name: str, metadata: dict, *, directory=None) -> Path:
 
     buf = io.BytesIO()
     torch.save(slim, buf)
-    import hashlib
-
     metadata["weights_sha256"] = hashlib.sha256(buf.getvalue()).hexdigest()
     # the weights first, the metadata last: a failed weights write leaves the old pair as it
     # was, and a failed metadata write leaves new weights that load() refuses by their hash
