@@ -269,6 +269,14 @@ ROWS["smal_sup_deltaconv_ours_12k_decay"] = (
     "DeltaConv - Ours, 12000 iterations, lr 1.25e-4 after 9000",
     {**ROWS["smal_sup_deltaconv_ours"][1], "lr_decay_every": 3000,
      "warm_start": str(PARKED / "smal_sup_deltaconv_ours_9k_decay.pt")}, 12000, ROWS["smal_sup_deltaconv_ours"][3])
+# the FAUST_r WKS row with the properness term continued once more, from its parked 6000-iteration
+# model to 9000 on the same schedule (lr 1.25e-4 over steps 6000-7999, 6.25e-5 over 8000-8999): at
+# 6000 it read 3.13 / 2.61, NN 0.014 above the paper's 2.6, and 3000 more steps had lowered its NN
+# by 0.10. Does NN keep falling at a lower rate? (Seeds 1 and 2 are not continued.)
+ROWS["faust_unsup_dfn_wks_feature_pw1_9k_decay"] = (
+    "DiffusionNet (WKS) - Ours, + properness term, 9000 iterations, lr halved every 2000",
+    {**ROWS["faust_unsup_dfn_wks_feature_pw1_6k_decay"][1],
+     "warm_start": str(PARKED / "faust_unsup_dfn_wks_feature_pw1_6k_decay.pt")}, 9000, (3.3, 2.6))
 # and its control at the same budget: the vanilla row continued the same way from its parked
 # 6000-iteration model (the modified 9000 row reads 5.51 / 5.53, the vanilla 6000 one 7.72 / 29.40)
 ROWS["smal_sup_deltaconv_vanilla_9k_decay"] = (

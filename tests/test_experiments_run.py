@@ -2816,6 +2816,30 @@ def test_smal_sup_deltaconv_ours_12k_decay_continues_the_9k_row_at_the_lr_its_co
         assert [f"{w['mean_loss']:.2f}" for w in last] == ["4.70", "4.58"]
 
 
+def test_faust_pw1_9k_decay_continues_the_6k_decay_row_on_its_schedule():
+    """The 9000-iteration FAUST_r row: from the parked 6000-iteration decay model, the same
+    config otherwise, lr 1.25e-4 over 6000-7999 and 6.25e-5 over 8000-8999, and the 6000 row's
+    numbers as its comment quotes them."""
+    import inspect
+
+    cfg = runpy_mod.config_for("faust_unsup_dfn_wks_feature_pw1_9k_decay")
+    base = runpy_mod.config_for("faust_unsup_dfn_wks_feature_pw1_6k_decay")
+    assert cfg.iterations == 9000
+    assert cfg.warm_start == str(runpy_mod.PARKED / "faust_unsup_dfn_wks_feature_pw1_6k_decay.pt")
+    assert {cfg.lr_at(s) for s in range(6000, 8000)} == {1.25e-4} and {cfg.lr_at(s) for s in range(8000, 9000)} == {6.25e-5}
+    for key in ("dataset", "split", "loss", "properness", "smooth", "input", "extractor", "seed", "proper_weight",
+                "lr", "lr_decay", "lr_decay_every", "normalize_features"):
+        assert getattr(cfg, key) == getattr(base, key), key
+    assert runpy_mod.ROWS["faust_unsup_dfn_wks_feature_pw1_9k_decay"][3] == runpy_mod.ROWS["faust_unsup_dfn_wks_feature_pw1"][3]
+    src = inspect.getsource(runpy_mod)
+    assert "6000 it read 3.13 / 2.61, NN 0.014 above the paper's 2.6" in src and "by 0.10." in src
+    res = json.loads((runpy_mod.RESULTS / "faust_unsup_dfn_wks_feature_pw1_6k_decay.json").read_text())
+    old = json.loads((runpy_mod.RESULTS / "faust_unsup_dfn_wks_feature_pw1.json").read_text())
+    assert f"{res['mean']['fm_error']:.2f} / {res['mean']['nn_error']:.2f}" == "3.13 / 2.61"
+    assert round(res["mean"]["nn_error"] - 2.6, 3) == 0.014
+    assert f"{old['mean']['nn_error'] - res['mean']['nn_error']:.2f}" == "0.10"
+
+
 def test_results_md_completeness_column_note_is_the_files():
     """The columns note: completeness is shape 1's, the last test shape of FAUST_r and SMAL_r is
     never shape 1 of an unordered pair, and the mean over both shapes differs by at most 0.019."""
