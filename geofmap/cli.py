@@ -197,15 +197,9 @@ def _cmd_diagnose(args) -> int:
     return 0
 
 
-def _default_cache_dir() -> Path:
-    import os
-
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base) / "geofmap"
-
-
 def _cmd_evaluate(args) -> int:
     from geofmap import datasets, evaluation
+    from geofmap.io import default_cache_dir
 
     if args.limit < 0:
         raise SystemExit(f"error: --limit must be >= 0 (0: all pairs), got {args.limit}")
@@ -226,7 +220,7 @@ def _cmd_evaluate(args) -> int:
         def features(name, fdir=fdir):
             return np.load(fdir / f"{name}.npy", allow_pickle=False)
 
-    cache = None if args.no_cache else (args.cache_dir or _default_cache_dir())
+    cache = None if args.no_cache else (args.cache_dir or default_cache_dir())
     res = evaluation.evaluate_pairs(ds, pairs, args.pipeline, features=features, laplacian=args.laplacian,
                                     cache_dir=cache, method=args.geodesic, symmetric=args.symmetric, n_jobs=args.jobs,
                                     progress=not args.quiet, protocol=f"{args.split}/{args.pairs}")

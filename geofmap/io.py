@@ -16,7 +16,7 @@ import numpy as np
 
 from geofmap.mesh import Mesh
 
-__all__ = ["load_mesh", "save_mesh", "atomic_write", "current_umask"]
+__all__ = ["load_mesh", "save_mesh", "atomic_write", "current_umask", "default_cache_dir"]
 
 _FORMATS = (".off", ".obj", ".ply")
 
@@ -215,6 +215,22 @@ def load_mesh(path) -> Mesh:
     if vertices.shape[0] == 0:
         raise ValueError(f"`path` holds no vertices: {path}")
     return Mesh(vertices, faces)
+
+
+def default_cache_dir() -> Path:
+    """The user cache folder of geofmap: ``$XDG_CACHE_HOME/geofmap``, or ``~/.cache/geofmap``
+    where ``XDG_CACHE_HOME`` is unset, empty or relative (the XDG base directory rule: a
+    relative value is ignored). Nothing is created.
+
+    Returns
+    -------
+    pathlib.Path
+        The folder (absolute). ``geofmap evaluate`` keeps its eigenbases there, ``geofmap-learn
+        evaluate`` its per-shape operators for shipped models under ``learn/``.
+    """
+    base = os.environ.get("XDG_CACHE_HOME", "")
+    root = Path(base) if base and os.path.isabs(base) else Path.home() / ".cache"
+    return root / "geofmap"
 
 
 def current_umask() -> int:

@@ -189,3 +189,19 @@ def test_current_umask_reads_without_changing_it():
         assert os.umask(0o027) == 0o027  # unchanged by the read
     finally:
         os.umask(old)
+
+
+def test_default_cache_dir_follows_an_absolute_xdg_cache_home_only(tmp_path, monkeypatch):
+    """XDG base directory rule: an absolute XDG_CACHE_HOME is used; unset, empty or relative
+    falls back to ~/.cache. Nothing is created."""
+    from geofmap.io import default_cache_dir
+
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert default_cache_dir() == tmp_path / "xdg" / "geofmap"
+    for value in ("", "relative/cache"):
+        monkeypatch.setenv("XDG_CACHE_HOME", value)
+        assert default_cache_dir() == tmp_path / "home" / ".cache" / "geofmap"
+    monkeypatch.delenv("XDG_CACHE_HOME")
+    assert default_cache_dir() == tmp_path / "home" / ".cache" / "geofmap"
+    assert not (tmp_path / "home").exists() and not (tmp_path / "xdg").exists()
