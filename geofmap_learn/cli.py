@@ -153,9 +153,9 @@ def _evaluate(args) -> int:
         cache = args.cache_dir
     elif Path(ckpt).resolve().is_relative_to(pretrained.MODEL_DIR.resolve()):
         # a shipped model: never write into the installed package, use the user cache of geofmap
-        from geofmap.cli import _default_cache_dir
+        from geofmap.io import default_cache_dir
 
-        cache = _default_cache_dir() / "learn"
+        cache = default_cache_dir() / "learn"
     else:
         cache = ckpt.parent / "cache"
     store = ShapeStore(dataset, names, cfg, progress=not args.no_progress, cache_dir=cache)
