@@ -102,14 +102,18 @@ def completeness(features, basis: SpectralBasis) -> float:
     """
     if not isinstance(basis, SpectralBasis):
         raise TypeError(f"`basis` must be a geofmap.spectral.SpectralBasis, got {type(basis).__name__}")
-    f = check_array(features, "features", ndim=(1, 2))
-    f = f.reshape(f.shape[0], -1)
+    return _completeness(features, basis, "features")
+
+
+def _completeness(features, basis, name):
+    f = check_array(features, name, ndim=(1, 2))
     if f.shape[0] != basis.n_vertices:
-        raise ValueError(f"`features` must have {basis.n_vertices} rows (one per vertex), got shape {f.shape}")
+        raise ValueError(f"`{name}` must have {basis.n_vertices} rows (one per vertex), got shape {f.shape}")
+    f = f.reshape(f.shape[0], -1)
     m_f = basis.mass @ f
     total = float(np.sum(f * m_f))
     if total == 0:
-        raise ValueError("`features` is identically zero: completeness is undefined")
+        raise ValueError(f"`{name}` is identically zero: completeness is undefined")
     coeffs = basis.evecs.T @ m_f
     inside = float(np.sum(coeffs**2))  # ||Phi Phi^+ F||_M^2
     return float(np.clip(inside / total, 0.0, 1.0))
@@ -210,8 +214,15 @@ def fm_nn_agreement(fmap_12, basis1: SpectralBasis, basis2: SpectralBasis, featu
     value : float
     """
     c, b1, b2 = _bases(basis1, basis2, fmap_12)
-    f1, f2 = check_features_pair(features1, features2, b1.n_vertices, b2.n_vertices)
+    f1, f2 = _features_pair(features1, features2, b1, b2)
     return float(np.mean(fmap_to_p2p(c, b1, b2) == features_to_p2p(f1, f2)))
+
+
+def _features_pair(features1, features2, b1, b2):
+    f1, f2 = check_features_pair(features1, features2, b1.n_vertices, b2.n_vertices)
+    if f1.shape[1] == 0:
+        raise ValueError(f"`features1` and `features2` must have at least one column, got shapes {f1.shape} and {f2.shape}")
+    return f1, f2
 
 
 @dataclass(frozen=True)
@@ -295,8 +306,8 @@ def diagnose(fmap_12, basis1: SpectralBasis, basis2: SpectralBasis, *, features1
     if fmap_21 is not None:
         report["bijectivity"] = bijectivity(c, fmap_21)
     if features1 is not None:
-        f1, f2 = check_features_pair(features1, features2, b1.n_vertices, b2.n_vertices)
-        report["completeness1"] = completeness(f1, b1)
-        report["completeness2"] = completeness(f2, b2)
+        f1, f2 = _features_pair(features1, features2, b1, b2)
+        report["completeness1"] = _completeness(f1, b1, "features1")
+        report["completeness2"] = _completeness(f2, b2, "features2")
         report["fm_nn_agreement"] = float(np.mean(p2p == features_to_p2p(f1, f2)))
     return DiagnosticReport(**report)

@@ -14,6 +14,8 @@ Symbols: ``n`` vertices, ``m`` triangles.
 
 from __future__ import annotations
 
+import numbers
+
 import numpy as np
 import scipy.sparse as sp
 
@@ -40,6 +42,24 @@ def _mesh_arrays(vertices, faces):
     return v, f
 
 
+#: A triangle of area ``<= _DEGENERATE_RTOL * (longest edge)^2`` is numerically flat: its
+#: cotangents and gradients are rounding noise or inf/NaN. Every triangle a Mesh accepts passes.
+_DEGENERATE_RTOL = 1e-15
+
+
+def _check_nondegenerate(v, f, what, hint=""):
+    """Refuse triangles of (numerically) zero area, whose ``what`` is undefined."""
+    e_max2 = np.max([np.einsum("ij,ij->i", d, d) for d in
+                     (v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 1]], v[f[:, 0]] - v[f[:, 2]])], axis=0)
+    bad = face_areas(v, f) <= _DEGENERATE_RTOL * e_max2
+    if np.any(bad):
+        idx = np.flatnonzero(bad)
+        raise ValueError(
+            f"`faces` has {idx.size} degenerate triangle(s) of zero area (first: face {idx[0]} = {f[idx[0]].tolist()}), "
+            f"on which {what} is undefined; remove them{hint}"
+        )
+
+
 def _cotangents(v, f):
     """(m, 3) cotangent of the angle at each corner of each triangle."""
     cots = np.empty((f.shape[0], 3))
@@ -63,6 +83,7 @@ def cotan_laplacian(vertices, faces) -> sp.csr_matrix:
     ----------
     vertices : (n, 3) float array
     faces : (m, 3) int array
+        No triangle of (numerically) zero area: one raises ``ValueError``.
 
     Returns
     -------
@@ -90,6 +111,7 @@ def cotan_laplacian(vertices, faces) -> sp.csr_matrix:
            [-0.5,  0. ,  0.5]])
     """
     v, f = _mesh_arrays(vertices, faces)
+    _check_nondegenerate(v, f, "the cotangent Laplacian", ", or use robust_laplacian")
     n = v.shape[0]
     cots = _cotangents(v, f)
     rows, cols, vals = [], [], []
@@ -170,12 +192,13 @@ def robust_laplacian(vertices, faces=None, *, mollify_factor: float = 1e-5, n_ne
     ----------
     vertices : (n, 3) float array
     faces : (m, 3) int array or None, default=None
-        ``None`` or an empty array builds the point-cloud Laplacian.
+        ``None`` or an empty array builds the point-cloud Laplacian (at least 4 points).
     mollify_factor : float, default=1e-5
         Intrinsic mollification, relative to the mean edge length.
     n_neighbors : int, optional
-        Neighbourhood size of the point-cloud variant (ignored for meshes); default 30, or
-        ``n - 1`` for a cloud of 30 points or fewer.
+        Neighbourhood size of the point-cloud variant (ignored for meshes), ``>= 3`` (with 2
+        the package fails or returns a wrong operator); default 30, or ``n - 1`` for a cloud
+        of 30 points or fewer.
 
     Returns
     -------
@@ -189,6 +212,8 @@ def robust_laplacian(vertices, faces=None, *, mollify_factor: float = 1e-5, n_ne
     """
     v = check_vertices(vertices)
     f = check_faces(faces, v.shape[0])
+    if isinstance(mollify_factor, bool) or not isinstance(mollify_factor, numbers.Real):
+        raise TypeError(f"`mollify_factor` must be a float, got {type(mollify_factor).__name__}")
     mollify_factor = float(mollify_factor)
     if not np.isfinite(mollify_factor) or mollify_factor < 0:
         raise ValueError(f"`mollify_factor` must be a finite float >= 0, got {mollify_factor}")
@@ -199,9 +224,12 @@ def robust_laplacian(vertices, faces=None, *, mollify_factor: float = 1e-5, n_ne
             "laplacian='robust' needs the robust-laplacian package: pip install 'geofmap[robust]'"
         ) from err
     if f.shape[0] == 0:
+        if v.shape[0] < 4:
+            raise ValueError(f"`vertices` must hold at least 4 points for the point-cloud Laplacian "
+                             f"(3 neighbours each), got shape {v.shape}")
         if n_neighbors is None:
-            n_neighbors = max(2, min(30, v.shape[0] - 1))
-        n_neighbors = check_positive_int(n_neighbors, "n_neighbors", minimum=2, maximum=max(2, v.shape[0] - 1))
+            n_neighbors = min(30, v.shape[0] - 1)
+        n_neighbors = check_positive_int(n_neighbors, "n_neighbors", minimum=3, maximum=v.shape[0] - 1)
         L, M = rl.point_cloud_laplacian(v, mollify_factor=mollify_factor, n_neighbors=n_neighbors)
     else:
         L, M = rl.mesh_laplacian(v, f.astype(np.int64), mollify_factor=mollify_factor)
@@ -243,6 +271,7 @@ def gradient_operator(vertices, faces) -> sp.csr_matrix:
     ----------
     vertices : (n, 3) float array
     faces : (m, 3) int array
+        No triangle of (numerically) zero area: one raises ``ValueError``.
 
     Returns
     -------
@@ -255,6 +284,7 @@ def gradient_operator(vertices, faces) -> sp.csr_matrix:
     igl.grad : the same operator, rows ordered by coordinate instead of by triangle.
     """
     v, f = _mesh_arrays(vertices, faces)
+    _check_nondegenerate(v, f, "the gradient")
     m, n = f.shape[0], v.shape[0]
     e_cross = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
     dbl_area = np.linalg.norm(e_cross, axis=1)

@@ -500,3 +500,22 @@ def test_theorem_3_1_on_a_real_faust_shape(faust_mesh):
     assert basis_alignment(C, b1, b2) < 1e-6
     np.testing.assert_array_equal(fmap_to_p2p(C, b1, b2), perm)
     np.testing.assert_array_equal(features_to_p2p(F1, F2), perm)
+
+
+def test_bad_features_are_named(noisy_map):
+    """An empty 1-D feature reached numpy's reshape (no argument named); in `diagnose` a zero
+    feature was reported as `features` whichever of the two it was; feature arrays without
+    columns were reported as the nearest-neighbour search's `reference` and `query`."""
+    C, b1, b2 = noisy_map
+    n1, n2 = b1.n_vertices, b2.n_vertices
+    with pytest.raises(ValueError, match=rf"`features` must have {n1} rows \(one per vertex\), got shape \(0,\)"):
+        completeness(np.zeros(0), b1)
+    F1, F2 = np.ones((n1, 3)), np.ones((n2, 3))
+    with pytest.raises(ValueError, match="`features1` is identically zero"):
+        diagnose(C, b1, b2, features1=np.zeros((n1, 3)), features2=F2)
+    with pytest.raises(ValueError, match="`features2` is identically zero"):
+        diagnose(C, b1, b2, features1=F1, features2=np.zeros((n2, 3)))
+    for func in (lambda a, b: diagnose(C, b1, b2, features1=a, features2=b),
+                 lambda a, b: fm_nn_agreement(C, b1, b2, a, b)):
+        with pytest.raises(ValueError, match="`features1` and `features2` must have at least one column"):
+            func(np.zeros((n1, 0)), np.zeros((n2, 0)))

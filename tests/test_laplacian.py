@@ -144,3 +144,65 @@ def test_robust_laplacian_of_a_small_cloud_uses_every_other_point():
 
     basis = laplacian_basis(Mesh(pts), 5, laplacian="robust")
     assert basis.k == 5
+
+
+# A good triangle plus one degenerate one: exactly collinear, a repeated index, coincident
+# vertices, and collinear up to rounding (|e1 x e2| ~ 3e-17: cotangents ~1e16 before the check).
+_DEGENERATE = [
+    (np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [2, 0, 0]]), [[0, 1, 2], [0, 1, 3]]),
+    (TRI, [[0, 1, 2], [0, 1, 1]]),
+    (np.vstack([TRI, TRI[1]]), [[0, 1, 2], [0, 1, 3]]),
+    (np.array([[0.0, 0, 0], [0.1, 0.2, 0.3], [0.3, 0.6, 0.9], [1, 0, 0]]), [[0, 1, 3], [0, 1, 2]]),
+]
+
+
+@pytest.mark.parametrize("vertices,faces", _DEGENERATE)
+def test_degenerate_triangles_are_refused(vertices, faces):
+    """Zero-area triangles gave inf/NaN (or ~1e16 rounding-noise) cotangents and gradients
+    silently; they now raise, naming `faces` and the face, as Mesh does."""
+    with pytest.raises(ValueError, match=r"`faces` has 1 degenerate triangle\(s\) of zero area \(first: face 1 = "):
+        cotan_laplacian(vertices, faces)
+    with pytest.raises(ValueError, match=r"`faces` has 1 degenerate triangle\(s\) of zero area \(first: face 1 = "):
+        gradient_operator(vertices, faces)
+    with pytest.raises(ValueError, match="zero area"):
+        Mesh(vertices, faces)  # the same triangles Mesh refuses
+    M = mass_matrix(vertices, faces)  # a zero-area triangle adds nothing to the mass: still well defined
+    good = face_areas(vertices, np.asarray(faces[:1])).sum()
+    assert np.all(np.isfinite(M.data)) and M.sum() == pytest.approx(good, rel=1e-12)
+
+
+def test_thin_triangle_that_mesh_accepts_is_kept():
+    """An isosceles needle (base 1, height h) that Mesh accepts keeps its analytic cotangents:
+    cot = 1 / (2h) at the base, -(1 / (4h) - h) at the apex."""
+    h = 1e-13
+    V = np.array([[0.0, 0, 0], [1, 0, 0], [0.5, h, 0]])
+    Mesh(V, [[0, 1, 2]])  # accepted
+    cb, ca = 1 / (2 * h), -(1 / (4 * h) - h)
+    w01, w02, w12 = -ca / 2, -cb / 2, -cb / 2  # edge weights -cot(opposite angle) / 2
+    expected = np.array([[-w01 - w02, w01, w02], [w01, -w01 - w12, w12], [w02, w12, -w02 - w12]])
+    np.testing.assert_allclose(cotan_laplacian(V, [[0, 1, 2]]).toarray(), expected, rtol=1e-9)
+    G = gradient_operator(V, [[0, 1, 2]]).toarray()
+    # gradient of the hat function of the apex: (0, 1/h, 0)
+    np.testing.assert_allclose(G[:, 2], [0.0, 1 / h, 0.0], rtol=1e-9, atol=1e-3)
+
+
+def test_point_cloud_robust_laplacian_needs_three_neighbours():
+    """robust-laplacian with 2 neighbours fails inside geometry-central (an opaque
+    RuntimeError) or, seen once, returns rows that do not sum to 0: refused, as are clouds
+    of fewer than 4 points, for which the default used to be 2."""
+    pytest.importorskip("robust_laplacian")
+    pts = np.random.default_rng(0).standard_normal((8, 3))
+    with pytest.raises(ValueError, match="`n_neighbors` must be >= 3, got 2"):
+        robust_laplacian(pts, n_neighbors=2)
+    for n in (1, 2, 3):
+        with pytest.raises(ValueError, match=r"`vertices` must hold at least 4 points"):
+            robust_laplacian(pts[:n])
+    L, M = robust_laplacian(pts[:4])  # 4 points: 3 neighbours each
+    np.testing.assert_allclose(L.sum(axis=1), 0.0, atol=1e-12)
+    assert np.all(M.diagonal() > 0)
+
+
+@pytest.mark.parametrize("value", [None, "1e-5", True])
+def test_mollify_factor_type(value):
+    with pytest.raises(TypeError, match="`mollify_factor` must be a float"):
+        robust_laplacian(TRI, [[0, 1, 2]], mollify_factor=value)
