@@ -204,7 +204,11 @@ class ShapeCollection:
         A map ``p2p_21`` is right at template point ``i`` when ``p2p_21[vts2[i]] == vts1[i]``.
         ``symmetric=True`` returns the left-right flipped truth of shape 1 instead.
         """
-        return self.vts(name1, symmetric=symmetric), self.vts(name2)
+        vts1, vts2 = self.vts(name1, symmetric=symmetric), self.vts(name2)
+        if vts1.shape != vts2.shape:
+            raise ValueError(f"{self.name}: shape {name1!r} has {vts1.size} template points and {name2!r} {vts2.size}: "
+                             f"no ground truth pairs them")
+        return vts1, vts2
 
     def pairs(self, split: str = "test", protocol: str = "unordered") -> list:
         """Pairs ``(name1, name2)`` of a split under a named protocol (module docstring)."""
@@ -369,7 +373,13 @@ def _require_dir(path: Path, what: str) -> Path:
 
 
 def _shapes_in(folder: Path, suffixes=_MESH_SUFFIXES) -> dict:
-    return {p.stem: p for p in sorted(folder.iterdir()) if p.suffix.lower() in suffixes and not p.name.startswith(".")}
+    shapes = {}
+    for p in sorted(folder.iterdir()):
+        if p.suffix.lower() in suffixes and not p.name.startswith("."):
+            if p.stem in shapes:
+                raise ValueError(f"{folder}: two mesh files for shape {p.stem!r}: {shapes[p.stem].name} and {p.name}")
+            shapes[p.stem] = p
+    return shapes
 
 
 def _match_vts(shapes: dict, corres: Path, dataset: str, layout: str):
@@ -487,6 +497,10 @@ def scape(root, *, n_template: int | None = None) -> ShapeCollection:
     bad = [n for n in shapes if not re.fullmatch(r"mesh\d{3}", n)]
     if bad or not shapes:
         raise FileNotFoundError(f"SCAPE at {root}: unexpected files {bad[:3]}; expected {_SCAPE_LAYOUT}")
+    expected = {f"mesh{i:03d}" for i in range(72) if i != 51}
+    missing, extra = sorted(expected - set(shapes)), sorted(set(shapes) - expected - {"mesh051"})
+    if missing or extra:
+        raise FileNotFoundError(f"SCAPE at {root}: missing {missing[:3]}, unexpected {extra[:3]}; expected {_SCAPE_LAYOUT}")
     names = sorted(shapes)
     template = None
     if n_template is not None:
@@ -514,7 +528,8 @@ def folder(shapes_dir, corres_dir=None, *, pair_file=None, train=None, test=None
     pair_file : path, optional
         Pair list for ``protocol="file"`` on the ``"test"`` split.
     train, test : sequences of str, optional
-        Shape names of the splits (default: every shape is in ``"test"``).
+        Shape names of the splits (default: every shape is in ``"test"``). Given both, they
+        must not share a shape; neither may name one twice.
     n_template : int, optional
         Required line count of every ``.vts``.
     name : str, default='folder'
@@ -527,6 +542,9 @@ def folder(shapes_dir, corres_dir=None, *, pair_file=None, train=None, test=None
     if corres_dir is not None:
         vts, sym = _match_vts(shapes, _require_dir(Path(corres_dir), "corres_dir"), name,
                               "SHAPES/NAME.off with CORRES/NAME.vts")
+    for split, members in (("train", train), ("test", test)):
+        if isinstance(members, (str, Path)):
+            raise TypeError(f"`{split}` must be a sequence of shape names, got {type(members).__name__} {members!r}")
     splits = {"test": tuple(sorted(test)) if test is not None else tuple(sorted(shapes))}
     if train is not None:
         splits["train"] = tuple(sorted(train))
@@ -534,6 +552,13 @@ def folder(shapes_dir, corres_dir=None, *, pair_file=None, train=None, test=None
         unknown = [m for m in members if m not in shapes]
         if unknown:
             raise ValueError(f"`{split}` names shapes not in {shapes_dir}: {unknown[:3]}")
+        repeated = sorted({m for m in members if members.count(m) > 1})
+        if repeated:
+            raise ValueError(f"`{split}` names shapes more than once: {repeated[:3]}")
+    if train is not None and test is not None:
+        both = sorted(set(splits["train"]) & set(splits["test"]))
+        if both:
+            raise ValueError(f"`train` and `test` share shapes: {both[:3]}")
     pair_files = {"test": Path(pair_file)} if pair_file is not None else {}
     return ShapeCollection(name, shapes_dir, shapes, vts, sym, splits=splits, pair_files=pair_files,
                            n_template=n_template)

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from geofmap import conversion, fmap, spectral
-from geofmap._validation import check_choice, check_positive_int
+from geofmap._validation import check_choice, check_features_pair, check_positive_int
 from geofmap.mesh import Mesh
 
 __all__ = ["MatchResult", "WKSPipeline", "FeaturePipeline", "PIPELINES", "get_pipeline", "match"]
@@ -101,7 +101,7 @@ class WKSPipeline:
     k : int, default=30
         Size of the fitted fmap.
     k_final : int or None, default=None
-        ZoomOut target size; ``None`` skips ZoomOut.
+        ZoomOut target size, at least ``k``; ``None`` (or ``k``) skips ZoomOut.
     n_descr : int, default=100
         WKS energies.
     k_descr : int or None, default=128
@@ -158,6 +158,8 @@ class WKSPipeline:
         """Match shape 1 to shape 2 (``features1/2`` are ignored)."""
         k = check_positive_int(self.k, "k")
         k_descr = k if self.k_descr is None else check_positive_int(self.k_descr, "k_descr")
+        if self.k_final is not None:
+            check_positive_int(self.k_final, "k_final", minimum=k)
         check_choice(self.p2p_method, "p2p_method", _P2P_METHODS)
         _check_bases(basis1, basis2, self.basis_size)
         timings = {}
@@ -214,6 +216,7 @@ class FeaturePipeline:
         check_choice(self.mode, "mode", ("nn", "fmap"))
         if features1 is None or features2 is None:
             raise ValueError(f"the features-{self.mode} pipeline needs `features1` and `features2`")
+        check_features_pair(features1, features2, mesh1.n_vertices, mesh2.n_vertices)
         t = time.perf_counter()
         if self.mode == "nn":
             p = conversion.features_to_p2p(features1, features2)

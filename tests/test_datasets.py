@@ -307,3 +307,75 @@ def test_evaluation_md_ordered_note_is_faust_r():
     flat = " ".join((Path(__file__).resolve().parents[1] / "docs" / "evaluation.md").read_text().split())
     assert (f'"{n * n} ordered pairs" on FAUST_r\'s {n} test shapes against our '
             f'{len(d.pairs("test", "ordered"))}') in flat
+
+
+def test_folder_refuses_overlapping_or_repeated_split_members(user_folder):
+    """A shape in both ``train`` and ``test`` (a leak), or listed twice in a split (a self
+    pair in ``pairs``), is refused, naming the argument."""
+    root, _ = user_folder
+    with pytest.raises(ValueError, match=r"`train` and `test` share shapes: \['b'\]"):
+        datasets.folder(root / "shapes", root / "corres", train=["a", "b"], test=["b", "c"])
+    with pytest.raises(ValueError, match=r"`test` names shapes more than once: \['a'\]"):
+        datasets.folder(root / "shapes", root / "corres", test=["a", "a", "b"])
+    with pytest.raises(TypeError, match="`test` must be a sequence of shape names"):
+        datasets.folder(root / "shapes", root / "corres", test="ab")
+
+
+def test_ground_truth_of_unequal_lengths_is_refused(user_folder):
+    """Identity ground truth between meshes of different sizes, or ``.vts`` files of different
+    lengths, pair no template points: refused with both shapes named, not returned as two
+    arrays of different lengths."""
+    root, _ = user_folder
+    d = datasets.folder(root / "shapes")  # identity ground truth; c has 42 vertices, a 162
+    with pytest.raises(ValueError, match=r"'a' has 162 template points and 'c' 42"):
+        d.ground_truth("a", "c")
+    assert d.ground_truth("a", "b")[0].shape == (162,)
+    np.savetxt(root / "corres" / "c.vts", np.ones(5, dtype=int), fmt="%d")
+    d = datasets.folder(root / "shapes", root / "corres")
+    with pytest.raises(ValueError, match=r"'a' has \d+ template points and 'c' 5"):
+        d.ground_truth("a", "c")
+
+
+def test_two_mesh_files_of_one_shape_name_are_refused(user_folder):
+    root, _ = user_folder
+    io.save_mesh(icosphere(1), root / "shapes" / "a.obj")
+    with pytest.raises(ValueError, match=r"two mesh files for shape 'a'.*a\.obj.*a\.off"):
+        datasets.folder(root / "shapes", root / "corres")
+
+
+def test_scape_with_missing_meshes_is_refused(tmp_path):
+    """A partial SCAPE copy would silently shrink the splits: refused, naming what is missing."""
+    (tmp_path / "shapes").mkdir()
+    mesh = icosphere(1)
+    for i in range(72):
+        if i not in (51, 60):
+            io.save_mesh(mesh, tmp_path / "shapes" / f"mesh{i:03d}.off")
+    with pytest.raises(FileNotFoundError, match=r"SCAPE at .*missing \['mesh060'\]"):
+        datasets.scape(tmp_path)
+    io.save_mesh(mesh, tmp_path / "shapes" / "mesh060.off")
+    d = datasets.scape(tmp_path)
+    assert len(d.split("train")) == 51 and len(d.split("test")) == 20
+    io.save_mesh(mesh, tmp_path / "shapes" / "mesh072.off")
+    with pytest.raises(FileNotFoundError, match=r"unexpected \['mesh072'\]"):
+        datasets.scape(tmp_path)
+
+
+def test_real_ground_truth_is_one_based_and_agrees_between_shapes():
+    """On the stored files: line i of two shapes' .vts is the same template point. Read 0-based
+    (``raw - 1``) the template points of two FAUST_r shapes (same template, both near-rigid
+    bodies) and two SMAL_r animals lie far closer after a rigid fit than read one off."""
+    for name, (a, b) in (("FAUST_r", ("tr_reg_080", "tr_reg_081")), ("SMAL_r", ("cow2", "Davis_cow_00000"))):
+        d = datasets.load_dataset(name, data_path(name))
+        v1, v2 = d.ground_truth(a, b)
+        p, q = d.mesh(a).vertices, d.mesh(b).vertices
+
+        def fit(i1, i2, p=p, q=q):
+            x, y = p[i1] - p[i1].mean(0), q[i2] - q[i2].mean(0)
+            u, _, vt = np.linalg.svd(x.T @ y)
+            return np.linalg.norm(x @ (u @ vt) - y, axis=1).mean()
+
+        right = fit(v1, v2)
+        shifted = fit(np.clip(v1 + 1, 0, len(p) - 1), np.clip(v2 + 1, 0, len(q) - 1))
+        assert right < 0.75 * shifted
+        raw = np.loadtxt(d.vts_paths[a], dtype=int)
+        np.testing.assert_array_equal(v1, raw - 1)

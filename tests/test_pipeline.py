@@ -91,3 +91,33 @@ def test_wks_pipeline_on_a_faust_r_pair_matches_pyfm_accuracy():
     res = pipe.run(m1, m2, b1, b2)
     assert 100 * evaluation.pair_errors(ds, a, b, res.p2p_21_init).mean() < 8.0
     assert 100 * evaluation.pair_errors(ds, a, b, res.p2p_21).mean() < 2.5
+
+
+def test_feature_pipeline_refuses_features_of_the_wrong_shape(bent_pair):
+    """Features must have one row per vertex of their mesh: swapped features (shape 2's for
+    shape 1) were matched silently into a map of the wrong length."""
+    from geofmap.pipeline import FeaturePipeline
+    from geofmap.shapes import icosphere
+
+    mesh1 = bent_pair[0]
+    mesh3 = icosphere(1)
+    rng = np.random.default_rng(0)
+    f1, f3 = rng.normal(size=(mesh1.n_vertices, 4)), rng.normal(size=(mesh3.n_vertices, 4))
+    assert FeaturePipeline().run(mesh1, mesh3, None, None, f1, f3).p2p_21.shape == (mesh3.n_vertices,)
+    for mode in ("nn", "fmap"):
+        with pytest.raises(ValueError, match=f"`features1` must have {mesh1.n_vertices} rows"):
+            FeaturePipeline(mode=mode, k=10).run(mesh1, mesh3, None, None, f3, f1)
+
+
+def test_wks_pipeline_refuses_a_zoomout_target_below_k(bent_pair):
+    """``k_final < k`` (or not a positive integer) used to skip ZoomOut silently; ``k_final == k``
+    skips it, as in :func:`geofmap.pipeline.match`."""
+    mesh1, mesh2, _ = bent_pair
+    b1, b2 = laplacian_basis(mesh1, 40), laplacian_basis(mesh2, 40)
+    for bad in (20, 0, -5):
+        with pytest.raises(ValueError, match="`k_final` must be >= 30"):
+            WKSPipeline(k=30, k_final=bad, k_descr=40).run(mesh1, mesh2, b1, b2)
+    with pytest.raises(TypeError, match="`k_final` must be an integer"):
+        WKSPipeline(k=30, k_final=40.0, k_descr=40).run(mesh1, mesh2, b1, b2)
+    r = WKSPipeline(k=30, k_final=30, k_descr=40).run(mesh1, mesh2, b1, b2)
+    assert "zoomout" not in r.timings and r.fmap_12.shape == (30, 30)
