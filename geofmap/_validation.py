@@ -156,6 +156,9 @@ def check_features_pair(features1, features2, n1: int | None = None, n2: int | N
     """Check two ``(n, p)`` feature arrays with the same number of columns."""
     f1 = check_array(features1, "features1", ndim=(1, 2))
     f2 = check_array(features2, "features2", ndim=(1, 2))
+    for f, name in ((f1, "features1"), (f2, "features2")):
+        if f.shape[0] == 0:  # before the reshape, which cannot infer -1 from an empty array
+            raise ValueError(f"`{name}` must have at least one row, got {_shape_str(f.shape)}")
     f1 = f1.reshape(f1.shape[0], -1)
     f2 = f2.reshape(f2.shape[0], -1)
     if f1.shape[1] != f2.shape[1]:
@@ -167,6 +170,4 @@ def check_features_pair(features1, features2, n1: int | None = None, n2: int | N
         raise ValueError(f"`features1` must have {n1} rows (one per vertex of shape 1), got {_shape_str(f1.shape)}")
     if n2 is not None and f2.shape[0] != n2:
         raise ValueError(f"`features2` must have {n2} rows (one per vertex of shape 2), got {_shape_str(f2.shape)}")
-    if f1.shape[0] == 0 or f2.shape[0] == 0:
-        raise ValueError(f"features must have at least one row, got {_shape_str(f1.shape)} and {_shape_str(f2.shape)}")
     return f1, f2

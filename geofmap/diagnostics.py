@@ -281,7 +281,9 @@ def diagnose(fmap_12, basis1: SpectralBasis, basis2: SpectralBasis, *, features1
     basis1, basis2 : SpectralBasis
     features1 : (n1, p) float array, optional
     features2 : (n2, p) float array, optional
-        Both or neither: adds completeness and FM/NN agreement.
+        Both or neither: adds completeness and FM/NN agreement. Every diagnostic, completeness
+        included, is computed in the bases cut to the map's size (the first ``k1`` and ``k2``
+        eigenfunctions), not in the full bases passed in.
     fmap_21 : (k1, k2) float array, optional
         Adds bijectivity.
 

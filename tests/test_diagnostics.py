@@ -519,3 +519,18 @@ def test_bad_features_are_named(noisy_map):
                  lambda a, b: fm_nn_agreement(C, b1, b2, a, b)):
         with pytest.raises(ValueError, match="`features1` and `features2` must have at least one column"):
             func(np.zeros((n1, 0)), np.zeros((n2, 0)))
+
+
+def test_empty_one_dimensional_features_are_named(noisy_map):
+    """An empty 1-D feature array reached numpy's reshape ("cannot reshape array of size 0")
+    in every function that takes a feature pair; now the error names the argument."""
+    from geofmap.conversion import features_to_p2p
+
+    C, b1, b2 = noisy_map
+    n1, n2 = b1.n_vertices, b2.n_vertices
+    for name, a, b in (("features1", np.zeros(0), np.ones(n2)), ("features2", np.ones(n1), np.zeros(0))):
+        for func in (lambda a, b: fm_nn_agreement(C, b1, b2, a, b),
+                     lambda a, b: diagnose(C, b1, b2, features1=a, features2=b),
+                     features_to_p2p):
+            with pytest.raises(ValueError, match=rf"`{name}` must have at least one row, got"):
+                func(a, b)
