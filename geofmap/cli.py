@@ -1,7 +1,8 @@
-"""The ``geofmap`` command line: ``demo``, ``match`` and ``diagnose``.
+"""The ``geofmap`` command line: ``demo``, ``match``, ``diagnose`` and ``evaluate``.
 
 A thin layer over the Python API: each command calls public functions with the same names
-a script would use (:func:`geofmap.pipeline.match`, :func:`geofmap.diagnostics.diagnose`).
+a script would use (:func:`geofmap.pipeline.match`, :func:`geofmap.diagnostics.diagnose`,
+:func:`geofmap.evaluation.evaluate_pairs`).
 """
 
 from __future__ import annotations

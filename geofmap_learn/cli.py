@@ -131,6 +131,10 @@ def _evaluate(args) -> int:
         changes["dataset"] = args.dataset
     if args.root and Path(args.root).resolve() != Path(cfg.root).resolve():
         changes["root"] = args.root
+    elif not args.root and not Path(cfg.root).is_dir():
+        # shipped models record the root they were trained from, relative to where that was
+        raise ValueError(f"the checkpoint's dataset root {cfg.root!r} ({cfg.dataset}) is not a folder here: "
+                         f"give the dataset's folder with `--root`")
     if args.align_to is not None:
         changes["align_to"] = "" if args.align_to == "none" else args.align_to
     elif cfg.align_to and changes:

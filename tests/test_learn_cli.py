@@ -400,6 +400,18 @@ def test_evaluate_a_shipped_model_caches_outside_the_package(trained, tiny_ds, t
     assert any((tmp_path / "xdg" / "geofmap" / "learn").iterdir())
 
 
+def test_evaluate_without_root_names_a_missing_checkpoint_root(trained, tmp_path, capsys):
+    """Shipped models record the relative root they were trained from (``FAUST_r``): evaluated
+    elsewhere without ``--root``, the error was the dataset loader's "folder not found:
+    FAUST_r/shapes"; it now says to give ``--root``."""
+    state = torch.load(trained, weights_only=True)
+    state["config"]["root"] = "not_here/shapes"
+    moved = tmp_path / "moved.pt"
+    torch.save(state, moved)
+    run_error(capsys, ["evaluate", "--checkpoint", str(moved), "--no-progress"],
+              "the checkpoint's dataset root 'not_here/shapes' (folder) is not a folder here", "`--root`")
+
+
 def test_evaluate_checks_its_outputs_before_evaluating(trained, tmp_path, capsys):
     (tmp_path / "adir").mkdir()
     run_error(capsys, ["evaluate", "--checkpoint", str(trained), "-o", str(tmp_path / "adir")],
