@@ -441,8 +441,18 @@ def test_arpack_misses_on_identical_components_are_caught_by_inertia():
     mesh = Mesh(np.vstack([m.vertices] * 3), np.vstack([m.faces + i * m.n_vertices for i in range(3)]))
     L, M = laplacian_and_mass(mesh, mass="full")
     ref = sla.eigh(L.toarray(), M.toarray(), eigvals_only=True, subset_by_index=[0, 99])
-    with pytest.warns(RuntimeWarning, match=r"ARPACK skipped at least 1 eigenpair.*using the dense solver"):
-        evals, evecs = eigenpairs(L, M, 100, solver="arpack")
+    # whether ARPACK itself misses copies here depends on its build (it does with the scipy of
+    # .ci/run, not with scipy 1.13): the warning and the dense redo follow exactly when it does
+    from geofmap.spectral import _arpack
+
+    raw = np.sort(_arpack(L, M, 100, L.shape[0], False, 0)[0])
+    if np.abs(raw - ref).max() > 1e-6 * ref.max():
+        with pytest.warns(RuntimeWarning, match=r"ARPACK skipped at least 1 eigenpair.*using the dense solver"):
+            evals, evecs = eigenpairs(L, M, 100, solver="arpack")
+    else:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            evals, evecs = eigenpairs(L, M, 100, solver="arpack")
     np.testing.assert_allclose(evals, ref, atol=1e-9 * ref.max())
     np.testing.assert_allclose(evecs.T @ (M @ evecs), np.eye(100), atol=1e-8)
     # the count itself: a right result misses nothing, one with a copy dropped misses it
