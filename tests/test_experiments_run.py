@@ -2915,16 +2915,70 @@ def test_results_md_smal_heading_deltaconv_ours_6k_paragraph_is_the_rows_results
     assert f"over two sessions, parked at {last_park(row)}, beside other jobs" in flat
 
 
-def test_results_md_parked_12k_row_is_the_parked_checkpoint():
-    """The sentence on the parked 12000-iteration row: the step of its committed checkpoint, and
-    no result yet (once evaluated, the sentence must go)."""
-    from geofmap_learn.training import load_checkpoint
+def test_results_md_smal_sup_deltaconv_ours_12k_decay_paragraph_is_the_rows_results():
+    """The paragraph on the 9000-iteration modified SMAL_r DeltaConv continued to 12000 at lr
+    1.25e-4: its training, its result against the 9000 model's (means up, median FM down), the
+    five `hippos` pairs that carry the FM rise, its NN share, groups, heading split and loss
+    windows, and that the 9000 model stays the one shipped, from the files."""
+    import statistics
 
-    row = "smal_sup_deltaconv_ours_12k_decay"
+    import report
+
     flat = " ".join((REPO / "docs" / "results.md").read_text().split())
-    if (runpy_mod.RESULTS / f"{row}.json").exists():
-        assert "is parked at step" not in flat.split(f"(`{row}`")[1][:200]
-        return
-    step = int(load_checkpoint(runpy_mod.PARKED / f"{row}.pt")["step"])
-    assert f"is parked at step {step} of 12000 and not evaluated yet" in flat
-    assert runpy_mod.config_for(row).iterations == 12000
+    row, base = "smal_sup_deltaconv_ours_12k_decay", "smal_sup_deltaconv_ours_9k_decay"
+    res = _deltaconv_row(row, flat, steps=12000, n_pairs=136, loss="supervised", properness="feature", hours=7.7,
+                         threads=1)
+    first = json.loads((runpy_mod.RESULTS / f"{base}.json").read_text())
+    cfg, m, f0 = res["meta"]["config"], res["mean"], first["mean"]
+    assert res["meta"]["warm_start_step"] == 9000 == first["meta"]["step"] and cfg["warm_start"] == f"{base}.pt"
+    assert cfg["lr"] * cfg["lr_decay"] ** (9000 // cfg["lr_decay_every"]) == 1.25e-4
+    new_hours = (res["meta"]["train_seconds"] - first["meta"]["train_seconds"]) / 3600
+    assert f"the 3000 new iterations took {new_hours:.1f} h on one thread over three sessions" in flat
+    pairs, old = res["pairs"], first["pairs"]
+    assert [(p["shape1"], p["shape2"]) for p in pairs] == [(p["shape1"], p["shape2"]) for p in old]
+    lower = [sum(p[k] < q[k] for p, q in zip(pairs, old)) for k in ("fm_error", "nn_error")]
+    assert (f"Against its 9000-iteration model ({f0['fm_error']:.2f} / {f0['nn_error']:.2f}) both means rise "
+            f"(FM lower on only {lower[0]} pairs, NN on {lower[1]})") in flat
+    assert m["fm_error"] > f0["fm_error"] and m["nn_error"] > f0["nn_error"] and max(lower) < 68
+    med = [statistics.median(p["fm_error"] for p in ps) for ps in (old, pairs)]
+    assert f"the median FM falls ({med[0]:.2f} -> {med[1]:.2f})" in flat and med[1] < med[0]
+    by_rise = sorted(zip(pairs, old), key=lambda pq: pq[0]["fm_error"] - pq[1]["fm_error"])
+    top, rest = by_rise[-5:], by_rise[:-5]
+    assert all("hippos" in (p["shape1"], p["shape2"]) for p, _ in top)
+
+    def span(xs):
+        return f"{min(xs):.2f}-{max(xs):.2f}"
+
+    assert f"whose FM doubles ({span([q['fm_error'] for _, q in top])} -> {span([p['fm_error'] for p, _ in top])})" in flat
+    assert all(p["fm_error"] > 1.7 * q["fm_error"] for p, q in top)
+    moved = _mean([p for p, _ in rest], "fm_error") - _mean([q for _, q in rest], "fm_error")
+    assert f"without them the mean FM moves by +{moved:.2f}" in flat and moved > 0
+    kept = [(p, q) for p, q in top if abs(p["nn_error"] - q["nn_error"]) < 0.5]
+    assert len(kept) == 4 and f"On four of the five NN stays where it was ({span([p['nn_error'] for p, _ in kept])})" in flat
+    rise = _mean([p for p, _ in rest], "nn_error") - _mean([q for _, q in rest], "nn_error")
+    assert f"NN rises more evenly (+{rise:.2f} on the other 131 pairs)" in flat
+    within = [sum(p["nn_error"] <= 1.1 * p["fm_error"] for p in ps) for ps in (pairs, old)]
+    assert (f"NN is {m['nn_error'] / m['fm_error']:.2f}x FM, within 10 % of it on {within[0]} of the 136 pairs "
+            f"(the 9000 model: {within[1]})") in flat
+    groups, n_one = _hippo_split_quote(row)
+    assert f"the {n_one} pairs with one test hippo are the worst {groups}" in flat
+    assert _heading_split_quote(row) in flat
+    w = report.loss_windows(row)
+    mid = [x["mean_loss"] for x in w if 10000 < x["end"] <= 11500]
+    assert (f"(the 250-step windows' means {w[0]['mean_loss']:.2f} over steps 9000-9250, between {min(mid):.2f} and "
+            f"{max(mid):.2f} over steps 10000-11500, {w[-2]['mean_loss']:.2f} at {w[-2]['end']} and "
+            f"{w[-1]['mean_loss']:.2f} in the last window, against 4.70 and 4.58 at the end of the 9000 row)") in flat
+    assert w[0]["end"] == 9250 and w[-1]["end"] == 12000 and max(mid) < 4.58
+    assert "made it worse (`smal_sup_deltaconv_ours_12k_decay`, two paragraphs below)" in flat
+    from geofmap_learn import pretrained
+
+    assert pretrained.metadata("smal_sup_deltaconv_ours_9k_decay")["iterations"] == 9000
+    assert not any("12k" in n for n in pretrained.available())
+    assert "The 9000-iteration model stays the one shipped." in flat
+    learn = " ".join((REPO / "docs" / "learn.md").read_text().split())
+    assert cfg["lr_decay"] ** 3 == 0.125
+    assert (f"but on to 12000 at an eighth FM {m['fm_error']:.2f} / NN {m['nn_error']:.2f} (`{row}`, worse)") in learn
+    from results_page import parked_steps  # last: it skips in a clone without the parking history
+
+    assert parked_steps(row)[-3:] == [10400, 10700, 12000]
+    assert "over three sessions, parked at 10400 and 10700, beside other jobs" in flat
