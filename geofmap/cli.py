@@ -247,7 +247,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     d = sub.add_parser("demo", help="match the built-in shape pair and report accuracy and diagnostics")
     d.add_argument("--subdivisions", type=int, default=4, help="icosphere subdivisions (4: 2562 vertices)")
-    d.add_argument("--bend", type=float, default=0.2, help="bending of shape 2 in rad per unit length")
+    d.add_argument("--bend", type=float, default=0.05, help="bending of shape 2 in rad per unit length")
     d.add_argument("--seed", type=int, default=0)
     d.add_argument("--k", type=int, default=30, help="size of the fitted fmap")
     d.add_argument("--k-final", type=int, default=100, help="size after ZoomOut")

@@ -110,17 +110,20 @@ def _bend(v: np.ndarray, strength: float) -> np.ndarray:
     return np.stack([rr * np.sin(theta), radius - rr * np.cos(theta), z], axis=1)
 
 
-def demo_pair(subdivisions: int = 4, *, bend: float = 0.2, seed: int = 0):
+def demo_pair(subdivisions: int = 4, *, bend: float = 0.05, seed: int = 0):
     """The built-in near-isometric pair with known ground truth.
 
-    Shape 2 is shape 1 bent (near-isometrically), rigidly moved and with its vertices
-    shuffled.
+    Shape 2 is shape 1 bent, rigidly moved and with its vertices shuffled. A closed surface
+    cannot bend isometrically: the bend stretches or shrinks edges, by up to 6 % at the
+    default (25 % at 0.2, where the best map between the eigenbases,
+    the one ZoomOut converges to, is no longer the ground truth: refined from the exact map
+    at k = 30 it ends 2.8 % of sqrt(area) away from it, against 0 at the default).
 
     Parameters
     ----------
     subdivisions : int, default=4
         2562 vertices per shape at 4.
-    bend : float, default=0.2
+    bend : float, default=0.05
         Bending strength in radians per unit length (0 gives a rigid copy).
     seed : int, default=0
 

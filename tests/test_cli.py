@@ -23,8 +23,9 @@ def test_demo_runs_and_is_accurate(tmp_path, capsys):
     res = json.loads(out.read_text())
     zo = res["accuracy"]["+ ZoomOut to 100"]["mean"]
     init = res["accuracy"]["fitted fmap (pullback)"]["mean"]
-    # ZoomOut improves the fitted map, and the result is a usable correspondence
-    assert zo < init and zo < 10.0
+    # ZoomOut does not worsen the fitted map (at 3 subdivisions both are exact), and the
+    # result is a usable correspondence
+    assert zo <= init and zo < 10.0
 
 
 @pytest.fixture(scope="module")
@@ -170,3 +171,34 @@ def test_demo_checks_its_outputs_first(tmp_path):
     with pytest.raises(SystemExit, match="--render .*afile is a file; it names a folder"):
         main(["demo", "--render", str(tmp_path / "afile"), "--quiet"])
     assert (tmp_path / "afile").read_text() == "x"
+
+
+def test_default_demo_pair_is_near_isometric_and_zoomout_recovers_its_truth(capsys):
+    """The default demo pair (bend 0.05) stretches edges by at most 6 % and `geofmap demo`'s
+    ZoomOut recovers the exact map; at the former default 0.2 edges stretch by 25 % and ZoomOut,
+    even from the exact map at k = 30, ends about 2.8 away from the truth (demo_pair's docstring)."""
+    from geofmap import conversion, evaluation, spectral
+    from geofmap.pipeline import unit_area
+
+    def stretch(bend):
+        m1, m2, gt = demo_pair(bend=bend)
+        inv = np.empty_like(gt)
+        inv[gt] = np.arange(gt.size)
+        e = np.vstack([m1.faces[:, [0, 1]], m1.faces[:, [1, 2]], m1.faces[:, [2, 0]]])
+        v2 = m2.vertices[inv]
+        r = np.linalg.norm(v2[e[:, 0]] - v2[e[:, 1]], axis=1) / np.linalg.norm(
+            m1.vertices[e[:, 0]] - m1.vertices[e[:, 1]], axis=1)
+        return np.abs(r - 1).max(), (m1, m2, gt)
+
+    s_default, _ = stretch(0.05)
+    s_old, (m1, m2, gt) = stretch(0.2)
+    assert 0.055 < s_default < 0.065 and 0.24 < s_old < 0.25  # "6 %", "25 %"
+    u1, u2 = (unit_area(spectral.laplacian_basis(m, 100)) for m in (m1, m2))
+    exact30 = conversion.p2p_to_fmap(gt, u1.truncate(30), u2.truncate(30))
+    refined = conversion.zoomout(exact30, u1, u2, k_final=100)
+    drift = 100 * evaluation.geodesic_errors(m1, conversion.fmap_to_p2p(refined, u1, u2), gt).mean()
+    assert round(drift, 1) == 2.8
+    assert main(["demo", "--quiet"]) == 0
+    lines = [ln.split() for ln in capsys.readouterr().out.splitlines() if ln.strip().startswith(("fitted", "+ ZoomOut"))]
+    fitted, zoomed = float(lines[0][3]), float(lines[1][4])
+    assert 0 < fitted < 1 and zoomed == 0.0 and lines[1][-1] == "100.0%"
