@@ -825,3 +825,42 @@ def test_results_md_seed_and_deltaconv_paragraphs_training_notes():
     assert len(parks) == 1
     has(f"each on one core beside the other, over two sessions, parked at {parks.pop()})",
         f"1.4 h on one thread over two sessions, parked at {last_park(dc)} and resumed")
+
+
+def test_results_md_pw1_9k_decay_paragraph_is_the_rows_results():
+    """"Three thousand more iterations do not close it either.": the 9000-iteration continuation
+    of the decay row (seed 0): its schedule, its new and total hours, its means and medians, the
+    pairs it lowers against the 6000 model, NN against the paper, NN over FM and its per-pair
+    share, its largest errors, completeness, the loss windows, and the seven models' lowest NN.
+    Backed by the rows' result files and metrics."""
+    row, base = "faust_unsup_dfn_wks_feature_pw1_9k_decay", "faust_unsup_dfn_wks_feature_pw1_6k_decay"
+    res, first = load(row), load(base)
+    m, f0, pairs, cfg = res["mean"], first["mean"], res["pairs"], res["meta"]["config"]
+    assert res["meta"]["step"] == 9000 and res["meta"]["warm_start_step"] == 6000 == first["meta"]["step"]
+    assert cfg["warm_start"] == f"{base}.pt" and len(pairs) == 190 and cfg["threads"] == 1 and cfg["seed"] == 0
+    assert cfg["lr"] * cfg["lr_decay"] ** (6000 // cfg["lr_decay_every"]) == 1.25e-4
+    assert cfg["lr"] * cfg["lr_decay"] ** (8000 // cfg["lr_decay_every"]) == 6.25e-5
+    new = (res["meta"]["train_seconds"] - first["meta"]["train_seconds"]) / 3600
+    assert [(p["shape1"], p["shape2"]) for p in pairs] == [(p["shape1"], p["shape2"]) for p in first["pairs"]]
+    lower = [sum(p[k] < q[k] for p, q in zip(pairs, first["pairs"])) for k in ("fm_error", "nn_error")]
+    pnn = runpy_mod.ROWS[row][3][1]
+    assert f"{m['fm_error']:.2f}" == f"{f0['fm_error']:.2f}" and m["nn_error"] > f0["nn_error"] > pnn
+    has(f"the 3000 new iterations took {new:.1f} h on one thread in one session, beside another job, and the "
+        f"table's {train_hours(res):.1f} h counts the first 6000 too",
+        f"**{_fmnn(m)}** (median {medians(pairs)}) on all 190 pairs: FM where it was (lower on {lower[0]} of the 190 "
+        f"pairs) and NN up by {m['nn_error'] - f0['nn_error']:.2f} (lower on only {lower[1]}), "
+        f"{100 * (m['nn_error'] / pnn - 1):.1f} % above the paper's {pnn}",
+        f"NN is {m['nn_error'] / m['fm_error']:.2f}x FM and at or below FM on every pair (largest FM "
+        f"{max(p['fm_error'] for p in pairs):.2f}, largest NN {max(p['nn_error'] for p in pairs):.2f})",
+        f"completeness falls a little ({f0['completeness1']:.3f} -> {m['completeness1']:.3f})")
+    assert all(p["nn_error"] <= p["fm_error"] for p in pairs)
+    w, w0 = _windows(row), _windows(base)
+    has(f"(250-step means {w[6250]['mean_loss']:.2f} over steps 6000-6250 and {w[9000]['mean_loss']:.2f} over the last "
+        f"250, against {w0[6000]['mean_loss']:.2f} at the end of the 6000-iteration row)")
+    assert w[9000]["mean_loss"] < w0[6000]["mean_loss"]
+    recipe = [row, base, "faust_unsup_dfn_wks_feature_pw1"] + [
+        f"faust_unsup_dfn_wks_feature_pw1{x}_seed{s}" for x in ("", "_6k_decay") for s in (1, 2)]
+    nns = {r: _m(r)["nn_error"] for r in recipe}
+    assert len(nns) == 7 and min(nns, key=nns.get) == base
+    has(f"the decay row's {f0['nn_error']:.2f} at 6000 iterations stays the lowest NN of this recipe over its seven models",
+        f"and 3000 more iterations of seed 0 raise its NN to {m['nn_error']:.2f} (`{row}`)")
