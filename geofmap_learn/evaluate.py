@@ -145,6 +145,7 @@ def evaluate_model(model: DeepFmapNet, store, pairs, *, geodesic: str = "dijkstr
     LearnedEvaluation
     """
     k = model.k
+    pairs = list(pairs)  # read twice below (the check, the loop): an iterator would be used up by the check
     feats, bases, descr = {}, {}, {}
     for name in {n for p in pairs for n in p}:
         if name not in store.ops:

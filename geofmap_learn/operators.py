@@ -28,6 +28,7 @@ import numpy as np
 import scipy.sparse as sp
 import torch
 
+from geofmap._validation import check_positive_int
 from geofmap.io import atomic_write
 from geofmap.mesh import Mesh, face_areas, face_normals
 from geofmap.spectral import SpectralBasis, laplacian_basis
@@ -36,6 +37,18 @@ __all__ = ["Operators", "compute_operators", "sparse_mm", "normalize_mesh", "tan
            "PaddedOperators", "core_basis"]
 
 _GRAD_CACHE_VERSION = 1
+
+
+def _check_float_dtype(dtype, name: str = "dtype"):
+    if not isinstance(dtype, torch.dtype) or not dtype.is_floating_point:
+        raise TypeError(f"`{name}` must be a floating torch dtype (e.g. torch.float32), got {dtype!r}")
+    return dtype
+
+
+def _check_k(k, k_max: int, name: str = "k") -> int:
+    """``k`` leading eigenpairs out of ``k_max``: an int in ``[1, k_max]`` (a slice ``[:k]``
+    would silently give fewer, or drop the last ones for a negative ``k``)."""
+    return check_positive_int(k, name, maximum=k_max)
 
 
 def normalize_mesh(mesh: Mesh) -> tuple[Mesh, np.ndarray, float]:
@@ -138,6 +151,7 @@ def tangent_gradients(mesh: Mesh, *, n_neighbors: int = 30, regularization: floa
     tangential part of ``a`` (tested); on a curved surface it is first-order accurate.
     The frame choice is arbitrary; DiffusionNet's gradient features are invariant to it.
     """
+    n_neighbors = check_positive_int(n_neighbors, "n_neighbors", minimum=2)  # a 2-D fit needs 2 neighbours
     v = mesh.vertices
     n = mesh.n_vertices
     rows, cols, knn = _neighbor_edges(mesh, n_neighbors)
@@ -289,10 +303,14 @@ class Operators:
         if self.evals.shape != (self.evecs.shape[1],):
             raise ValueError(f"`evals` must have shape ({self.evecs.shape[1]},) to match `evecs`, "
                              f"got {tuple(self.evals.shape)}")
+        if self.faces.ndim != 2 or self.faces.shape[1] != 3:
+            raise ValueError(f"`faces` must have shape (m, 3), got {tuple(self.faces.shape)}")
         for name in ("grad_x", "grad_y"):
             g = getattr(self, name)
             if g is not None and tuple(g.shape) != (n, n):
                 raise ValueError(f"`{name}` must have shape ({n}, {n}), got {tuple(g.shape)}")
+        if (self.grad_x is None) != (self.grad_y is None):
+            raise ValueError("`grad_x` and `grad_y` must be given together (or both None)")
 
     @property
     def n_vertices(self) -> int:
@@ -311,6 +329,8 @@ class Operators:
 
     def to(self, device=None, dtype=None) -> "Operators":
         """A copy on another device and/or floating dtype (faces stay int64)."""
+        if dtype is not None:
+            _check_float_dtype(dtype)
         kw = {}
         for f in fields(self):
             val = getattr(self, f.name)
@@ -323,7 +343,7 @@ class Operators:
         """Spectral coefficients ``Phi_k^T M values``: ``(n, c)`` -> ``(k, c)``."""
         from geofmap_learn.functional import spectral_project
 
-        return spectral_project(values, self.evecs if k is None else self.evecs[:, :k], self.mass)
+        return spectral_project(values, self.evecs if k is None else self.evecs[:, :_check_k(k, self.k)], self.mass)
 
     def __repr__(self) -> str:
         return (f"Operators(n_vertices={self.n_vertices}, n_faces={self.faces.shape[0]}, k={self.k}, "
@@ -332,7 +352,7 @@ class Operators:
 
 def core_basis(ops: Operators, k: int | None = None) -> SpectralBasis:
     """The :class:`geofmap.spectral.SpectralBasis` (float64) of a shape's first ``k`` eigenpairs."""
-    k = ops.k if k is None else k
+    k = ops.k if k is None else _check_k(k, ops.k)
     return SpectralBasis(ops.evals[:k].double().cpu().numpy(), ops.evecs[:, :k].double().cpu().numpy(),
                          sp.diags(ops.mass.double().cpu().numpy()).tocsr())
 
@@ -396,6 +416,7 @@ def compute_operators(mesh: Mesh, *, k: int = 128, laplacian: str | None = None,
     -------
     ops : Operators
     """
+    _check_float_dtype(dtype)
     norm_mesh, _, scale = normalize_mesh(mesh)
     if laplacian is None:
         laplacian = "cotan" if mesh.n_faces else "robust"
@@ -473,7 +494,7 @@ def pad_operators(ops: list, k: int | None = None) -> PaddedOperators:
     if not ops or not all(isinstance(o, Operators) for o in ops):
         raise TypeError("`ops` must be a non-empty list of Operators")
     k_min = min(o.k for o in ops)
-    k = k_min if k is None else k
+    k = k_min if k is None else check_positive_int(k, "k")
     if k > k_min:
         raise ValueError(f"`k` must be <= {k_min} (the smallest basis in `ops`), got {k}")
     n_max = max(o.n_vertices for o in ops)
@@ -481,5 +502,5 @@ def pad_operators(ops: list, k: int | None = None) -> PaddedOperators:
     mass = torch.stack([F.pad(o.mass, (0, n_max - o.n_vertices)) for o in ops])
     evecs = torch.stack([F.pad(o.evecs[:, :k], (0, 0, 0, n_max - o.n_vertices)) for o in ops])
     evals = torch.stack([o.evals[:k] for o in ops])
-    valid = torch.stack([torch.arange(n_max) < o.n_vertices for o in ops])
+    valid = torch.stack([torch.arange(n_max, device=o.mass.device) < o.n_vertices for o in ops])
     return PaddedOperators(mass, evals, evecs, valid, tuple(o.n_vertices for o in ops))

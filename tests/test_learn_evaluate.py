@@ -169,6 +169,29 @@ def test_evaluate_model_symmetric_errors(tiny_dataset_root, tmp_path):
                 100 * np.mean(pair_errors(ds, n1, n2, p2p, symmetric=True)), rel=1e-12)
 
 
+def test_evaluate_model_reads_pairs_from_an_iterator(tiny_dataset_root, tmp_path):
+    """``pairs`` is read twice (the store check, then the loop): an iterator used to be used
+    up by the check, leaving no rows and no error. Reference: the same pairs as a list."""
+    from geofmap.datasets import folder
+    from geofmap_learn.config import TrainConfig
+    from geofmap_learn.evaluate import evaluate_model
+    from geofmap_learn.training import ShapeStore, build_model
+
+    root = tiny_dataset_root
+    cfg = TrainConfig(dataset="folder", root=str(root / "shapes"), corres_dir=str(root / "corres"), split="all",
+                      n_eig=32, k=10, width=16, n_blocks=1, out_channels=16)
+    torch.manual_seed(0)
+    model = build_model(cfg).eval()
+    store = ShapeStore(folder(root / "shapes", root / "corres"), ["a", "b", "c"], cfg, cache_dir=tmp_path / "cache")
+    pairs = [("a", "b"), ("c", "a")]
+    ref = evaluate_model(model, store, pairs)
+    res = evaluate_model(model, store, iter(pairs))
+    assert len(res.rows) == len(ref.rows) == 2
+    for r, p in zip(res.rows, ref.rows):
+        assert {c: v for c, v in r.items() if c != "seconds"} == {c: v for c, v in p.items() if c != "seconds"}
+    assert res.curves == ref.curves
+
+
 def test_evaluating_sets_eval_no_grad_and_restores_each_submodule_mode():
     from geofmap_learn.evaluate import evaluating
 

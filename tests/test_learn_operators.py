@@ -92,6 +92,73 @@ def test_operators_match_tangent_gradients_of_normalised_mesh(moved_mesh, ops64)
     np.testing.assert_allclose(_dense(ops64.grad_y).numpy(), gy.toarray(), atol=1e-12)
 
 
+def test_non_floating_dtype_is_refused(moved_mesh, ops64):
+    """An integer dtype used to truncate the eigenvectors and mass to integers silently."""
+    with pytest.raises(TypeError, match="`dtype`"):
+        compute_operators(moved_mesh, k=8, dtype=torch.int64, gradients=False)
+    with pytest.raises(TypeError, match="`dtype`"):
+        ops64.to(dtype=torch.int32)
+    assert ops64.to(dtype=torch.float32).evecs.dtype == torch.float32
+
+
+@pytest.mark.parametrize("k", [0, -1, 17])
+def test_k_outside_the_basis_is_refused(ops64, k):
+    """``[:k]`` used to give fewer eigenpairs than asked (k > ops.k) or drop the last ones
+    (k <= 0) without a word; ops64 holds 16."""
+    with pytest.raises(ValueError, match="`k`"):
+        O.core_basis(ops64, k)
+    with pytest.raises(ValueError, match="`k`"):
+        ops64.project(torch.ones(ops64.n_vertices, 1, dtype=DT), k)
+    if k <= 0:  # k > 16 was refused already
+        with pytest.raises(ValueError, match="`k`"):
+            pad_operators([ops64, ops64], k=k)
+    assert O.core_basis(ops64, 16).k == 16 and ops64.project(torch.ones(ops64.n_vertices, 1, dtype=DT), 16).shape == (16, 1)
+
+
+@pytest.mark.parametrize("n_neighbors", [0, 1])
+def test_too_few_point_cloud_neighbours_are_refused(n_neighbors):
+    """A 2-D least-squares gradient needs at least two neighbours: 0 used to crash with an
+    IndexError, 1 to give a rank-deficient fit held up only by the ridge."""
+    cloud = Mesh(icosphere(2).vertices)
+    with pytest.raises(ValueError, match="`n_neighbors`"):
+        tangent_gradients(cloud, n_neighbors=n_neighbors)
+
+
+@pytest.mark.parametrize("cloud", [False, True])
+def test_tangent_gradients_equal_a_per_vertex_least_squares_loop(cloud):
+    """Against a brute-force reference: at each vertex the pseudo-inverse of the matrix of
+    its projected edges (1-ring, or k nearest points), and normals from the area-weighted
+    face normals (or the least-variance direction of the neighbourhood)."""
+    from scipy.spatial import cKDTree
+
+    mesh = bumpy_shape(2, seed=3)
+    v, n = mesh.vertices, mesh.n_vertices
+    if cloud:
+        mesh = Mesh(v)
+        idx = cKDTree(v).query(v, k=9)[1]
+        nbrs = [list(r[1:]) for r in idx]
+        normals = np.array([np.linalg.eigh((v[r] - v[r].mean(0)).T @ (v[r] - v[r].mean(0)))[1][:, 0] for r in idx])
+    else:
+        nbrs = [set() for _ in range(n)]
+        normals = np.zeros((n, 3))
+        for f in mesh.faces:
+            normals[f] += 0.5 * np.cross(v[f[1]] - v[f[0]], v[f[2]] - v[f[0]])
+            for a in range(3):
+                nbrs[f[a]].update(int(f[b]) for b in range(3) if b != a)
+        nbrs = [sorted(s) for s in nbrs]
+        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    gx, gy, frames = tangent_gradients(mesh, n_neighbors=8)
+    np.testing.assert_allclose(np.abs(np.einsum("ij,ij->i", frames[:, 2], normals)), 1.0, atol=1e-12)
+    ref = np.zeros((2, n, n))
+    for i in range(n):
+        pinv = np.linalg.pinv((v[nbrs[i]] - v[i]) @ frames[i, :2].T)  # (2, deg)
+        ref[:, i, nbrs[i]] += pinv
+        ref[:, i, i] -= pinv.sum(axis=1)
+    # the ridge (1e-8 of the trace) is the only difference
+    np.testing.assert_allclose(gx.toarray(), ref[0], atol=1e-6 * np.abs(ref).max())
+    np.testing.assert_allclose(gy.toarray(), ref[1], atol=1e-6 * np.abs(ref).max())
+
+
 def test_compute_operators_rejects_large_k():
     with pytest.raises(ValueError, match="`k`"):
         compute_operators(icosphere(1), k=42)
@@ -271,6 +338,8 @@ def _fields(ops, **changes):
     ("evals", lambda o: o.evals[:-1]),
     ("grad_x", lambda o: torch.zeros(o.n_vertices, o.n_vertices + 1, dtype=DT)),
     ("grad_y", lambda o: torch.zeros(o.n_vertices - 1, o.n_vertices, dtype=DT)),
+    ("grad_y", lambda o: None),  # grad_x without grad_y: has_gradients would claim both
+    ("faces", lambda o: o.faces[:, :2]),
 ])
 def test_operators_validation(ops64, name, value):
     with pytest.raises(ValueError, match=f"`{name}`"):
@@ -318,6 +387,16 @@ def test_pad_operators_masks_and_zeros(two_ops):
     assert torch.equal(pad.mass[0, :42], a.mass) and torch.equal(pad.evecs[1], b.evecs[:, :10])
     assert torch.equal(pad.evals[1], b.evals[:10])
     assert pad_operators(two_ops, k=4).evecs.shape == (2, 162, 4)
+
+
+def test_pad_operators_mask_is_on_the_device_of_the_operators(two_ops):
+    """``valid`` used to be built on the CPU whatever the device of the operators (CUDA
+    operators got a CPU mask); the meta device stands in for a GPU."""
+    pad = pad_operators([o.to(device="meta") for o in two_ops])
+    assert pad.mass.device.type == "meta"
+    assert pad.valid.device == pad.mass.device == pad.evecs.device
+    ref = pad_operators(two_ops)
+    assert ref.valid.device.type == "cpu" and pad.valid.shape == ref.valid.shape
 
 
 def test_spectral_project_on_padded_input_equals_unpadded(two_ops):
