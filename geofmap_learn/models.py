@@ -25,6 +25,7 @@ public DiffusionNet, which breaks on torch >= 1.13).
 from __future__ import annotations
 
 import math
+import numbers
 import weakref
 
 import numpy as np
@@ -61,6 +62,8 @@ def input_features(ops: Operators, kind: str = "xyz", *, n_descr: int = 128, ver
     check_choice(kind, "kind", INPUTS)
     if kind == "xyz":
         return ops.vertices if vertices is None else vertices
+    if vertices is not None:
+        raise ValueError(f"`vertices` only applies to kind='xyz' (the {kind!r} input is intrinsic); got kind={kind!r}")
     from geofmap import spectral
 
     basis = core_basis(ops)
@@ -104,7 +107,9 @@ class _Dropout(nn.Module):
 
     def __init__(self, p: float = 0.5):
         super().__init__()
-        self.p = p
+        if isinstance(p, bool) or not isinstance(p, numbers.Real) or not 0 <= p < 1:
+            raise ValueError(f"`dropout` must be a probability in [0, 1), got {p!r}")
+        self.p = float(p)
 
     def forward(self, x):
         if not self.training or self.p == 0:
@@ -178,7 +183,8 @@ class DiffusionNet(nn.Module):
     width : int, default=128
     n_blocks : int, default=4
     mlp_hidden : tuple of int, default=(width, width)
-        Hidden sizes of each block's per-vertex MLP (its input is ``3 * width``).
+        Hidden sizes of each block's per-vertex MLP (its input is ``3 * width``, ``2 * width``
+        without gradient features).
     dropout : bool, default=True
     gradient_features : bool, default=True
     gradient_rotations : bool, default=True
@@ -198,7 +204,15 @@ class DiffusionNet(nn.Module):
         for name, val in (("in_channels", in_channels), ("out_channels", out_channels), ("width", width),
                           ("n_blocks", n_blocks)):
             check_positive(val, name, integer=True)
+        for name, val in (("dropout", dropout), ("gradient_features", gradient_features),
+                          ("gradient_rotations", gradient_rotations)):
+            if not isinstance(val, bool):
+                raise TypeError(f"`{name}` must be a bool, got {val!r}")
+        if k_diffusion is not None:
+            check_positive(k_diffusion, "k_diffusion", integer=True)
         mlp_hidden = (width, width) if mlp_hidden is None else tuple(mlp_hidden)
+        for h in mlp_hidden:
+            check_positive(h, "mlp_hidden", integer=True)
         self.in_channels, self.out_channels = in_channels, out_channels
         self.first = nn.Linear(in_channels, width)
         self.blocks = nn.ModuleList(

@@ -46,6 +46,8 @@ class SoftProperFmap(nn.Module):
 
     def __init__(self, *, temperature: float = 0.07, similarity: str = "dot", chunk_size: int | None = None):
         super().__init__()
+        if chunk_size is not None:  # the dense path would ignore a bad value
+            check_positive(chunk_size, "chunk_size", integer=True)
         self.temperature, self.similarity, self.chunk_size = temperature, similarity, chunk_size
 
     def forward(self, emb1, emb2, evecs1, evecs2, mass2, valid1=None):
@@ -148,6 +150,8 @@ class DeepFmapNet(nn.Module):
         self.properness = check_choice(properness, "properness", PROPERNESS)
         self.fmap_layer = FunctionalMapLayer(lap_weight=lap_weight, resolvent_weight=resolvent_weight)
         self.proper_layer = SoftProperFmap(temperature=temperature, similarity=similarity, chunk_size=chunk_size)
+        if not isinstance(normalize_features, bool):
+            raise TypeError(f"`normalize_features` must be a bool, got {normalize_features!r}")
         self.normalize_features = normalize_features
 
     @property

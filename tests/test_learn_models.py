@@ -22,7 +22,8 @@ from geofmap_learn.models import (  # noqa: E402
     layer_outputs,
     spectral_diffusion,
 )
-from geofmap_learn.operators import compute_operators  # noqa: E402
+from geofmap_learn.modules import DeepFmapNet, SoftProperFmap  # noqa: E402
+from geofmap_learn.operators import Operators, compute_operators  # noqa: E402
 from tests.learn_helpers import rotate_frames, with_gradients  # noqa: E402
 
 DT = torch.float64
@@ -461,3 +462,145 @@ def test_layer_outputs_records_every_inner_layer_before_and_after_smoothing(bump
 def test_layer_outputs_refuses_an_extractor_without_hooks(ico_ops):
     with pytest.raises(TypeError, match="`extractor` must be a layered extractor"):
         layer_outputs(nn.Linear(3, 4), ico_ops.vertices, ico_ops)
+
+
+# ---------------------------------------------------------------- review: invariants and argument checks
+
+
+def _permuted(ops, perm):
+    """``ops`` of the same mesh with its vertices reordered: new vertex ``i`` is old ``perm[i]``."""
+    inv = torch.argsort(perm)
+    gx, gy = (g.to_dense()[perm][:, perm] for g in (ops.grad_x, ops.grad_y))
+    return Operators(ops.vertices[perm], inv[ops.faces], ops.mass[perm], ops.evals, ops.evecs[perm],
+                     gx.to_sparse(), gy.to_sparse(), ops.scale)
+
+
+@pytest.mark.parametrize("make", [
+    lambda: _small_dnet(),
+    lambda: _small_dgcnn(),
+    lambda: DeltaConv(3, 8, channels=(8, 12), k=6, emb_dims=32),
+    lambda: Smoothed(_small_dgcnn(), n_eig=16),
+    lambda: Smoothed(DeltaConv(3, 8, channels=(8, 12), k=6, emb_dims=32), n_eig=16),
+], ids=["dnet", "dgcnn", "deltaconv", "smoothed-dgcnn", "smoothed-deltaconv"])
+def test_models_are_permutation_equivariant_and_deterministic_in_eval(bumpy_ops, make):
+    """Reordering the vertices of a mesh and of its operators reorders the features the same
+    way (no k-NN ties on this shape); two evaluation passes agree bit for bit."""
+    ops, _ = bumpy_ops
+    perm = torch.randperm(ops.n_vertices, generator=torch.Generator().manual_seed(3))
+    model = make().double().eval()
+    with torch.no_grad():
+        out = model(ops.vertices, ops)
+        again = model(ops.vertices, ops)
+        permuted = model(ops.vertices[perm], _permuted(ops, perm))
+    assert torch.equal(out, again)
+    torch.testing.assert_close(permuted, out[perm], atol=1e-12, rtol=1e-10)
+
+
+def _lin(a, b, bias=True):
+    return a * b + (b if bias else 0)
+
+
+def _point(a, b):  # _PointMLP: linear without bias, BatchNorm weight and bias
+    return a * b + 2 * b
+
+
+def _n_params(model):
+    return sum(p.numel() for p in model.parameters())
+
+
+def test_parameter_counts_and_state_dict_keys_are_stable():
+    """The default configurations, counted by hand from the published architectures; no
+    BatchNorm running statistics in the state dict (per-shape normalisation)."""
+    w = 128
+    block = w + 2 * w * w + _lin(3 * w, w) + _lin(w, w) + _lin(w, w)  # time, A_re, A_im, MLP
+    assert _n_params(DiffusionNet()) == _lin(3, w) + 4 * block + _lin(w, 128)
+    head = _point(256, 256) + _point(256, 128) + _lin(128, 128)
+    dgcnn = (_point(6, 64) + _point(64, 64) + _point(128, 64) + _point(64, 64) + _point(128, 64)
+             + _point(192, 1024) + _point(1024 + 192, 256) + head)
+    assert _n_params(DGCNN()) == dgcnn
+
+    def vec(sizes):
+        return sum(a * b + 2 * b for a, b in zip(sizes[:-1], sizes[1:]))
+
+    layers = (_point(3 + 9, 64) + _point(64, 64) + vec([12, 64, 64])
+              + _point(64 + 192, 128) + _point(128, 128) + vec([256, 128, 128])
+              + _point(128 + 384, 256) + _point(256, 256))
+    assert _n_params(DeltaConv()) == layers + _point(448, 1024) + _point(1024 + 448, 256) + head
+    for model in (DiffusionNet(), DGCNN(), DeltaConv()):
+        keys = list(Smoothed(model).state_dict())
+        assert not any("running" in k or "num_batches" in k for k in keys)
+        times = [k for k in keys if not k.startswith("extractor.")]
+        assert times == [f"times.{i}" for i in range(model.n_hooks)]
+    assert list(DGCNN().state_dict())[:3] == ["edge1.0.lin.weight", "edge1.0.bn.weight", "edge1.0.bn.bias"]
+
+
+def test_smoothing_equals_a_dense_mass_weighted_least_squares_projection(bumpy_ops):
+    """``Phi_j exp(-t Lambda_j) Phi_j^+ f`` with ``Phi_j^+`` the M-weighted least squares
+    solution (``lstsq`` of ``sqrt(M) Phi_j``), not ``Phi^T M`` itself."""
+    ops, _ = bumpy_ops
+    model = Smoothed(_small_dnet(), n_eig=12, init_time=3e-3).double()
+    with torch.no_grad():
+        model.times[0].fill_(3e-3)  # in float64 (init_time went through float32)
+        model.times[1].fill_(-2e-2)  # a negative raw value: the time used is |t| + 1e-8
+    h = torch.randn(ops.n_vertices, 5, dtype=DT, generator=torch.Generator().manual_seed(4))
+    sq = ops.mass.sqrt()[:, None]
+    phi, lam = ops.evecs[:, :12], ops.evals[:12]
+    coeffs = torch.linalg.lstsq(sq * phi, sq * h).solution
+    for i, t in ((0, 3e-3), (1, 2e-2)):
+        ref = phi @ (torch.exp(-(t + 1e-8) * lam)[:, None] * coeffs)
+        torch.testing.assert_close(model.smooth(i, h, ops), ref, atol=1e-12, rtol=1e-9)
+
+
+def test_deep_fmap_net_proper_fmaps_equal_the_dense_soft_maps(bumpy_ops):
+    """``C12_proper = Phi2^T M2 softmax(G2 G1^T / tau) Phi1`` with ``(G1, G2) = (Phi1, Phi2 C12)``
+    (adjoint) or the (unit) features, and the reverse direction, from dense matrices."""
+    ops1, ops2 = bumpy_ops
+    for properness, unit in (("adjoint", False), ("feature", True), ("feature", False)):
+        net = DeepFmapNet(_small_dnet().double(), k=10, properness=properness, normalize_features=unit).eval()
+        out = net(ops1.vertices, ops2.vertices, ops1, ops2)
+        f1, f2 = net.extractor(ops1.vertices, ops1), net.extractor(ops2.vertices, ops2)
+        if unit:
+            f1, f2 = f1 / f1.norm(dim=1, keepdim=True), f2 / f2.norm(dim=1, keepdim=True)
+        torch.testing.assert_close(out["feat1"], f1)
+        p1, p2 = ops1.evecs[:, :10], ops2.evecs[:, :10]
+        if properness == "adjoint":
+            g1, g2, h2, h1 = p1, p2 @ out["fmap_12"], p2, p1 @ out["fmap_21"]
+        else:
+            g1, g2, h2, h1 = f1, f2, f2, f1
+        pi21 = torch.softmax(g2 @ g1.T / 0.07, dim=1)
+        pi12 = torch.softmax(h1 @ h2.T / 0.07, dim=1)
+        torch.testing.assert_close(out["fmap_12_proper"], p2.T @ (ops2.mass[:, None] * (pi21 @ p1)))
+        torch.testing.assert_close(out["fmap_21_proper"], p1.T @ (ops1.mass[:, None] * (pi12 @ p2)))
+
+
+def test_bad_hyperparameters_raise_naming_the_argument(ico_ops):
+    """Values the models used to take silently: a dropout probability outside [0, 1) (1.0
+    divided by zero in training), a non-bool DiffusionNet ``dropout`` (0.3 meant 0.5), a
+    negative or zero ``k_diffusion`` (-3 dropped the last 3 eigenpairs), a non-bool
+    ``normalize_features``, a zero ``chunk_size`` (ignored by the dense soft map), a
+    ``vertices`` override with an intrinsic input (ignored)."""
+    for bad in (1.0, 1.5, -0.1, True):
+        for make in (lambda: DGCNN(dropout=bad), lambda: DeltaConv(dropout=bad)):
+            with pytest.raises(ValueError, match="`dropout`"):
+                make()
+    assert DGCNN(dropout=0).drop.p == 0.0
+    with pytest.raises(TypeError, match="`dropout`"):
+        DiffusionNet(dropout=0.3)
+    with pytest.raises(TypeError, match="`gradient_features`"):
+        DiffusionNet(gradient_features=1)
+    for bad in (0, -3):
+        with pytest.raises(ValueError, match="`k_diffusion`"):
+            DiffusionNet(k_diffusion=bad)
+    with pytest.raises(TypeError, match="`k_diffusion`"):
+        DiffusionNet(k_diffusion=16.0)
+    with pytest.raises(ValueError, match="`mlp_hidden`"):
+        DiffusionNet(mlp_hidden=(8, 0))
+    with pytest.raises(TypeError, match="`normalize_features`"):
+        DeepFmapNet(_small_dnet(), properness="feature", normalize_features="no")
+    with pytest.raises(ValueError, match="`chunk_size`"):
+        DeepFmapNet(_small_dnet(), properness="adjoint", chunk_size=0)
+    with pytest.raises(ValueError, match="`chunk_size`"):
+        SoftProperFmap(chunk_size=-1)
+    with pytest.raises(ValueError, match="`vertices`"):
+        input_features(ico_ops, "hks", n_descr=4, vertices=ico_ops.vertices + 1)
+    assert input_features(ico_ops, "xyz", vertices=ico_ops.vertices + 1).shape == (162, 3)
