@@ -192,9 +192,12 @@ def main(argv=None):
 
     total = time.perf_counter() - t_start
     lines = [
-        "## Nearest neighbours in spectral embeddings (FAUST_r)",
+        "# bench_nn",
         "",
-        f"- command: `{' '.join([sys.executable] + sys.argv)}`",
+        "command: " + " ".join(["python", "benchmarks/bench_nn.py"] + sys.argv[1:]),
+        "",
+        "Nearest neighbours in spectral embeddings (FAUST_r)",
+        "",
         f"- {env_line}",
         f"- {cm.versions('numpy', 'scipy', 'sklearn', 'pyFM', 'geofmap')}",
         f"- pair ({how}): {n1} ({m1.n_vertices} vertices, reference) <- {n2} ({m2.n_vertices} vertices, "

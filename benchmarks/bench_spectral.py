@@ -178,9 +178,12 @@ def main(argv=None):
     total = time.perf_counter() - t_start
 
     lines = [
-        "## Laplace-Beltrami eigenpairs (cotan L, lumped M), FAUST_r",
+        "# bench_spectral",
         "",
-        f"- command: `{' '.join([sys.executable] + sys.argv)}`",
+        "command: " + " ".join(["python", "benchmarks/bench_spectral.py"] + sys.argv[1:]),
+        "",
+        "Laplace-Beltrami eigenpairs (cotan L, lumped M), FAUST_r",
+        "",
         f"- before the limits: {env_line}",
         "- threads column: 'default' = pools untouched; a number = threadpoolctl.threadpool_limits(that) "
         "on BLAS and OpenMP",

@@ -223,9 +223,12 @@ def main(argv=None):
         table.append([label[name], "all" if s is None else s, *cells, f"{np.mean(errs[key]):.3f}", fd, ag])
 
     lines = [
-        "## ZoomOut 20 -> 100 (step 1, 80 iterations), FAUST_r",
+        "# bench_zoomout",
         "",
-        f"- command: `{' '.join([sys.executable] + sys.argv)}`",
+        "command: " + " ".join(["python", "benchmarks/bench_zoomout.py"] + sys.argv[1:]),
+        "",
+        "ZoomOut 20 -> 100 (step 1, 80 iterations), FAUST_r",
+        "",
         f"- {env_line}",
         f"- {cm.versions('numpy', 'scipy', 'pyFM', 'sklearn', 'geofmap')}",
         f"- pairs ({how}): " + ", ".join(f"{a}->{b}" for a, b in pairs),

@@ -462,8 +462,8 @@ def zoomout(fmap_12, basis1: SpectralBasis, basis2: SpectralBasis, *, k_final: i
     k_full : int, optional
         With samples: the iterations that reach a basis size above ``k_full`` use every
         vertex again (coarse-to-fine: cheap sampled iterations, then exact ones). On five
-        FAUST_r pairs (ZoomOut 20 -> 100), 1000 samples and ``k_full=80`` took 0.27 of
-        pyFM's full-resolution time at the same mean error, 1.54
+        FAUST_r pairs (ZoomOut 20 -> 100), 1000 samples and ``k_full=80`` took 0.21-0.28 of
+        pyFM's full-resolution time at a mean error of 1.540 against pyFM's 1.542
         (``benchmarks/bench_zoomout.py``, ``docs/benchmarks.md``). ``None``: sampled all the way.
     progress : bool, default=False
         Show a tqdm progress bar.

@@ -224,8 +224,9 @@ def eigenpairs(L, M, k: int, *, seed: int = 0, solver: str = "auto"):
       slice's Krylov basis would pass 256 MiB), each computed by a block shift-invert
       Lanczos run (sparse Cholesky or symmetric LDL^T factor) and verified by Sylvester's
       law of inertia, so that no eigenvalue is skipped (``geofmap._eigsolve``). On
-      5k-vertex FAUST_r shapes, 2.1-2.4x (k = 128) and 2.9x (k = 200) faster than scipy's
-      shift-invert ``eigsh`` with one BLAS thread, 1.6-2.3x with two
+      5k-vertex FAUST_r shapes, 1.2-1.4x (k = 128) and 1.6-2.0x (k = 200) faster than
+      scipy's shift-invert ``eigsh`` in the 2026-12-25 run (one or two BLAS threads; the
+      ratio depends on the machine: 2.1-2.4x and 2.9x with one thread on a slower one)
       (``benchmarks/bench_spectral.py``, ``docs/benchmarks.md``).
     - ``'arpack'`` (the default otherwise): shift-invert ARPACK with a
       Cholesky factor of the shifted matrix as the inverse operator, on the standard form

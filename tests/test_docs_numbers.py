@@ -106,7 +106,7 @@ def test_benchmarks_md_eigenbases_slice_size_is_tune_slices():
 
 
 def test_benchmarks_md_zoomout_third_run_is_bench_zoomout_1000_1thread():
-    """"ZoomOut against pyFM", the third run, and the summary's "to three decimals in a third run":
+    """"ZoomOut against pyFM", the third run, and the summary's "in an earlier third run":
     the coarse-to-fine error against pyFM's full-resolution error and the time ratio, with the
     command, from benchmarks/results/bench_zoomout_1000_1thread.md."""
     src = (BENCH / "bench_zoomout_1000_1thread.md").read_text()
@@ -122,7 +122,7 @@ def test_benchmarks_md_zoomout_third_run_is_bench_zoomout_1000_1thread():
         "--out benchmarks/results/bench_zoomout_1000_1thread.md`, committed",
         f"reads a mean error of {err} for the coarse-to-fine mode against {ref_err} for pyFM's full-resolution run, "
         f"at {ratio} of its time",
-        f"to three decimals in a third run, {err} against {ref_err} at {ratio} of the time")
+        f"in an earlier third run, {err} against {ref_err} at {ratio} of the time")
 
 
 def test_benchmarks_md_bijective_prose_is_bench_zoomout_bijective():
@@ -389,9 +389,15 @@ def _page_tables():
     return eig, zoom, geo, pairs
 
 
+def _span(lo, hi):
+    """``lo-hi``, or ``lo`` alone where the two print the same."""
+    return lo if lo == hi else f"{lo}-{hi}"
+
+
 def test_benchmarks_md_summary_is_the_tables_it_quotes():
     """"Summary against the targets": the eigenbasis and ZoomOut rows against the ``bench_spectral``
-    and the two ``bench_zoomout`` outputs quoted on the page (no committed file holds them)."""
+    and the two ``bench_zoomout`` outputs quoted on the page (benchmarks/results/bench_spectral.md,
+    bench_zoomout.md, bench_zoomout_1thread.md, verbatim: tests/test_docs_verbatim.py)."""
     eig, zoom, _, _ = _page_tables()
 
     def ratios(k, threads):
@@ -428,7 +434,7 @@ def test_benchmarks_md_summary_is_the_tables_it_quotes():
     assert set(cell("geofmap zoomout + fmap_to_p2p pullback", "all", "max")) == {"0.0e+00"}
     has("BENCHMARKS", f"{rng(ctf)} ({rng(ctf, True)}x, both thread settings) at the same or a lower error, {e} against {r}",
         f"full resolution: {rng(full)} ({rng(full, True)}x)", "identical maps (max diff 0)",
-        f"sampled all the way: {rng(sampled)} ({1 / sampled[-1]:.0f}-{1 / sampled[0]:.0f}x)",
+        f"sampled all the way: {rng(sampled)} ({_span(f'{1 / sampled[-1]:.0f}', f'{1 / sampled[0]:.0f}')}x)",
         f"the exact full-resolution mode is {rng(full, True)}x |",
         f"error {sampled_err} |")
 
@@ -478,8 +484,8 @@ MUTATIONS = [
     (test_evaluation_md_pair_counts_and_defaults_are_the_csvs_and_code, "EVALUATION", "| 136 | 272 |", "| 137 | 272 |"),
     (test_readme_and_conventions_numbers_are_the_code, "README", "Python >= 3.10", "Python >= 3.9"),
     (test_readme_and_conventions_numbers_are_the_code, "CONVENTIONS", "got indices in [0, 650]", "got indices in [0, 651]"),
-    (test_benchmarks_md_summary_is_the_tables_it_quotes, "BENCHMARKS", "| max 1.3e-13 |", "| max 1.4e-13 |"),
-    (test_benchmarks_md_summary_is_the_tables_it_quotes, "BENCHMARKS", "0.26-0.27 (3.7-3.8x", "0.26-0.27 (3.7-3.9x"),
+    (test_benchmarks_md_summary_is_the_tables_it_quotes, "BENCHMARKS", "| max 6.6e-14 |", "| max 6.7e-14 |"),
+    (test_benchmarks_md_summary_is_the_tables_it_quotes, "BENCHMARKS", "0.21-0.28 (3.6-4.8x", "0.21-0.28 (3.6-4.9x"),
     (test_benchmarks_md_geodesic_prose_and_evaluation_md_are_the_quoted_bench_geodesic, "EVALUATION",
      "90th percentile 1.116", "90th percentile 1.117"),
 ]
