@@ -321,13 +321,14 @@ def soft_transfer(values1, emb1, emb2, *, temperature: float = 0.07, similarity:
     check_tensor(values1, "values1", ndim=emb1.ndim)
     check_same_rows(values1, emb1, "values1", "emb1")
     check_batch(("values1", values1), ("emb1", emb1), ("emb2", emb2))
+    if chunk_size is not None:  # checked on both paths: the dense one would ignore a bad value
+        chunk_size = check_positive(chunk_size, "chunk_size", integer=True)
     if dense is None:
         dense = emb1.shape[-2] * emb2.shape[-2] <= DENSE_MAX_ENTRIES
     if dense:
         return soft_p2p(emb1, emb2, temperature=temperature, similarity=similarity, valid1=valid1) @ values1
     if chunk_size is None:
         chunk_size = max(1, _CHUNK_ENTRIES // max(1, emb1.shape[-2]))
-    chunk_size = check_positive(chunk_size, "chunk_size", integer=True)
     if emb1.ndim == 3:
         if not (emb1.shape[0] == emb2.shape[0] == values1.shape[0]):
             raise ValueError("`values1`, `emb1` and `emb2` must have the same batch size")

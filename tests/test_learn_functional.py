@@ -772,3 +772,17 @@ def test_loss_reductions(name):
               "bijectivity_loss": modules.BijectivityLoss, "orthogonality_loss": modules.OrthogonalityLoss,
               "unsupervised_loss": modules.UnsupervisedLoss}[name]
     torch.testing.assert_close(module(reduction="none")(a, b), per)
+
+
+@pytest.mark.parametrize("dense", [True, False])
+@pytest.mark.parametrize("chunk_size", [0, -2, 2.5])
+def test_bad_chunk_size_is_refused_on_both_paths(gen, dense, chunk_size):
+    """A bad ``chunk_size`` was checked on the chunked path only: the dense one (small shapes, or
+    ``dense=True``) ignored it silently."""
+    g1, g2, v1 = rand(gen, 9, 4), rand(gen, 7, 4), rand(gen, 9, 5)
+    phi1, phi2 = rand(gen, 9, 4), rand(gen, 7, 3)
+    m2 = torch.rand(7, dtype=DT, generator=gen) + 0.1
+    with pytest.raises((ValueError, TypeError), match="chunk_size"):
+        F.soft_transfer(v1, g1, g2, dense=dense, chunk_size=chunk_size)
+    with pytest.raises((ValueError, TypeError), match="chunk_size"):
+        F.soft_proper_fmap(g1, g2, phi1, phi2, m2, dense=dense, chunk_size=chunk_size)
