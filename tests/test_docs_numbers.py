@@ -9,10 +9,9 @@ baseline (``benchmarks/results/baseline/*.csv``, also as committed in 90b36b4) a
 and defaults, the code. The fenced ``# bench_*`` blocks are checked verbatim by
 ``tests/test_docs_verbatim.py`` and not repeated here.
 
-Some tables of docs/benchmarks.md (``bench_spectral``, ``bench_nn``, the two full ``bench_zoomout``
-runs) have no committed output. For them the last group of tests only checks that the summary
-and the prose agree with the output the page itself quotes; that is not a check against a file.
-The ``bench_geodesic`` output the page quotes is ``benchmarks/results/bench_geodesic.md`` (checked
+The ``bench_spectral``, ``bench_nn`` and two full ``bench_zoomout`` outputs of docs/benchmarks.md are
+committed under ``benchmarks/results/`` (quoted verbatim); the last group of tests checks the summary
+and the prose against the tables the page quotes. The ``bench_geodesic`` output the page quotes is ``benchmarks/results/bench_geodesic.md`` (checked
 verbatim), and the same group checks docs/evaluation.md against it.
 
 The pages are read through the module globals :data:`BENCHMARKS`, :data:`EVALUATION`,
