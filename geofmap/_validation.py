@@ -166,6 +166,9 @@ def check_features_pair(features1, features2, n1: int | None = None, n2: int | N
             f"`features1` and `features2` must have the same number of columns, got "
             f"{_shape_str(f1.shape)} and {_shape_str(f2.shape)}"
         )
+    if f1.shape[1] == 0:
+        raise ValueError(f"`features1` and `features2` must have at least one column, got shapes "
+                         f"{_shape_str(f1.shape)} and {_shape_str(f2.shape)}")
     if n1 is not None and f1.shape[0] != n1:
         raise ValueError(f"`features1` must have {n1} rows (one per vertex of shape 1), got {_shape_str(f1.shape)}")
     if n2 is not None and f2.shape[0] != n2:

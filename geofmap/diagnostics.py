@@ -214,15 +214,8 @@ def fm_nn_agreement(fmap_12, basis1: SpectralBasis, basis2: SpectralBasis, featu
     value : float
     """
     c, b1, b2 = _bases(basis1, basis2, fmap_12)
-    f1, f2 = _features_pair(features1, features2, b1, b2)
-    return float(np.mean(fmap_to_p2p(c, b1, b2) == features_to_p2p(f1, f2)))
-
-
-def _features_pair(features1, features2, b1, b2):
     f1, f2 = check_features_pair(features1, features2, b1.n_vertices, b2.n_vertices)
-    if f1.shape[1] == 0:
-        raise ValueError(f"`features1` and `features2` must have at least one column, got shapes {f1.shape} and {f2.shape}")
-    return f1, f2
+    return float(np.mean(fmap_to_p2p(c, b1, b2) == features_to_p2p(f1, f2)))
 
 
 @dataclass(frozen=True)
@@ -308,7 +301,7 @@ def diagnose(fmap_12, basis1: SpectralBasis, basis2: SpectralBasis, *, features1
     if fmap_21 is not None:
         report["bijectivity"] = bijectivity(c, fmap_21)
     if features1 is not None:
-        f1, f2 = _features_pair(features1, features2, b1, b2)
+        f1, f2 = check_features_pair(features1, features2, b1.n_vertices, b2.n_vertices)
         report["completeness1"] = _completeness(f1, b1, "features1")
         report["completeness2"] = _completeness(f2, b2, "features2")
         report["fm_nn_agreement"] = float(np.mean(p2p == features_to_p2p(f1, f2)))

@@ -476,3 +476,11 @@ def test_empty_fmaps_are_refused_by_name(pair, shape):
         diagnostics.properness(c, b1, b2)
     with pytest.raises(ValueError, match=f"`fmap_12` {msg}"):
         diagnostics.orthogonality(c)
+
+
+def test_feature_pairs_without_columns_are_named_in_every_caller():
+    """Features of shape (n, 0) were reported by the nearest-neighbour search as its `reference`
+    and `query`; the shared check of a feature pair names `features1` and `features2` for every
+    caller (conversion as well as diagnostics)."""
+    with pytest.raises(ValueError, match="`features1` and `features2` must have at least one column"):
+        conversion.features_to_p2p(np.zeros((5, 0)), np.zeros((4, 0)))

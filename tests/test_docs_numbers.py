@@ -11,8 +11,9 @@ and defaults, the code. The fenced ``# bench_*`` blocks are checked verbatim by
 
 The ``bench_spectral``, ``bench_nn`` and two full ``bench_zoomout`` outputs of docs/benchmarks.md are
 committed under ``benchmarks/results/`` (quoted verbatim); the last group of tests checks the summary
-and the prose against the tables the page quotes. The ``bench_geodesic`` output the page quotes is ``benchmarks/results/bench_geodesic.md`` (checked
-verbatim), and the same group checks docs/evaluation.md against it.
+and the prose against the tables the page quotes. The ``bench_geodesic`` output the page quotes is
+``benchmarks/results/bench_geodesic.md`` (checked verbatim), and the same group checks
+docs/evaluation.md against it.
 
 The pages are read through the module globals :data:`BENCHMARKS`, :data:`EVALUATION`,
 :data:`CONVENTIONS` and :data:`README` at call time, so the tests of the tests at the end point
