@@ -412,6 +412,17 @@ def test_evaluate_without_root_names_a_missing_checkpoint_root(trained, tmp_path
               "the checkpoint's dataset root 'not_here/shapes' (folder) is not a folder here", "`--root`")
 
 
+def test_learn_md_says_shipped_models_need_root():
+    """docs/learn.md: a shipped model records its training root as given (FAUST_r, SMAL_r), so
+    `geofmap-learn evaluate --checkpoint pretrained:NAME` needs `--root` elsewhere."""
+    from geofmap_learn import pretrained
+
+    roots = {pretrained.metadata(n)["config"]["root"] for n in pretrained.available()}
+    assert roots == {"FAUST_r", "SMAL_r"}
+    flat = " ".join((Path(__file__).resolve().parents[1] / "docs" / "learn.md").read_text().split())
+    assert "a shipped model records its training root as it was given (`FAUST_r`, `SMAL_r`), so `--root` is needed" in flat
+
+
 def test_evaluate_checks_its_outputs_before_evaluating(trained, tmp_path, capsys):
     (tmp_path / "adir").mkdir()
     run_error(capsys, ["evaluate", "--checkpoint", str(trained), "-o", str(tmp_path / "adir")],

@@ -239,6 +239,10 @@ def test_learn_md_pretrained_notes_are_the_records():
     has(f"FM {best['fm_error']:.2f} / NN {best['nn_error']:.2f} against the paper's {pfm} / {pnn}, every test pair "
         "under 5 with both maps",
         f"(the others, not shipped: {fn(seeds[0])} and {fn(seeds[1])})")
+    longer = load("faust_unsup_dfn_wks_feature_pw1_9k_decay")
+    assert longer["meta"]["step"] == 9000 and all(best[k] < longer["mean"][k] for k in FAUST_KEYS)
+    assert not any(n.startswith("faust") and "9k" in n for n in pretrained.available())
+    has(f"and of its own continuation to 9000 iterations ({fn(longer['mean'])}, not shipped)")
     b3, b3_pairs = _record("faust_unsup_diffusionnet_wks_feature_pw1")
     assert all(max(p["fm_error"], p["nn_error"]) < 5 for p in b3_pairs) and b3["iterations"] == 3000
     has(f"is its 3000-iteration model: FM {b3['fm_error']:.2f} / NN {b3['nn_error']:.2f}, every test pair under 5")
