@@ -162,11 +162,17 @@ def geodesic_errors(mesh: Mesh, pred, gt, *, method: str = "dijkstra", normalize
     [0.0, 0.0]
     """
     check_choice(method, "method", _METHODS)
+    _check_normalize(normalize)
     preds, gt, single = _check_pred_gt(mesh, pred, gt)
     out = _stacked_distances(mesh, method, preds, gt)
     if normalize:
         out /= np.sqrt(mesh.area)
     return out[0] if single else out
+
+
+def _check_normalize(normalize):
+    if not isinstance(normalize, (bool, np.bool_)):  # "no" is truthy: it would normalise
+        raise TypeError(f"`normalize` must be a bool, got {normalize!r}")
 
 
 def _check_pred_gt(mesh, pred, gt, gt_name="gt"):
@@ -183,6 +189,8 @@ def _check_pred_gt(mesh, pred, gt, gt_name="gt"):
         for j, row in enumerate(preds):
             check_p2p(row, n, name=f"pred[{j}]")
     gt = check_p2p(gt, n, name=gt_name)
+    if gt.size == 0:
+        raise ValueError(f"`{gt_name}` must not be empty: there is no point to evaluate")
     if preds.shape[1] != gt.shape[0]:
         raise ValueError(f"`pred` and `{gt_name}` must have the same length, got {preds.shape[1]} and {gt.shape[0]}")
     return preds, gt, single
@@ -247,6 +255,7 @@ def symmetric_geodesic_errors(mesh: Mesh, pred, gt, gt_sym, *, method: str = "di
     errors : (p,) or (m, p) float array
     """
     check_choice(method, "method", _METHODS)
+    _check_normalize(normalize)
     preds, gt, single = _check_pred_gt(mesh, pred, gt)
     gt_sym = check_p2p(gt_sym, mesh.n_vertices, name="gt_sym")  # pred is checked above
     if gt_sym.shape != gt.shape:
@@ -280,9 +289,10 @@ def error_curve(errors, thresholds=None):
     Parameters
     ----------
     errors : (p,) float array
-        Normalised geodesic errors (not multiplied by 100).
+        Normalised geodesic errors (not multiplied by 100), non-negative; ``+inf`` (a point
+        mapped to another component of the mesh) is above every threshold.
     thresholds : (t,) float array, optional
-        Ascending; default :data:`DEFAULT_THRESHOLDS` (0 to 0.25).
+        Finite, non-negative, strictly ascending; default :data:`DEFAULT_THRESHOLDS` (0 to 0.25).
 
     Returns
     -------
@@ -292,14 +302,26 @@ def error_curve(errors, thresholds=None):
     """
     from geofmap._validation import check_array
 
-    e = check_array(errors, "errors", ndim=1)
+    e = check_array(errors, "errors", ndim=1, finite=False)
     if e.size == 0:
         raise ValueError("`errors` must not be empty")
-    t = DEFAULT_THRESHOLDS if thresholds is None else check_array(thresholds, "thresholds", ndim=1)
-    if t.size < 2 or np.any(np.diff(t) <= 0):
-        raise ValueError("`thresholds` must hold at least two strictly ascending values")
+    if np.any(np.isnan(e)) or np.any(e < 0):
+        raise ValueError("`errors` must be non-negative distances (NaN or negative values found)")
+    t = _check_thresholds(thresholds)
     e_sorted = np.sort(e)
     return t, np.searchsorted(e_sorted, t, side="right") / e.size
+
+
+def _check_thresholds(thresholds):
+    """A fresh float array of finite, non-negative, strictly ascending thresholds."""
+    from geofmap._validation import check_array
+
+    t = DEFAULT_THRESHOLDS.copy() if thresholds is None else check_array(thresholds, "thresholds", ndim=1).copy()
+    if t.size < 2 or np.any(np.diff(t) <= 0):
+        raise ValueError("`thresholds` must hold at least two strictly ascending values")
+    if t[0] < 0:
+        raise ValueError(f"`thresholds` must be non-negative, got {t[0]}")
+    return t
 
 
 def auc(errors, thresholds=None) -> float:
@@ -382,11 +404,16 @@ class EvaluationResult:
 
     def to_csv(self) -> str:
         """Per-pair records as CSV text."""
+        import csv
+        import io
+
         cols = ["name1", "name2", "mean_x100", "median_x100", "auc", "time_s"]
-        lines = [",".join(cols)]
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")  # quotes a name holding a comma or a quote
+        w.writerow(cols)
         for r in self.records:
-            lines.append(",".join(f"{r[c]:.6f}" if isinstance(r[c], float) else str(r[c]) for c in cols))
-        return "\n".join(lines) + "\n"
+            w.writerow([f"{r[c]:.6f}" if isinstance(r[c], float) else str(r[c]) for c in cols])
+        return buf.getvalue()
 
 
 def _run_pair(dataset, name1, name2, pipeline, basis_kw, features, method, symmetric, thresholds, bases=None):
@@ -448,9 +475,15 @@ def evaluate_pairs(dataset, pairs, pipeline, *, features=None, laplacian: str = 
     name = pipeline if isinstance(pipeline, str) else type(pipeline).__name__
     n_jobs = check_positive_int(n_jobs, "n_jobs")
     check_choice(method, "method", _METHODS)
+    if isinstance(pairs, (str, bytes)):
+        raise TypeError("`pairs` must be a list of (name1, name2) pairs, got a string")
     pairs = [tuple(p) for p in pairs]
     if not pairs:
         raise ValueError("`pairs` is empty")
+    bad = [p for p in pairs if len(p) != 2]
+    if bad:
+        raise ValueError(f"`pairs` must hold (name1, name2) pairs, got {bad[0]!r}")
+    t_grid = _check_thresholds(thresholds)  # before any pair runs
     for a, b in pairs:
         dataset._check_name(a)
         dataset._check_name(b)
@@ -477,7 +510,6 @@ def evaluate_pairs(dataset, pairs, pipeline, *, features=None, laplacian: str = 
         records = Parallel(n_jobs=n_jobs, verbose=5 if progress else 0)(
             delayed(_run_pair)(dataset, a, b, *args) for a, b in pairs)
     wall = time.perf_counter() - t0
-    t_grid = DEFAULT_THRESHOLDS if thresholds is None else np.asarray(thresholds, dtype=float)
     frac = np.mean([r.pop("_frac") for r in records], axis=0)
     means = np.array([r["mean_x100"] for r in records])
     summary = {

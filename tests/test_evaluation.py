@@ -295,3 +295,107 @@ def test_evaluate_pairs_bad_input(copy_dataset):
         evaluate_pairs(copy_dataset, [("a", "b")], "magic")
     with pytest.raises(ValueError, match="`pairs` is empty"):
         evaluate_pairs(copy_dataset, [], "wks-fmap")
+
+
+def test_empty_points_raise():
+    from geofmap.evaluation import symmetric_geodesic_errors
+
+    m = icosphere(1)
+    with pytest.raises(ValueError, match="`gt` must not be empty"):
+        geodesic_errors(m, [], [])
+    with pytest.raises(ValueError, match="`gt` must not be empty"):
+        geodesic_errors(m, np.zeros((2, 0), dtype=int), [])
+    with pytest.raises(ValueError, match="`gt` must not be empty"):
+        symmetric_geodesic_errors(m, [], [], [])
+
+
+def test_plane_distances_are_euclidean():
+    """On a flat grid, edge paths along the grid and its diagonals are exact, and the exact
+    polyhedral geodesic is the straight-line distance."""
+    xs, ys = np.meshgrid(np.linspace(0, 1, 11), np.linspace(0, 1, 11))
+    v = np.c_[xs.ravel(), ys.ravel(), np.zeros(121)]
+    f = [[a, a + 1, a + 12] for a in (i * 11 + j for i in range(10) for j in range(10))]
+    f += [[a, a + 12, a + 11] for a in (i * 11 + j for i in range(10) for j in range(10))]
+    m = Mesh(v, np.array(f))
+    pred, gt = [120, 5, 60], [0, 60, 5]
+    np.testing.assert_allclose(geodesic_errors(m, pred, gt), [np.sqrt(2), 0.5, 0.5], rtol=1e-12)  # area 1
+    pytest.importorskip("igl")
+    np.testing.assert_allclose(geodesic_errors(m, [117], [3], method="exact"), [np.hypot(0.4, 1.0)], rtol=1e-9)
+
+
+def test_error_curve_brute_force_and_bad_input(rng):
+    from geofmap.evaluation import DEFAULT_THRESHOLDS, auc, error_curve
+
+    err = rng.random(500) * 0.3
+    err[:40] = DEFAULT_THRESHOLDS[rng.integers(0, 251, 40)]  # ties with thresholds count as at or below
+    t, frac = error_curve(err)
+    ref = np.array([np.mean(err <= x) for x in t])
+    np.testing.assert_array_equal(frac, ref)
+    area = sum((ref[i] + ref[i + 1]) / 2 * (t[i + 1] - t[i]) for i in range(t.size - 1)) / (t[-1] - t[0])
+    assert auc(err) == pytest.approx(area, abs=1e-14)
+    # the returned thresholds are the caller's to change: the default stays as it was
+    t *= 2
+    np.testing.assert_array_equal(DEFAULT_THRESHOLDS, np.linspace(0.0, 0.25, 251))
+    with pytest.raises(ValueError, match="`errors` must be non-negative"):
+        error_curve([0.1, -0.2])
+    with pytest.raises(ValueError, match="`errors` must be non-negative.*NaN"):
+        error_curve([0.1, np.nan])
+    with pytest.raises(ValueError, match="`thresholds` must be non-negative"):
+        error_curve([0.1], [-0.1, 0.2])
+    # +inf (another component of the mesh) is above every threshold
+    np.testing.assert_array_equal(error_curve([0.0, np.inf], [0.0, 1.0])[1], [0.5, 0.5])
+
+
+def test_errors_on_shape_1_direction(copy_dataset):
+    """``pair_errors`` compares ``p2p_21[vts2]`` with ``vts1`` on shape 1."""
+    from geofmap.evaluation import pair_errors
+
+    vts1, vts2 = copy_dataset.ground_truth("a", "b")
+    m1 = copy_dataset.mesh("a")
+    p2p = np.empty(copy_dataset.mesh("b").n_vertices, dtype=int)
+    p2p[vts2] = vts1
+    np.testing.assert_array_equal(pair_errors(copy_dataset, "a", "b", p2p), 0.0)
+    shifted = np.roll(p2p, 1)
+    np.testing.assert_allclose(pair_errors(copy_dataset, "a", "b", shifted), geodesic_errors(m1, shifted[vts2], vts1))
+
+
+def test_evaluate_pairs_checks_before_running(copy_dataset, monkeypatch):
+    import geofmap.evaluation as ev
+
+    def boom(*a, **k):
+        raise AssertionError("a pair ran")
+
+    monkeypatch.setattr(ev, "_run_pair", boom)
+    with pytest.raises(ValueError, match="`thresholds` must be non-negative"):
+        ev.evaluate_pairs(copy_dataset, [("a", "b")], "wks-fmap", thresholds=[-0.1, 0.1])
+    with pytest.raises(ValueError, match="`thresholds` must hold at least two"):
+        ev.evaluate_pairs(copy_dataset, [("a", "b")], "wks-fmap", thresholds=[0.2, 0.1])
+    with pytest.raises(ValueError, match=r"`pairs` must hold \(name1, name2\) pairs"):
+        ev.evaluate_pairs(copy_dataset, [("a", "b", "a")], "wks-fmap")
+    with pytest.raises(TypeError, match="`pairs` must be a list"):
+        ev.evaluate_pairs(copy_dataset, "ab", "wks-fmap")
+
+
+def test_csv_quotes_names():
+    import csv
+    import io
+
+    from geofmap.evaluation import EvaluationResult
+
+    rec = {"name1": "a,1", "name2": 'b"2', "mean_x100": 1.0, "median_x100": 2.0, "auc": 0.5, "time_s": 0.1}
+    rows = list(csv.reader(io.StringIO(EvaluationResult([rec], {}, np.zeros((2, 2))).to_csv())))
+    assert rows[1] == ["a,1", 'b"2', "1.000000", "2.000000", "0.500000", "0.100000"]
+
+
+def test_normalize_must_be_a_bool():
+    """``normalize="no"`` is truthy and normalised; a non-bool is refused by name."""
+    from geofmap.evaluation import geodesic_errors, symmetric_geodesic_errors
+    from geofmap.shapes import icosphere
+
+    m = icosphere(1)
+    for bad in ("no", 0, None):
+        with pytest.raises(TypeError, match="`normalize` must be a bool"):
+            geodesic_errors(m, [0, 1], [0, 1], normalize=bad)
+        with pytest.raises(TypeError, match="`normalize` must be a bool"):
+            symmetric_geodesic_errors(m, [0, 1], [0, 1], [1, 0], normalize=bad)
+    assert geodesic_errors(m, [0, 1], [0, 1], normalize=False).tolist() == [0.0, 0.0]
