@@ -7,6 +7,7 @@ papers report the mean times 100.
 
 from __future__ import annotations
 
+import json
 import time
 from dataclasses import dataclass
 
@@ -513,12 +514,23 @@ def evaluate_pairs(dataset, pairs, pipeline, *, features=None, laplacian: str = 
     frac = np.mean([r.pop("_frac") for r in records], axis=0)
     means = np.array([r["mean_x100"] for r in records])
     summary = {
-        "dataset": dataset.name, "pipeline": name, "protocol": protocol, "geodesic": method, "symmetric": symmetric,
+        "dataset": dataset.name, "pipeline": name, "pipeline_config": _pipeline_config(pipe),
+        "protocol": protocol, "geodesic": method, "symmetric": symmetric,
         "laplacian": laplacian, "n_pairs": len(records), "mean_x100": float(means.mean()),
         "median_x100": float(np.median(means)), "auc": float(np.mean([r["auc"] for r in records])),
         "time_per_pair_s": float(np.mean([r["time_s"] for r in records])), "wall_s": float(wall), "n_jobs": n_jobs,
     }
     return EvaluationResult(records, summary, np.stack([t_grid, frac], axis=1))
+
+
+def _pipeline_config(pipe) -> dict:
+    """The settings of a pipeline object (its dataclass fields, JSON-ready), so that a summary
+    says how a configured pipeline was set and not only its class name."""
+    import dataclasses
+
+    if not dataclasses.is_dataclass(pipe):
+        return {}
+    return json.loads(json.dumps(dataclasses.asdict(pipe), default=repr))
 
 
 def _basis_only(dataset, name, k, basis_kw):

@@ -282,6 +282,14 @@ def test_evaluate_pairs_on_exact_copies(copy_dataset, tmp_path):
     csv = res.to_csv()
     assert csv.splitlines()[0] == "name1,name2,mean_x100,median_x100,auc,time_s" and len(csv.splitlines()) == 3
     assert "mean geodesic error x100" in res.table()
+    # the summary records the configured pipeline's settings, not only its class name
+    import dataclasses
+    import json
+
+    conf = res.summary["pipeline_config"]
+    assert res.summary["pipeline"] == "WKSPipeline" and conf["k_final"] == 60 and conf["orient_weight"] == 0.0
+    assert set(conf) == {f.name for f in dataclasses.fields(pipe)}
+    assert json.loads(json.dumps(res.summary))["pipeline_config"] == conf
 
 
 def test_evaluate_pairs_bad_input(copy_dataset):
