@@ -191,15 +191,17 @@ class TrainConfig:
 
     def __post_init__(self):
         if self.extra:
-            raise ValueError(f"unknown config key(s): {sorted(self.extra)}")
+            raise ValueError(f"unknown config key(s): {sorted(self.extra, key=str)}")
         for f in dataclasses.fields(self):  # NumPy scalars and the like -> plain Python numbers
-            val = getattr(self, f.name)
-            if isinstance(val, numbers.Integral) and not isinstance(val, (bool, int)):
+            val = getattr(self, f.name)  # (subclasses too: np.float64 is a float, np.str_ a str)
+            if isinstance(val, numbers.Integral) and not isinstance(val, bool) and type(val) is not int:
                 object.__setattr__(self, f.name, int(val))
-            elif isinstance(val, numbers.Real) and not isinstance(val, (bool, int, float)):
+            elif isinstance(val, numbers.Real) and not isinstance(val, (bool, int)) and type(val) is not float:
                 object.__setattr__(self, f.name, float(val))
-            elif type(val).__name__ == "bool_":
+            elif type(val).__module__ == "numpy" and type(val).__name__ in ("bool_", "bool"):  # NumPy 2: "bool"
                 object.__setattr__(self, f.name, bool(val))
+            elif isinstance(val, str) and type(val) is not str:
+                object.__setattr__(self, f.name, str(val))
         choices = {
             "dataset": _DATASETS, "extractor": ("diffusionnet", "dgcnn", "deltaconv"), "input": ("xyz", "hks", "wks"),
             "properness": ("none", "adjoint", "feature"), "loss": ("supervised", "unsupervised"),
@@ -331,9 +333,17 @@ class TrainConfig:
                 lines.append(f"{key} = {'true' if val else 'false'}")
             elif isinstance(val, (int, float)):
                 lines.append(f"{key} = {val!r}")
-            else:  # a JSON string is a valid TOML basic string (same escapes)
-                lines.append(f"{key} = {json.dumps(val)}")
+            else:  # a JSON string is a valid TOML basic string (same escapes), but for the characters
+                # outside the BMP: JSON escapes them as surrogate pairs, TOML as one \UXXXXXXXX
+                lines.append(f"{key} = {_toml_string(val)}")
         return "\n".join(lines) + "\n"
+
+
+def _toml_string(value: str) -> str:
+    """``value`` as a TOML basic string: JSON's escapes, with ``\\UXXXXXXXX`` for a character
+    outside the BMP (TOML has no surrogate pairs)."""
+    return "".join(c if ord(c) < 0x7f else f"\\u{ord(c):04x}" if ord(c) <= 0xffff else f"\\U{ord(c):08x}"
+                   for c in json.dumps(value, ensure_ascii=False))
 
 
 def _shape_names(value: str) -> tuple:
@@ -364,9 +374,11 @@ def load_config(path) -> TrainConfig:
         except ImportError as exc:
             raise ImportError("YAML configs need PyYAML: pip install 'geofmap[learn]'") from exc
         try:
-            values = yaml.safe_load(path.read_text()) or {}
+            values = yaml.safe_load(path.read_text())
         except yaml.YAMLError as exc:
             raise ValueError(f"invalid YAML in {path}: {exc}") from None
+        if values is None:  # an empty file (not `[]`, `0` or `false`: not a mapping, refused below)
+            values = {}
         if isinstance(values, dict):  # YAML 1.1 reads 1e-3 (no dot) as a string: take it as the number
             for key in _FLOAT_KEYS:
                 if isinstance(values.get(key), str):

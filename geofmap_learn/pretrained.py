@@ -155,6 +155,8 @@ def export(checkpoint, name: str, metadata: dict, *, directory=None) -> Path:
     The configs stored (in the weights file and in ``metadata['config']``) go through
     :func:`portable_config`: no absolute path of the training machine is shipped.
     """
+    if not isinstance(name, str) or name in ("", ".", "..") or any(c in name for c in "/\\\0"):
+        raise ValueError(f"a pretrained model's name must be a file name (no path), got {name!r}")
     state = load_checkpoint(checkpoint)
     metadata = dict(metadata)
     if isinstance(metadata.get("config"), dict):
@@ -169,10 +171,11 @@ def export(checkpoint, name: str, metadata: dict, *, directory=None) -> Path:
     buf = io.BytesIO()
     torch.save(slim, buf)
     metadata["weights_sha256"] = hashlib.sha256(buf.getvalue()).hexdigest()
+    meta_text = json.dumps(metadata, indent=2)  # before any write: metadata JSON cannot hold leaves the old pair
     # the weights first, the metadata last: a failed weights write leaves the old pair as it
     # was, and a failed metadata write leaves new weights that load() refuses by their hash
     out = atomic_write(directory / f"{name}.pt", lambda fh: fh.write(buf.getvalue()))
-    atomic_write(directory / f"{name}.json", lambda fh: fh.write(json.dumps(metadata, indent=2)), mode="w")
+    atomic_write(directory / f"{name}.json", lambda fh: fh.write(meta_text), mode="w")
     return out
 
 

@@ -222,3 +222,29 @@ def test_export_writes_weights_then_metadata_and_load_refuses_a_mixed_pair(tmp_p
     (models / "tiny.pt").write_bytes((elsewhere / "tiny.pt").read_bytes())
     with pytest.raises(ValueError, match=r"'tiny': tiny.pt is not the weights its tiny.json records"):
         P.load("tiny")
+
+
+@pytest.mark.parametrize("name", ["../escaped", "sub/tiny", "", ".", "..", "a\\b"])
+def test_export_refuses_a_name_that_is_not_a_file_name(tmp_path, name):
+    """``../escaped`` wrote beside the models folder, ``sub/tiny`` into a subfolder that
+    available() does not list, ``""`` a hidden ``.pt``."""
+    models, _ = _tiny_model_dir(tmp_path)
+    before = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*"))
+    with pytest.raises(ValueError, match="must be a file name"):
+        pretrained.export(tmp_path / "ckpt.pt", name, {}, directory=models)
+    assert sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*")) == before
+
+
+def test_export_with_unserialisable_metadata_leaves_the_old_pair(tmp_path, monkeypatch):
+    """The metadata used to be serialised after the new weights were written: a value JSON
+    cannot hold left new weights beside the old record, which load() then refused."""
+    models, _ = _tiny_model_dir(tmp_path)
+    monkeypatch.setattr(pretrained, "MODEL_DIR", models)
+    old = {p.name: p.read_bytes() for p in models.iterdir()}
+    cfg = TrainConfig.from_dict(torch.load(models / "tiny.pt", weights_only=True)["config"])
+    torch.manual_seed(1)
+    other = save_checkpoint(tmp_path / "other.pt", build_model(cfg), None, cfg, 7, None)  # other weights
+    with pytest.raises(TypeError):
+        pretrained.export(other, "tiny", {"fm_error": object()}, directory=models)
+    assert {p.name: p.read_bytes() for p in models.iterdir()} == old
+    pretrained.load("tiny")
