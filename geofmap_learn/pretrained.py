@@ -125,13 +125,11 @@ def load(name: str) -> Pretrained:
     from two different exports are refused."""
     path = weights_path(name)
     meta = metadata(name)
-    want = meta.get("weights_sha256")
-    if want is not None:
-        got = hashlib.sha256(path.read_bytes()).hexdigest()
-        if got != want:
-            raise ValueError(f"pretrained model {name!r}: {path.name} is not the weights its {name}.json records "
-                             f"(SHA-256 {got[:12]}... against {want[:12]}...): export it again")
-    model, cfg = load_model(path)
+    try:
+        state = load_checkpoint(path)  # reads the file once and checks it against the record's SHA-256
+    except ValueError as err:
+        raise ValueError(f"pretrained model {name!r}: {err}") from None
+    model, cfg = load_model(state)
     return Pretrained(name, model, cfg, meta)
 
 

@@ -315,8 +315,32 @@ def save_checkpoint(path, model, optimizer, cfg: TrainConfig, step: int, generat
     return atomic_write(path, lambda fh: fh.write(data))
 
 
+def _check_exported_hash(path: Path, data: bytes) -> None:
+    """A weights file exported with a record beside it (``NAME.pt`` and ``NAME.json``, as
+    :func:`geofmap_learn.pretrained.export` writes them) must be the weights the record names
+    by SHA-256, whichever way it is loaded (``pretrained.load``, ``pretrained:NAME`` on the
+    command line, a warm start)."""
+    import hashlib
+    import json
+
+    record = path.with_suffix(".json")
+    if path.suffix != ".pt" or not record.is_file():
+        return
+    try:
+        want = json.loads(record.read_text()).get("weights_sha256")
+    except (OSError, ValueError, AttributeError):
+        return  # not an export record
+    if want is None:
+        return
+    got = hashlib.sha256(data).hexdigest()
+    if got != want:
+        raise ValueError(f"{path.name} is not the weights its {record.name} records (SHA-256 {got[:12]}... against "
+                         f"{want[:12]}...): export it again")
+
+
 def load_checkpoint(path) -> dict:
-    """Read a checkpoint safely (``weights_only=True``) and check its format.
+    """Read a checkpoint safely (``weights_only=True``) and check its format; an exported
+    ``NAME.pt`` with a ``NAME.json`` record beside it must match the record's SHA-256.
 
     Raises
     ------
@@ -327,8 +351,10 @@ def load_checkpoint(path) -> dict:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"checkpoint not found: {path}")
+    data = path.read_bytes()  # read once: the bytes checked below are the bytes loaded
+    _check_exported_hash(path, data)
     try:
-        state = torch.load(path, map_location="cpu", weights_only=True)
+        state = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
     except Exception as exc:
         raise ValueError(f"cannot read checkpoint {path}: corrupted or not a torch file ({type(exc).__name__}: "
                          f"{str(exc).splitlines()[0] if str(exc) else ''})") from None

@@ -248,3 +248,28 @@ def test_export_with_unserialisable_metadata_leaves_the_old_pair(tmp_path, monke
         pretrained.export(other, "tiny", {"fm_error": object()}, directory=models)
     assert {p.name: p.read_bytes() for p in models.iterdir()} == old
     pretrained.load("tiny")
+
+
+def test_every_way_of_loading_a_shipped_model_checks_its_hash(tmp_path, monkeypatch):
+    """Only pretrained.load checked an export's SHA-256 (and read the file twice, hashing one
+    read and loading another); `pretrained:NAME` through resolve_checkpoint + load_checkpoint (the
+    CLI's evaluate and features, a warm start) loaded any bytes. Now load_checkpoint checks an
+    exported NAME.pt against its NAME.json, from the bytes it loads."""
+    from geofmap_learn import pretrained as P
+    from geofmap_learn.training import load_checkpoint, resolve_checkpoint
+
+    models, _ = _tiny_model_dir(tmp_path)
+    monkeypatch.setattr(P, "MODEL_DIR", models)
+    assert load_checkpoint(resolve_checkpoint("pretrained:tiny"))["step"] == 7  # the true pair loads
+    state = torch.load(models / "tiny.pt", weights_only=True)
+    state["step"] = 8  # other bytes, still a valid checkpoint
+    torch.save(state, models / "tiny.pt")
+    with pytest.raises(ValueError, match=r"tiny.pt is not the weights its tiny.json records"):
+        load_checkpoint(resolve_checkpoint("pretrained:tiny"))
+    with pytest.raises(ValueError, match=r"'tiny': tiny.pt is not the weights its tiny.json records"):
+        P.load("tiny")
+    # a checkpoint without a record beside it, or beside JSON that is no export record, loads as before
+    other = tmp_path / "plain.pt"
+    torch.save(state, other)
+    (tmp_path / "plain.json").write_text("[1, 2]")
+    assert load_checkpoint(other)["step"] == 8
