@@ -478,6 +478,10 @@ def tosca_r(root) -> ShapeCollection:
 _SCAPE_LAYOUT = "ROOT/shapes/mesh000.off .. mesh071.off (vertex i of every mesh is the same body point)"
 
 
+#: SCAPE's splits: train mesh000-mesh050, test mesh052-mesh071 (a mesh051, where present, is in neither)
+_SCAPE_SPLITS = {"train": tuple(f"mesh{i:03d}" for i in range(51)), "test": tuple(f"mesh{i:03d}" for i in range(52, 72))}
+
+
 def scape(root, *, n_template: int | None = None) -> ShapeCollection:
     """SCAPE, original meshes (not the remeshed SCAPE_r): identity ground truth.
 
@@ -494,10 +498,7 @@ def scape(root, *, n_template: int | None = None) -> ShapeCollection:
     """
     root = Path(root)
     shapes = _shapes_in(_require_dir(root / "shapes", f"SCAPE (expected {_SCAPE_LAYOUT})"))
-    bad = [n for n in shapes if not re.fullmatch(r"mesh\d{3}", n)]
-    if bad or not shapes:
-        raise FileNotFoundError(f"SCAPE at {root}: unexpected files {bad[:3]}; expected {_SCAPE_LAYOUT}")
-    expected = {f"mesh{i:03d}" for i in range(72) if i != 51}
+    expected = set(_SCAPE_SPLITS["train"] + _SCAPE_SPLITS["test"])
     missing, extra = sorted(expected - set(shapes)), sorted(set(shapes) - expected - {"mesh051"})
     if missing or extra:
         raise FileNotFoundError(f"SCAPE at {root}: missing {missing[:3]}, unexpected {extra[:3]}; expected {_SCAPE_LAYOUT}")
@@ -509,9 +510,8 @@ def scape(root, *, n_template: int | None = None) -> ShapeCollection:
         first = _load_cached_mesh(shapes[names[0]], *_file_stamp(shapes[names[0]]))
         n_template = check_positive_int(n_template, "n_template", maximum=first.n_vertices)
         template = tuple(int(i) for i in farthest_point_sampling(first.vertices, n_template))
-    return ShapeCollection("SCAPE", root, shapes, splits={
-        "train": tuple(n for n in names if int(n[4:]) <= 50), "test": tuple(n for n in names if int(n[4:]) >= 52)},
-        n_template=n_template, identity_template=template)
+    return ShapeCollection("SCAPE", root, shapes, splits=dict(_SCAPE_SPLITS), n_template=n_template,
+                           identity_template=template)
 
 
 def folder(shapes_dir, corres_dir=None, *, pair_file=None, train=None, test=None, n_template=None,

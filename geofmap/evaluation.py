@@ -7,6 +7,7 @@ papers report the mean times 100.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from dataclasses import dataclass
@@ -301,8 +302,6 @@ def error_curve(errors, thresholds=None):
     fractions : (t,) float array
         Non-decreasing, in ``[0, 1]``.
     """
-    from geofmap._validation import check_array
-
     e = check_array(errors, "errors", ndim=1, finite=False)
     if e.size == 0:
         raise ValueError("`errors` must not be empty")
@@ -315,8 +314,6 @@ def error_curve(errors, thresholds=None):
 
 def _check_thresholds(thresholds):
     """A fresh float array of finite, non-negative, strictly ascending thresholds."""
-    from geofmap._validation import check_array
-
     t = DEFAULT_THRESHOLDS.copy() if thresholds is None else check_array(thresholds, "thresholds", ndim=1).copy()
     if t.size < 2 or np.any(np.diff(t) <= 0):
         raise ValueError("`thresholds` must hold at least two strictly ascending values")
@@ -526,8 +523,6 @@ def evaluate_pairs(dataset, pairs, pipeline, *, features=None, laplacian: str = 
 def _pipeline_config(pipe) -> dict:
     """The settings of a pipeline object (its dataclass fields, JSON-ready), so that a summary
     says how a configured pipeline was set and not only its class name."""
-    import dataclasses
-
     if not dataclasses.is_dataclass(pipe):
         return {}
     return json.loads(json.dumps(dataclasses.asdict(pipe), default=repr))

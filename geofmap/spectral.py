@@ -290,7 +290,7 @@ def eigenpairs(L, M, k: int, *, seed: int = 0, solver: str = "auto"):
                           stacklevel=2)
             solver = "arpack"
     if solver == "dense":
-        evals, evecs = sla.eigh(L.toarray(), M.toarray(), subset_by_index=[0, k - 1])
+        evals, evecs = _dense(L, M, k)
     elif solver == "arpack":
         evals, evecs = _arpack(L, M, k, n, diag_mass, seed)
         missed = _arpack_missed(L, M, evals)
@@ -302,7 +302,7 @@ def eigenpairs(L, M, k: int, *, seed: int = 0, solver: str = "auto"):
                     "meshes of identical components; use solver='slicing' (a lumped M) or 'dense'")
             warnings.warn(f"ARPACK skipped at least {missed} eigenpair(s) of a repeated eigenvalue (n={n}, k={k}); "
                           "using the dense solver instead", RuntimeWarning, stacklevel=2)
-            evals, evecs = sla.eigh(L.toarray(), M.toarray(), subset_by_index=[0, k - 1])
+            evals, evecs = _dense(L, M, k)
     order = np.argsort(evals, kind="stable")
     evals = _clamp_roundoff(np.ascontiguousarray(evals[order]))
     evecs = np.ascontiguousarray(evecs[:, order])
@@ -319,6 +319,10 @@ def _clamp_roundoff(evals: np.ndarray, rtol: float = 1e-10) -> np.ndarray:
         tol = rtol * float(np.abs(out).max())
         out[np.signbit(out) & (out >= -tol)] = 0.0  # signbit: -0.0 too
     return out
+
+
+def _dense(L, M, k):
+    return sla.eigh(L.toarray(), M.toarray(), subset_by_index=[0, k - 1])
 
 
 #: Up to this size a result that ARPACK got wrong is recomputed densely; above, an error.

@@ -45,12 +45,6 @@ def _check_float_dtype(dtype, name: str = "dtype"):
     return dtype
 
 
-def _check_k(k, k_max: int, name: str = "k") -> int:
-    """``k`` leading eigenpairs out of ``k_max``: an int in ``[1, k_max]`` (a slice ``[:k]``
-    would silently give fewer, or drop the last ones for a negative ``k``)."""
-    return check_positive_int(k, name, maximum=k_max)
-
-
 def normalize_mesh(mesh: Mesh) -> tuple[Mesh, np.ndarray, float]:
     """Centre a mesh (area-weighted for meshes, mean for point clouds) and scale it to unit area.
 
@@ -343,7 +337,8 @@ class Operators:
         """Spectral coefficients ``Phi_k^T M values``: ``(n, c)`` -> ``(k, c)``."""
         from geofmap_learn.functional import spectral_project
 
-        return spectral_project(values, self.evecs if k is None else self.evecs[:, :_check_k(k, self.k)], self.mass)
+        evecs = self.evecs if k is None else self.evecs[:, :check_positive_int(k, "k", maximum=self.k)]
+        return spectral_project(values, evecs, self.mass)
 
     def __repr__(self) -> str:
         return (f"Operators(n_vertices={self.n_vertices}, n_faces={self.faces.shape[0]}, k={self.k}, "
@@ -352,7 +347,7 @@ class Operators:
 
 def core_basis(ops: Operators, k: int | None = None) -> SpectralBasis:
     """The :class:`geofmap.spectral.SpectralBasis` (float64) of a shape's first ``k`` eigenpairs."""
-    k = ops.k if k is None else _check_k(k, ops.k)
+    k = ops.k if k is None else check_positive_int(k, "k", maximum=ops.k)  # [:k] would clip it
     return SpectralBasis(ops.evals[:k].double().cpu().numpy(), ops.evecs[:, :k].double().cpu().numpy(),
                          sp.diags(ops.mass.double().cpu().numpy()).tocsr())
 
