@@ -439,6 +439,31 @@ def test_benchmarks_md_summary_is_the_tables_it_quotes():
         f"error {sampled_err} |")
 
 
+def test_solver_and_zoomout_docstrings_are_the_committed_benchmarks():
+    """spectral.eigenpairs' and conversion.zoomout's docstrings quote the slicing solver's speed-up
+    and the coarse-to-fine ZoomOut's time ratio and error: from benchmarks/results/bench_spectral.md,
+    bench_zoomout.md and bench_zoomout_1thread.md (both thread settings together)."""
+    from geofmap import conversion, spectral
+
+    eig = md_tables((BENCH / "bench_spectral.md").read_text())[0]
+    zoom = [r for f in ("bench_zoomout.md", "bench_zoomout_1thread.md") for r in md_tables((BENCH / f).read_text())[0]]
+
+    def speedups(k):
+        x = sorted(1 / float(r["time / baseline"]) for r in eig
+                   if r["k"] == str(k) and r["method"] == "geofmap eigenpairs (default solver)")
+        return f"{x[0]:.1f}-{x[-1]:.1f}x"
+
+    doc = " ".join(spectral.eigenpairs.__doc__.split())
+    assert f"{speedups(128)} (k = 128) and {speedups(200)} (k = 200) faster than scipy's shift-invert ``eigsh``" in doc
+    ctf = [r for r in zoom if r["method"] == "geofmap zoomout(samples, k_full=80) + fmap_to_p2p pullback"
+           and r["samples"] == "1000"]
+    (ref,) = {r["geo. err x100"] for r in zoom if r["method"] == "pyFM zoomout_refine + FM_to_p2p (pullback)"}
+    (err,) = {r["geo. err x100"] for r in ctf}
+    ratios = sorted(r["time / pyFM full"] for r in ctf)
+    doc = " ".join(conversion.zoomout.__doc__.split())
+    assert f"took {ratios[0]}-{ratios[-1]} of pyFM's full-resolution time at a mean error of {err} against pyFM's {ref}" in doc
+
+
 def test_benchmarks_md_geodesic_prose_and_evaluation_md_are_the_quoted_bench_geodesic():
     """"Geodesic evaluation of one pair": the paragraph after the two-map table, and docs/evaluation.md's
     methods table and prose, against the ``bench_geodesic`` output quoted in docs/benchmarks.md
